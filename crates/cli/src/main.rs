@@ -1,0 +1,2 @@
+//! The `formation` command line (work in progress).
+fn main() {}

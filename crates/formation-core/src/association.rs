@@ -1,0 +1,243 @@
+//! Giving detections neighbour identities.
+//!
+//! Two sources of identity, combined:
+//!
+//! 1. **Radio range lists** (the source report's idea). Every robot radios the ranges it
+//!    measured. If my detection k is peer j, then j must have measured a range equal to
+//!    |p_k| (the shared edge), and the other ranges j measured should equal the distances
+//!    from p_k to my other detections. The peer whose list agrees best is the candidate.
+//! 2. **Tracking over time.** Once a detection has an identity, it keeps it by gated
+//!    nearest-neighbour optimal assignment against the tracks predicted with the robot's
+//!    own ego-motion (dead reckoning of its own commands, no ground truth).
+//!
+//! New identities are only given when the radio evidence is *unambiguous*: the best
+//! candidate is better than every alternative by a margin, for the detection and for the
+//! peer. What remains ambiguous (DESIGN.md fact 5): in a symmetric shape every robot's
+//! range list is the same ({a, a, a√2} in a square), so a robot that first sees its
+//! neighbours when they already stand in the target square cannot name them from ranges
+//! alone; it leaves them unnamed (the law ignores unnamed detections except for collision
+//! repulsion) until motion breaks the symmetry. Identities given while the configuration
+//! was asymmetric survive the symmetric phase through tracking, as long as no detection
+//! is lost for longer than `max_coast_ticks` while neighbours move.
+
+use nalgebra::{Rotation2, Vector2};
+
+use crate::{RobotId, assignment::assign, perception::Detection};
+
+/// What a robot radios about its own measurements. Plain data, derived from its own
+/// lidar only.
+#[derive(Debug, Clone, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct PeerReport {
+    /// Sender (the radio header says who speaks, not where it is).
+    pub from: RobotId,
+    /// The sender's own tick counter when it measured (no shared clock is implied).
+    pub sender_tick: u64,
+    /// Ranges to the hulls the sender detected, m, in its detection order.
+    pub ranges: Vec<f64>,
+    /// Bearings of the same detections in the sender's body frame, rad.
+    pub bearings: Vec<f64>,
+    /// Identity the sender gave each detection, if any.
+    pub identities: Vec<Option<RobotId>>,
+    /// The sender's turret angle relative to its own hull, rad.
+    pub turret_in_body: f64,
+}
+
+/// How the robot moved during the last tick, in its previous body frame (dead reckoning
+/// of its own commands).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EgoMotion {
+    /// Translation, m, in the previous body frame.
+    pub translation: Vector2<f64>,
+    /// Rotation, rad.
+    pub rotation: f64,
+}
+
+impl EgoMotion {
+    /// Where a static point seen at `p_in_old_body` appears in the new body frame.
+    pub fn apply(&self, p_in_old_body: Vector2<f64>) -> Vector2<f64> {
+        Rotation2::new(-self.rotation) * (p_in_old_body - self.translation)
+    }
+}
+
+/// Association settings. SI units.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct AssociationParams {
+    /// Largest jump of a tracked neighbour between ticks, m.
+    pub gate: f64,
+    /// Largest radio range disagreement accepted for a new identity, m.
+    pub range_tolerance: f64,
+    /// How much better the best radio candidate must be than any other, m.
+    pub ambiguity_margin: f64,
+    /// Ticks a track survives without a detection.
+    pub max_coast_ticks: u32,
+}
+
+impl Default for AssociationParams {
+    fn default() -> Self {
+        Self {
+            gate: 1.5,
+            range_tolerance: 0.6,
+            ambiguity_margin: 0.3,
+            max_coast_ticks: 20,
+        }
+    }
+}
+
+/// One named neighbour being tracked.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Track {
+    /// Its identity.
+    pub id: RobotId,
+    /// Last estimate of its hull centre, body frame, m.
+    pub position_in_body: Vector2<f64>,
+    /// Ticks since it was last detected.
+    pub missed: u32,
+}
+
+/// Per-robot association state.
+#[derive(Debug, Clone)]
+pub struct Associator {
+    me: RobotId,
+    robots: usize,
+    params: AssociationParams,
+    tracks: Vec<Track>,
+}
+
+impl Associator {
+    /// An associator for robot `me` in a team of `robots`.
+    pub fn new(me: RobotId, robots: usize, params: AssociationParams) -> Self {
+        Self {
+            me,
+            robots,
+            params,
+            tracks: Vec::new(),
+        }
+    }
+
+    /// Current tracks (named neighbours), in no particular order.
+    pub fn tracks(&self) -> &[Track] {
+        &self.tracks
+    }
+
+    /// Identity of every detection (same order), using tracks first and the radio for
+    /// the rest. `reports` are the latest report of each peer that has spoken.
+    pub fn update(
+        &mut self,
+        detections: &[Detection],
+        ego: EgoMotion,
+        reports: &[PeerReport],
+    ) -> Vec<Option<RobotId>> {
+        for t in &mut self.tracks {
+            t.position_in_body = ego.apply(t.position_in_body);
+        }
+        let mut identities = vec![None; detections.len()];
+
+        // 1. Tracks: gated optimal assignment on squared distance.
+        let gate2 = self.params.gate * self.params.gate;
+        let costs: Vec<f64> = detections
+            .iter()
+            .flat_map(|d| {
+                self.tracks.iter().map(move |t| {
+                    let c = (d.centre_in_body - t.position_in_body).norm_squared();
+                    if c <= gate2 { c } else { f64::INFINITY }
+                })
+            })
+            .collect();
+        let matched = assign(&costs, detections.len(), self.tracks.len());
+        let mut track_seen = vec![false; self.tracks.len()];
+        for (k, m) in matched.iter().enumerate() {
+            if let Some(t) = *m {
+                identities[k] = Some(self.tracks[t].id);
+                track_seen[t] = true;
+                self.tracks[t].position_in_body = detections[k].centre_in_body;
+                self.tracks[t].missed = 0;
+            }
+        }
+        for (t, seen) in self.tracks.iter_mut().zip(&track_seen) {
+            if !seen {
+                t.missed += 1;
+            }
+        }
+        let max_coast = self.params.max_coast_ticks;
+        self.tracks.retain(|t| t.missed <= max_coast);
+
+        // 2. Radio: unambiguous range-list agreement for the rest.
+        let free_detections: Vec<usize> = (0..detections.len())
+            .filter(|&k| identities[k].is_none())
+            .collect();
+        let free_peers: Vec<&PeerReport> = reports
+            .iter()
+            .filter(|r| r.from != self.me && r.from < self.robots)
+            .filter(|r| !self.tracks.iter().any(|t| t.id == r.from))
+            .collect();
+        if free_detections.is_empty() || free_peers.is_empty() {
+            return identities;
+        }
+        let cost = |k: usize, r: &PeerReport| {
+            range_list_disagreement(detections, k, &r.ranges, self.params.range_tolerance)
+        };
+        let costs: Vec<f64> = free_detections
+            .iter()
+            .flat_map(|&k| free_peers.iter().map(move |r| cost(k, r)))
+            .collect();
+        let cols = free_peers.len();
+        let best = assign(&costs, free_detections.len(), cols);
+        let margin = self.params.ambiguity_margin;
+        for (row, col) in best.iter().enumerate() {
+            let Some(col) = *col else { continue };
+            let c = costs[row * cols + col];
+            if c > self.params.range_tolerance {
+                continue;
+            }
+            let rival_peer = (0..cols).any(|o| o != col && costs[row * cols + o] < c + margin);
+            let rival_detection =
+                (0..free_detections.len()).any(|o| o != row && costs[o * cols + col] < c + margin);
+            if rival_peer || rival_detection {
+                continue;
+            }
+            let k = free_detections[row];
+            let id = free_peers[col].from;
+            identities[k] = Some(id);
+            self.tracks.push(Track {
+                id,
+                position_in_body: detections[k].centre_in_body,
+                missed: 0,
+            });
+        }
+        identities
+    }
+}
+
+/// How badly peer `j`'s radioed ranges disagree with the hypothesis "my detection k is j",
+/// in metres. The shared edge |p_k| must appear in j's list (full weight); the distances
+/// from p_k to my other detections should too (half weight, each capped at twice the
+/// tolerance so that one occluded robot does not veto the match).
+fn range_list_disagreement(
+    detections: &[Detection],
+    k: usize,
+    peer_ranges: &[f64],
+    tolerance: f64,
+) -> f64 {
+    let nearest = |x: f64| {
+        peer_ranges
+            .iter()
+            .map(|r| (r - x).abs())
+            .fold(f64::INFINITY, f64::min)
+    };
+    let p_k = detections[k].centre_in_body;
+    let edge = nearest(p_k.norm());
+    let others: Vec<f64> = detections
+        .iter()
+        .enumerate()
+        .filter(|&(m, _)| m != k)
+        .map(|(_, d)| nearest((d.centre_in_body - p_k).norm()).min(2.0 * tolerance))
+        .collect();
+    let mean_other = if others.is_empty() {
+        0.0
+    } else {
+        others.iter().sum::<f64>() / others.len() as f64
+    };
+    edge + 0.5 * mean_other
+}

@@ -1,0 +1,157 @@
+//! Control laws: one robot's body-frame velocity command from its own view.
+//!
+//! Each law is a pure function of the neighbours the robot has identified (their
+//! positions in its body frame), the formation it holds in memory and the gains. A robot
+//! with no neighbours in view stops. [`drive`] turns the velocity into what a tracked
+//! vehicle can do.
+
+pub mod drive;
+pub mod seed;
+pub mod squared;
+
+use nalgebra::Vector2;
+
+use crate::{Formation, FormationError, RobotId};
+
+pub use drive::{DriveCommand, DriveLimits};
+
+/// A neighbour as one robot sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct NeighbourView {
+    /// Who it is (from association).
+    pub id: RobotId,
+    /// Its hull centre in the observer's body frame (x forward, y left), metres.
+    pub position_in_body: Vector2<f64>,
+}
+
+/// Gains and limits shared by the laws. All fields SI.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct LawParams {
+    /// k_v of the `seed` law, 1/s.
+    pub k_v: f64,
+    /// k of the `squared` law, 1/s; the law divides it by S² so that the response to a
+    /// relative error is the same at every formation scale.
+    pub k_squared: f64,
+    /// Speed limit of the `squared` law, m/s (the `seed` law has none, as in the source).
+    pub max_speed: f64,
+    /// Collision threshold δ between hull centres, m: repulsion acts when d < δ.
+    pub repulsion_distance: f64,
+    /// Repulsion gain relative to the law's own gain (the source uses 0.5).
+    pub repulsion_gain: f64,
+}
+
+impl Default for LawParams {
+    fn default() -> Self {
+        Self {
+            k_v: 0.2,
+            k_squared: 0.2,
+            max_speed: 2.0,
+            repulsion_distance: 4.0,
+            repulsion_gain: 0.5,
+        }
+    }
+}
+
+impl LawParams {
+    /// Check every field, naming the first bad one.
+    pub fn validate(&self) -> Result<(), FormationError> {
+        positive("law.k_v", self.k_v)?;
+        positive("law.k_squared", self.k_squared)?;
+        positive("law.max_speed", self.max_speed)?;
+        non_negative("law.repulsion_distance", self.repulsion_distance)?;
+        non_negative("law.repulsion_gain", self.repulsion_gain)?;
+        Ok(())
+    }
+}
+
+pub(crate) fn positive(field: &'static str, value: f64) -> Result<(), FormationError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(FormationError::BadParameter {
+            field,
+            value,
+            reason: "must be a finite number > 0",
+        })
+    }
+}
+
+pub(crate) fn non_negative(field: &'static str, value: f64) -> Result<(), FormationError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(FormationError::BadParameter {
+            field,
+            value,
+            reason: "must be a finite number >= 0",
+        })
+    }
+}
+
+/// Which control law a robot runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum Law {
+    /// The source report's law, kept exactly as the baseline (see [`seed`]).
+    Seed,
+    /// Gradient of ¼ Σ (d² − d*²)², scale-normalized and speed-limited (see [`squared`]).
+    Squared,
+}
+
+impl Law {
+    /// Every law, for `--law` parsing and documentation.
+    pub const ALL: [Law; 2] = [Law::Seed, Law::Squared];
+
+    /// The name used on the command line and in logs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Law::Seed => "seed",
+            Law::Squared => "squared",
+        }
+    }
+
+    /// Parse a name produced by [`Law::name`].
+    pub fn from_name(name: &str) -> Option<Law> {
+        Law::ALL.into_iter().find(|l| l.name() == name)
+    }
+
+    /// Body-frame velocity command of robot `me`, m/s. Zero when nothing is in view.
+    pub fn velocity(
+        self,
+        formation: &Formation,
+        me: RobotId,
+        neighbours: &[NeighbourView],
+        params: &LawParams,
+    ) -> Vector2<f64> {
+        match self {
+            Law::Seed => seed::velocity(formation, me, neighbours, params),
+            Law::Squared => squared::velocity(formation, me, neighbours, params),
+        }
+    }
+}
+
+/// The source's bounded repulsion, `gain · (δ − d) · (p_i − p_j)/d` for every neighbour
+/// closer than δ, in the body frame (p_i = 0). Neighbours at d = 0 are skipped: no
+/// direction to flee is defined.
+pub fn repulsion(neighbours: &[NeighbourView], delta: f64, gain: f64) -> Vector2<f64> {
+    neighbours
+        .iter()
+        .filter_map(|n| {
+            let d = n.position_in_body.norm();
+            (d > 0.0 && d < delta).then(|| -gain * (delta - d) * n.position_in_body / d)
+        })
+        .sum()
+}
+
+/// Scale `v` down to at most `max_norm` (keeps direction; zero stays zero).
+pub fn saturate(v: Vector2<f64>, max_norm: f64) -> Vector2<f64> {
+    let n = v.norm();
+    if n > max_norm && n > 0.0 {
+        v * (max_norm / n)
+    } else {
+        v
+    }
+}

@@ -1,0 +1,54 @@
+//! `formation-core`: the embeddable brain of one formation-keeping robot.
+//!
+//! Everything here is a pure function of its inputs: no I/O, no threads, no clock, no
+//! random number generator. Time is passed in as integer nanoseconds; every vector names
+//! its frame (`_in_body` = the robot's own body frame, x forward, y left).
+//!
+//! Layout (one concern per module):
+//! - [`formation`]: commanded shapes (vertices or distance matrix, scale, sensing graph)
+//!   and their validation.
+//! - [`rigidity`]: rigidity matrix, rank test, rigidity eigenvalue, Laplacian λ2.
+//! - [`law`]: control laws (`seed`, `squared`), collision repulsion, and the tracked-drive
+//!   helper that turns a body-frame velocity into (forward speed, yaw rate).
+//! - [`metrics`]: Lyapunov function, distance errors, label-free shape error.
+//! - [`perception`]: lidar scan → segments → hull detections in the body frame.
+//! - [`association`]: detections → neighbour identities (radio range lists + tracking).
+//! - [`assignment`]: optimal assignment (Hungarian algorithm) shared by the above.
+//!
+//! # Embedding example
+//!
+//! A robot that sees two neighbours computes its command from their body-frame positions:
+//!
+//! ```
+//! use formation_core::{Formation, law::{Law, LawParams, NeighbourView}};
+//! use nalgebra::Vector2;
+//!
+//! // A square of side 8 m on the complete graph.
+//! let square = Formation::defensive(8.0).unwrap();
+//! let me = 0;
+//! // Neighbours I identified, in my body frame (x forward, y left), in metres.
+//! let seen = [
+//!     NeighbourView { id: 1, position_in_body: Vector2::new(9.0, 0.0) },
+//!     NeighbourView { id: 3, position_in_body: Vector2::new(0.0, 7.0) },
+//! ];
+//! let params = LawParams::default();
+//! let v_in_body = Law::Squared.velocity(&square, me, &seen, &params);
+//! // Too far from 1 (9 > 8): move towards it; too close to 3 (7 < 8): move away.
+//! assert!(v_in_body.x > 0.0 && v_in_body.y < 0.0);
+//! ```
+
+pub mod assignment;
+pub mod association;
+mod error;
+pub mod formation;
+pub mod law;
+pub mod metrics;
+pub mod perception;
+pub mod rigidity;
+
+pub use error::FormationError;
+pub use formation::{Formation, RobotId};
+pub use rigidity::{GlobalRigidity, RigidityReport};
+
+/// Re-export of the linear algebra crate the public API speaks.
+pub use nalgebra;

@@ -1,0 +1,188 @@
+//! Formation metrics from positions in any common frame (the sim uses world ground
+//! truth; a robot could use its own estimates).
+
+use nalgebra::Vector2;
+
+use crate::Formation;
+
+/// Distance-error figures of a configuration against a formation, over its edges.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct DistanceErrors {
+    /// Lyapunov function V = ½ Σ_edges (d − d*)², m².
+    pub lyapunov: f64,
+    /// max |d − d*| over edges, m.
+    pub max_error: f64,
+    /// RMS of (d − d*) over edges, m.
+    pub rms_error: f64,
+    /// `max_error / S`.
+    pub max_error_rel: f64,
+    /// `rms_error / S`.
+    pub rms_error_rel: f64,
+}
+
+/// Distance errors of `positions` (robot i at index i) against `formation`.
+pub fn distance_errors(formation: &Formation, positions: &[Vector2<f64>]) -> DistanceErrors {
+    let (mut sum_sq, mut max_error) = (0.0, 0.0_f64);
+    let edges = formation.edges();
+    for &(i, j) in edges {
+        let e = (positions[i] - positions[j]).norm() - formation.target_distance(i, j);
+        sum_sq += e * e;
+        max_error = max_error.max(e.abs());
+    }
+    let rms_error = (sum_sq / edges.len().max(1) as f64).sqrt();
+    let s = formation.scale();
+    DistanceErrors {
+        lyapunov: 0.5 * sum_sq,
+        max_error,
+        rms_error,
+        max_error_rel: max_error / s,
+        rms_error_rel: rms_error / s,
+    }
+}
+
+/// Lyapunov function V = ½ Σ_edges (d − d*)², m².
+pub fn lyapunov(formation: &Formation, positions: &[Vector2<f64>]) -> f64 {
+    distance_errors(formation, positions).lyapunov
+}
+
+/// Largest n for which [`shape_error`] tries every labelling (n! Procrustes fits).
+pub const EXHAUSTIVE_LABELLING_MAX: usize = 8;
+
+/// Shape error, metres: the RMS distance between `positions` and the formation's target
+/// shape after the best relabelling, rotation, translation and reflection (no scaling).
+/// Zero for any relabelled/rotated/reflected copy of the target, so a run can tell
+/// "wrong shape" (large) from "right shape, other labels" (zero while the distance
+/// errors are large).
+///
+/// Exact for n ≤ [`EXHAUSTIVE_LABELLING_MAX`]; above that the labelling is found by
+/// alternating optimal assignment and Procrustes from several starts, which gives an
+/// upper bound.
+pub fn shape_error(formation: &Formation, positions: &[Vector2<f64>]) -> f64 {
+    let target = formation.target_positions();
+    let n = target.len().min(positions.len());
+    let centre = |v: &[Vector2<f64>]| -> Vec<Vector2<f64>> {
+        let c = v.iter().sum::<Vector2<f64>>() / v.len() as f64;
+        v.iter().map(|p| p - c).collect()
+    };
+    let a = centre(&positions[..n]);
+    let b = centre(&target[..n]);
+    let best_sq = if n <= EXHAUSTIVE_LABELLING_MAX {
+        let mut perm: Vec<usize> = (0..n).collect();
+        let mut best = f64::INFINITY;
+        permutations(&mut perm, 0, &mut |p| {
+            best = best.min(procrustes_residual(&a, &b, p))
+        });
+        best
+    } else {
+        iterative_labelling(&a, &b)
+    };
+    (best_sq.max(0.0) / n as f64).sqrt()
+}
+
+/// Least squares residual Σ |R a_k (+reflection) − b_{perm[k]}|² over proper and improper
+/// rotations, for centred point sets (closed form in 2-D).
+fn procrustes_residual(a: &[Vector2<f64>], b: &[Vector2<f64>], perm: &[usize]) -> f64 {
+    let (mut dot, mut cross, mut dot_r, mut cross_r, mut norms) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for (k, p) in a.iter().enumerate() {
+        let q = b[perm[k]];
+        let r = Vector2::new(p.x, -p.y);
+        dot += p.dot(&q);
+        cross += p.x * q.y - p.y * q.x;
+        dot_r += r.dot(&q);
+        cross_r += r.x * q.y - r.y * q.x;
+        norms += p.norm_squared() + q.norm_squared();
+    }
+    let best = (dot * dot + cross * cross)
+        .sqrt()
+        .max((dot_r * dot_r + cross_r * cross_r).sqrt());
+    norms - 2.0 * best
+}
+
+fn permutations(perm: &mut [usize], k: usize, visit: &mut impl FnMut(&[usize])) {
+    if k == perm.len() {
+        visit(perm);
+        return;
+    }
+    for i in k..perm.len() {
+        perm.swap(k, i);
+        permutations(perm, k + 1, visit);
+        perm.swap(k, i);
+    }
+}
+
+fn iterative_labelling(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> f64 {
+    let n = a.len();
+    let mut best = f64::INFINITY;
+    for reflect in [false, true] {
+        for start in 0..12 {
+            let angle = start as f64 * std::f64::consts::PI / 6.0;
+            let (s, c) = angle.sin_cos();
+            let mut moved: Vec<Vector2<f64>> = a
+                .iter()
+                .map(|p| {
+                    let p = if reflect { Vector2::new(p.x, -p.y) } else { *p };
+                    Vector2::new(c * p.x - s * p.y, s * p.x + c * p.y)
+                })
+                .collect();
+            for _ in 0..20 {
+                let costs: Vec<f64> = moved
+                    .iter()
+                    .flat_map(|p| b.iter().map(move |q| (p - q).norm_squared()))
+                    .collect();
+                let perm: Vec<usize> = crate::assignment::assign(&costs, n, n)
+                    .into_iter()
+                    .enumerate()
+                    .map(|(k, c)| c.unwrap_or(k))
+                    .collect();
+                best = best.min(procrustes_residual(a, b, &perm));
+                // Re-align with the optimal proper rotation for this labelling.
+                let (mut dot, mut cross) = (0.0, 0.0);
+                for (k, p) in moved.iter().enumerate() {
+                    let q = b[perm[k]];
+                    dot += p.dot(&q);
+                    cross += p.x * q.y - p.y * q.x;
+                }
+                let (s, c) = cross.atan2(dot).sin_cos();
+                moved = moved
+                    .iter()
+                    .map(|p| Vector2::new(c * p.x - s * p.y, s * p.x + c * p.y))
+                    .collect();
+            }
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrong_rectangle_has_large_shape_error_right_shape_other_labels_has_none() {
+        let sq = Formation::defensive(8.0).unwrap();
+        let t = sq.target_positions();
+        // Swap labels 1 and 2: distances are wrong, the shape is right.
+        let relabelled = vec![t[0], t[2], t[1], t[3]];
+        assert!(distance_errors(&sq, &relabelled).max_error > 1.0);
+        assert!(shape_error(&sq, &relabelled) < 1e-9);
+        // A 8 × 11.3 rectangle: the classic wrong equilibrium.
+        let rect = vec![
+            Vector2::new(0.0, 0.0),
+            Vector2::new(8.0, 0.0),
+            Vector2::new(8.0, 11.3),
+            Vector2::new(0.0, 11.3),
+        ];
+        assert!(shape_error(&sq, &rect) > 0.5);
+    }
+
+    #[test]
+    fn iterative_labelling_finds_zero_for_a_shuffled_polygon() {
+        let f = Formation::regular_polygon(10, 5.0).unwrap();
+        let t = f.target_positions();
+        let shuffled: Vec<_> = (0..10)
+            .map(|k| t[(k * 3) % 10] + Vector2::new(4.0, -2.0))
+            .collect();
+        assert!(shape_error(&f, &shuffled) < 1e-6);
+    }
+}

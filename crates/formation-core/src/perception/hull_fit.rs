@@ -1,0 +1,98 @@
+//! Fitting a rectangle of known size to the returns seen on a hull's visible faces.
+//!
+//! For each candidate orientation θ the rectangle is placed so that the faces facing the
+//! sensor pass through the extreme returns (a face the sensor sees broadside is centred
+//! on its returns), and scored by the squared distance of every return to the rectangle's
+//! boundary. θ is searched coarse to fine over [0, π): 36 + 11 + 11 evaluations.
+
+use nalgebra::Vector2;
+
+/// A fitted hull in the sensor frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HullFit {
+    /// Centre, m.
+    pub centre: Vector2<f64>,
+    /// Direction of the length axis, rad in [0, π).
+    pub yaw: f64,
+    /// Sum of squared distances of the returns to the boundary, m².
+    pub cost: f64,
+}
+
+/// Fit a `length × width` rectangle to `points` (sensor frame, sensor at the origin).
+pub fn fit(points: &[Vector2<f64>], length: f64, width: f64) -> HullFit {
+    let pi = std::f64::consts::PI;
+    let mut best = place(points, 0.0, length, width);
+    let mut step = pi / 36.0;
+    for k in 1..36 {
+        let candidate = place(points, k as f64 * step, length, width);
+        if candidate.cost < best.cost {
+            best = candidate;
+        }
+    }
+    for _ in 0..2 {
+        let centre = best.yaw;
+        step /= 5.0;
+        for k in -5..=5 {
+            let candidate = place(
+                points,
+                (centre + k as f64 * step).rem_euclid(pi),
+                length,
+                width,
+            );
+            if candidate.cost < best.cost {
+                best = candidate;
+            }
+        }
+    }
+    best
+}
+
+fn place(points: &[Vector2<f64>], yaw: f64, length: f64, width: f64) -> HullFit {
+    let (s, c) = yaw.sin_cos();
+    let e1 = Vector2::new(c, s);
+    let e2 = Vector2::new(-s, c);
+    let (mut min1, mut max1, mut min2, mut max2) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for p in points {
+        let (a, b) = (p.dot(&e1), p.dot(&e2));
+        min1 = min1.min(a);
+        max1 = max1.max(a);
+        min2 = min2.min(b);
+        max2 = max2.max(b);
+    }
+    // The sensor sits at coordinate 0 on both axes.
+    let centre_on = |min: f64, max: f64, size: f64| {
+        if 0.0 < min {
+            min + 0.5 * size
+        } else if 0.0 > max {
+            max - 0.5 * size
+        } else {
+            0.5 * (min + max)
+        }
+    };
+    let c1 = centre_on(min1, max1, length);
+    let c2 = centre_on(min2, max2, width);
+    let (ha, hb) = (0.5 * length, 0.5 * width);
+    let cost = points
+        .iter()
+        .map(|p| {
+            let dx = (p.dot(&e1) - c1).abs() - ha;
+            let dy = (p.dot(&e2) - c2).abs() - hb;
+            let d = if dx > 0.0 || dy > 0.0 {
+                dx.max(0.0).hypot(dy.max(0.0))
+            } else {
+                dx.max(dy)
+            };
+            d * d
+        })
+        .sum();
+    HullFit {
+        centre: c1 * e1 + c2 * e2,
+        yaw,
+        cost,
+    }
+}
