@@ -1,1 +1,434 @@
-//! Core property tests.
+//! Properties of `formation-core`, one module per topic. Cheap properties run under
+//! proptest with many cases; each test name states the property it checks.
+
+use formation_core::{
+    Formation,
+    law::{Law, LawParams},
+    metrics, rigidity,
+};
+use formation_core::nalgebra::{Rotation2, Vector2};
+use formation_tests::views;
+use proptest::prelude::*;
+
+fn point() -> impl Strategy<Value = Vector2<f64>> {
+    (0.0..30.0f64, 0.0..30.0f64).prop_map(|(x, y)| Vector2::new(x, y))
+}
+
+/// Smallest |triangle area| over all triples: > 0 means no three points are collinear.
+fn min_triangle_area(p: &[Vector2<f64>]) -> f64 {
+    let mut m = f64::INFINITY;
+    for i in 0..p.len() {
+        for j in i + 1..p.len() {
+            for k in j + 1..p.len() {
+                let (a, b) = (p[j] - p[i], p[k] - p[i]);
+                m = m.min(0.5 * (a.x * b.y - a.y * b.x).abs());
+            }
+        }
+    }
+    m
+}
+
+fn min_pair_distance(p: &[Vector2<f64>]) -> f64 {
+    let mut m = f64::INFINITY;
+    for i in 0..p.len() {
+        for j in i + 1..p.len() {
+            m = m.min((p[i] - p[j]).norm());
+        }
+    }
+    m
+}
+
+/// World-frame velocity of every robot under `law`, each robot computing in its own
+/// body frame with its own heading.
+fn world_velocities(law: Law, f: &Formation, p: &[Vector2<f64>], headings: &[f64], params: &LawParams) -> Vec<Vector2<f64>> {
+    (0..p.len())
+        .map(|i| Rotation2::new(headings[i]) * law.velocity(f, i, &views(p, headings[i], i), params))
+        .collect()
+}
+
+mod lyapunov {
+    use super::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+
+        /// Noise-free, no repulsion, small dt: V(t + dt) ≤ V(t) at every step.
+        #[test]
+        fn seed_law_never_increases_lyapunov(
+            p0 in prop::collection::vec(point(), 4),
+            headings in prop::collection::vec(-3.2..3.2f64, 4),
+            shape in 0usize..3,
+        ) {
+            prop_assume!(min_pair_distance(&p0) > 0.5);
+            let f = match shape { 0 => Formation::defensive(8.0), 1 => Formation::offensive(8.0), _ => Formation::offensive1(8.0) }.unwrap();
+            let params = LawParams { repulsion_distance: 0.0, ..LawParams::default() };
+            let dt = 1e-3;
+            let mut p = p0;
+            let mut v_prev = metrics::lyapunov(&f, &p);
+            for _ in 0..300 {
+                let v = world_velocities(Law::Seed, &f, &p, &headings, &params);
+                for (pi, vi) in p.iter_mut().zip(&v) { *pi += dt * vi; }
+                let v_now = metrics::lyapunov(&f, &p);
+                prop_assert!(v_now <= v_prev + 1e-9 * v_prev.max(1.0), "V rose from {v_prev} to {v_now}");
+                v_prev = v_now;
+            }
+        }
+    }
+}
+
+mod equivariance {
+    use super::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(512))]
+
+        /// Rotating and translating the whole world (headings held) rotates every robot's
+        /// body-frame command by the same angle; moving the robots' headings with the world
+        /// leaves the body-frame commands unchanged.
+        #[test]
+        fn commands_rotate_with_the_body_frame(
+            p in prop::collection::vec(point(), 4),
+            headings in prop::collection::vec(-3.2..3.2f64, 4),
+            angle in -3.2..3.2f64,
+            shift in point(),
+            law_index in 0usize..2,
+        ) {
+            prop_assume!(min_pair_distance(&p) > 0.5);
+            let law = Law::ALL[law_index];
+            let f = Formation::defensive(8.0).unwrap();
+            let params = LawParams::default();
+            let rot = Rotation2::new(angle);
+            let moved: Vec<_> = p.iter().map(|x| rot * x + shift).collect();
+            for i in 0..4 {
+                let before = law.velocity(&f, i, &views(&p, headings[i], i), &params);
+                let after_fixed = law.velocity(&f, i, &views(&moved, headings[i], i), &params);
+                prop_assert!((after_fixed - rot * before).norm() < 1e-9 * (1.0 + before.norm()));
+                let after_turned = law.velocity(&f, i, &views(&moved, headings[i] + angle, i), &params);
+                prop_assert!((after_turned - before).norm() < 1e-9 * (1.0 + before.norm()));
+            }
+        }
+    }
+}
+
+mod target {
+    use super::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+
+        /// At its target (any pose, any headings) a formation has zero command, zero
+        /// distance errors and zero shape error; scaling S scales every target distance.
+        #[test]
+        fn formation_at_target_has_zero_command_and_errors(
+            n in 3usize..9,
+            scale in 5.0..20.0f64,
+            factor in 0.1..10.0f64,
+            angle in -3.2..3.2f64,
+            shift in point(),
+            headings in prop::collection::vec(-3.2..3.2f64, 8),
+            builtin in 0usize..4,
+        ) {
+            let f = if builtin < 3 && n == 4 {
+                [Formation::defensive(scale), Formation::offensive(scale), Formation::offensive1(scale)][builtin].clone().unwrap()
+            } else {
+                Formation::regular_polygon(n, scale).unwrap()
+            };
+            let rot = Rotation2::new(angle);
+            let p: Vec<_> = f.target_positions().iter().map(|x| rot * x + shift).collect();
+            let params = LawParams { repulsion_distance: 0.0, ..LawParams::default() };
+            for law in Law::ALL {
+                for v in world_velocities(law, &f, &p, &headings[..f.len()], &params) {
+                    prop_assert!(v.norm() < 1e-9, "{law:?} command {v}");
+                }
+            }
+            let e = metrics::distance_errors(&f, &p);
+            prop_assert!(e.lyapunov < 1e-18 && e.max_error < 1e-9);
+            prop_assert!(metrics::shape_error(&f, &p) < 1e-6);
+            let g = f.clone().with_scale(scale * factor).unwrap();
+            for i in 0..f.len() {
+                for j in 0..f.len() {
+                    prop_assert!((g.target_distance(i, j) - factor * f.target_distance(i, j)).abs() < 1e-9 * scale * factor);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn robot_with_no_neighbours_in_view_stops() {
+        let f = Formation::defensive(8.0).unwrap();
+        for law in Law::ALL {
+            assert_eq!(law.velocity(&f, 0, &[], &LawParams::default()), Vector2::zeros());
+        }
+    }
+}
+
+mod rigidity_props {
+    use super::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(512))]
+
+        /// Every complete graph on n ≥ 3 points in general position is infinitesimally
+        /// rigid and globally rigid.
+        #[test]
+        fn complete_graphs_in_general_position_are_rigid(p in (3usize..9).prop_flat_map(|n| prop::collection::vec(point(), n))) {
+            prop_assume!(min_triangle_area(&p) > 0.5);
+            let f = Formation::from_vertices("random", &p, 1.0).unwrap();
+            let r = f.rigidity();
+            prop_assert!(r.infinitesimally_rigid, "rank {} of {}", r.rank, r.required_rank);
+            prop_assert!(r.rigidity_eigenvalue > 0.0);
+            prop_assert_eq!(r.global, rigidity::GlobalRigidity::Yes);
+        }
+
+        /// Points on a line are never infinitesimally rigid, whatever the graph.
+        #[test]
+        fn collinear_frameworks_are_not_rigid(
+            ts in prop::collection::vec(-20.0..20.0f64, 3..9),
+            angle in -3.2..3.2f64,
+        ) {
+            let dir = Vector2::new(angle.cos(), angle.sin());
+            let p: Vec<_> = ts.iter().map(|t| dir * *t).collect();
+            prop_assume!(min_pair_distance(&p) > 0.1);
+            let r = Formation::from_vertices("line", &p, 1.0).unwrap().rigidity();
+            prop_assert!(!r.infinitesimally_rigid);
+        }
+    }
+
+    #[test]
+    fn a_four_cycle_is_not_rigid() {
+        let f = Formation::defensive(8.0).unwrap().with_edges(&[(0, 1), (1, 2), (2, 3), (3, 0)]).unwrap();
+        let r = f.rigidity();
+        assert!(!r.infinitesimally_rigid);
+        assert_eq!(r.rank, 4);
+        assert_eq!(r.required_rank, 5);
+        assert_eq!(r.global, rigidity::GlobalRigidity::Unknown);
+    }
+
+    /// DESIGN.md fact 6: the unit square's rigidity eigenvalue is 2, the trapezium's is
+    /// smaller; the K4 Laplacian's λ2 is 4 regardless of shape.
+    #[test]
+    fn rigidity_eigenvalue_not_laplacian_sets_the_rate() {
+        let square = Formation::defensive(1.0).unwrap().rigidity();
+        let trapezium = Formation::offensive(1.0).unwrap().rigidity();
+        assert!((square.rigidity_eigenvalue - 2.0).abs() < 1e-9);
+        assert!(trapezium.rigidity_eigenvalue < square.rigidity_eigenvalue);
+        assert!((square.laplacian_lambda2 - 4.0).abs() < 1e-9);
+        assert!((trapezium.laplacian_lambda2 - 4.0).abs() < 1e-9);
+    }
+}
+
+mod shape {
+    use super::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(512))]
+
+        /// The shape error is zero for any relabelled, rotated, translated or reflected
+        /// copy of the target.
+        #[test]
+        fn shape_error_ignores_labels_rotation_translation_reflection(
+            n in 3usize..8,
+            perm_seed in prop::collection::vec(0usize..100, 8),
+            angle in -3.2..3.2f64,
+            shift in point(),
+            reflect in any::<bool>(),
+        ) {
+            let f = if n == 4 { Formation::offensive1(7.0) } else { Formation::regular_polygon(n, 7.0) }.unwrap();
+            let t = f.target_positions();
+            let mut order: Vec<usize> = (0..n).collect();
+            for (k, s) in perm_seed.iter().take(n).enumerate() { order.swap(k, s % n); }
+            let rot = Rotation2::new(angle);
+            let copy: Vec<_> = order.iter().map(|&k| {
+                let q = if reflect { Vector2::new(t[k].x, -t[k].y) } else { t[k] };
+                rot * q + shift
+            }).collect();
+            prop_assert!(metrics::shape_error(&f, &copy) < 1e-6);
+        }
+
+        /// Moving one robot by δ makes the shape error positive (it can fail).
+        #[test]
+        fn shape_error_sees_a_distortion(robot in 0usize..4, dx in 0.5..3.0f64) {
+            let f = Formation::offensive(8.0).unwrap();
+            let mut p = f.target_positions();
+            p[robot].x += dx;
+            prop_assert!(metrics::shape_error(&f, &p) > 0.05 * dx);
+        }
+    }
+}
+
+mod perception {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    use super::*;
+    use formation_core::perception::{PerceptionParams, detect};
+    use formation_tests::{Hull, synthetic_scan};
+
+    /// Stated worst-case tolerance of the hull-centre estimate from a 360-beam scan with
+    /// ±5 cm uniform range noise, hulls 3–25 m away, any orientation. Measured over 2000
+    /// random hulls per band: median 3–4 cm, p99 0.31 m (3–8 m), 0.12 m (8–12 m),
+    /// 0.19 m (12–18 m), 0.29 m (18–25 m); the worst cases are hulls seen end-on, whose
+    /// side faces are sampled by one beam or none.
+    const CENTRE_TOLERANCE_M: f64 = 0.6;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(512))]
+
+        #[test]
+        fn perception_recovers_hull_centres_from_noisy_scans(
+            range in 3.0..25.0f64,
+            bearing in -PI..PI,
+            yaw in 0.0..PI,
+            noise in prop::collection::vec(-0.05..0.05f64, 360),
+        ) {
+            let centre = Vector2::new(range * bearing.cos(), range * bearing.sin());
+            let hull = Hull { centre, yaw, length: 2.4, width: 1.4 };
+            let scan = synthetic_scan(&[hull], 360, 40.0, |k| noise[k]);
+            let found = detect(&scan, &PerceptionParams::default());
+            prop_assert_eq!(found.len(), 1, "detections: {:?}", found);
+            let err = (found[0].centre_in_body - centre).norm();
+            prop_assert!(err < CENTRE_TOLERANCE_M, "centre off by {err} m");
+            // The centre lies behind the surface, not on it.
+            prop_assert!(found[0].range() > found[0].nearest_range);
+        }
+    }
+
+    #[test]
+    fn separate_hulls_give_separate_detections_and_empty_scans_none() {
+        let hulls = [
+            Hull { centre: Vector2::new(8.0, 0.0), yaw: 0.3, length: 2.4, width: 1.4 },
+            Hull { centre: Vector2::new(0.0, -6.0), yaw: 1.2, length: 2.4, width: 1.4 },
+            Hull { centre: Vector2::new(-10.0, 10.0), yaw: 2.0, length: 2.4, width: 1.4 },
+        ];
+        let found = detect(&synthetic_scan(&hulls, 360, 40.0, |_| 0.0), &PerceptionParams::default());
+        assert_eq!(found.len(), 3);
+        for h in &hulls {
+            assert!(found.iter().any(|d| (d.centre_in_body - h.centre).norm() < CENTRE_TOLERANCE_M));
+        }
+        assert!(detect(&synthetic_scan(&[], 360, 40.0, |_| 0.0), &PerceptionParams::default()).is_empty());
+    }
+
+    #[test]
+    fn segments_too_large_for_a_hull_are_rejected() {
+        let wall = Hull { centre: Vector2::new(6.0, 0.0), yaw: FRAC_PI_2, length: 20.0, width: 0.5 };
+        assert!(detect(&synthetic_scan(&[wall], 360, 40.0, |_| 0.0), &PerceptionParams::default()).is_empty());
+    }
+
+    #[test]
+    fn a_hull_across_the_scan_seam_is_one_detection() {
+        // Beam 0 points at −π: a hull straight behind straddles the first and last beams.
+        let behind = Hull { centre: Vector2::new(-7.0, 0.0), yaw: FRAC_PI_2, length: 2.4, width: 1.4 };
+        let found = detect(&synthetic_scan(&[behind], 360, 40.0, |_| 0.0), &PerceptionParams::default());
+        assert_eq!(found.len(), 1);
+        assert!((found[0].centre_in_body - behind.centre).norm() < CENTRE_TOLERANCE_M);
+    }
+}
+
+mod association {
+    use super::*;
+    use formation_core::{
+        association::{AssociationParams, Associator, EgoMotion, PeerReport},
+        perception::{PerceptionParams, detect},
+    };
+    use formation_tests::{Hull, synthetic_scan};
+
+    /// Robot `me`'s scan of every other hull (all 2.4 × 1.4 m), noise-free.
+    fn scan_of(p: &[Vector2<f64>], yaw: &[f64], me: usize) -> formation_core::perception::LidarScan {
+        let body_from_world = Rotation2::new(-yaw[me]);
+        let hulls: Vec<Hull> = (0..p.len())
+            .filter(|&j| j != me)
+            .map(|j| Hull { centre: body_from_world * (p[j] - p[me]), yaw: yaw[j] - yaw[me], length: 2.4, width: 1.4 })
+            .collect();
+        synthetic_scan(&hulls, 360, 60.0, |_| 0.0)
+    }
+
+    fn report(p: &[Vector2<f64>], yaw: &[f64], me: usize) -> PeerReport {
+        let d = detect(&scan_of(p, yaw, me), &PerceptionParams::default());
+        PeerReport {
+            from: me,
+            ranges: d.iter().map(|x| x.range()).collect(),
+            bearings: d.iter().map(|x| x.bearing()).collect(),
+            ..PeerReport::default()
+        }
+    }
+
+    /// Ground-truth identity of a detection: the robot nearest to it.
+    fn truth(p: &[Vector2<f64>], yaw: &[f64], me: usize, centre_in_body: Vector2<f64>) -> usize {
+        let world = p[me] + Rotation2::new(yaw[me]) * centre_in_body;
+        (0..p.len()).filter(|&j| j != me).min_by(|&a, &b| (p[a] - world).norm().total_cmp(&(p[b] - world).norm())).unwrap_or(0)
+    }
+
+    /// Identities found while the team is asymmetric survive a full turn of the exact
+    /// square, where every range list is {a, a, a√2}: robots swap no places, and no
+    /// detection is ever given a wrong name.
+    #[test]
+    fn association_keeps_identities_through_a_full_square_symmetry() {
+        let f = Formation::defensive(8.0).unwrap();
+        let square: Vec<Vector2<f64>> = f.target_positions();
+        let start = [Vector2::new(-9.0, -3.0), Vector2::new(6.0, -8.0), Vector2::new(3.0, 9.5), Vector2::new(-2.0, 4.0)];
+        let yaw0 = [0.3, -1.0, 2.0, 0.8];
+        let me = 0;
+        let mut assoc = Associator::new(me, 4, AssociationParams::default());
+        let (mut p_prev, mut yaw_prev): (Vec<Vector2<f64>>, Vec<f64>) = (start.to_vec(), yaw0.to_vec());
+        let mut named_at_end = 0;
+        let ticks_in = 150;
+        let ticks_turn = 600;
+        for tick in 0..ticks_in + ticks_turn {
+            // Phase 1: walk into the square. Phase 2: rotate the square a full turn.
+            let (p, yaw): (Vec<_>, Vec<_>) = if tick < ticks_in {
+                let s = tick as f64 / ticks_in as f64;
+                ((0..4).map(|k| start[k] * (1.0 - s) + square[k] * s).collect(), (0..4).map(|k| yaw0[k] * (1.0 - s)).collect())
+            } else {
+                let a = std::f64::consts::TAU * (tick - ticks_in) as f64 / ticks_turn as f64;
+                let r = Rotation2::new(a);
+                ((0..4).map(|k| r * square[k]).collect(), (0..4).map(|_| a).collect())
+            };
+            // The test plays dead reckoning: the observer's motion in its previous frame.
+            let ego = EgoMotion {
+                translation: Rotation2::new(-yaw_prev[me]) * (p[me] - p_prev[me]),
+                rotation: yaw[me] - yaw_prev[me],
+            };
+            let detections = detect(&scan_of(&p, &yaw, me), &PerceptionParams::default());
+            // Radio is one tick late, as in the simulator.
+            let reports: Vec<_> = (1..4).map(|j| report(&p_prev, &yaw_prev, j)).collect();
+            let ids = assoc.update(&detections, ego, &reports);
+            for (d, id) in detections.iter().zip(&ids) {
+                if let Some(id) = id {
+                    assert_eq!(*id, truth(&p, &yaw, me, d.centre_in_body), "wrong identity at tick {tick}");
+                }
+            }
+            if tick == ticks_in + ticks_turn - 1 {
+                named_at_end = ids.iter().filter(|x| x.is_some()).count();
+            }
+            (p_prev, yaw_prev) = (p, yaw);
+        }
+        assert_eq!(named_at_end, 3, "all three neighbours keep a name through the turn");
+    }
+
+    /// In the exact square with no history, range lists cannot name anyone: the
+    /// associator must leave the detections unnamed instead of guessing.
+    #[test]
+    fn range_lists_alone_do_not_guess_in_a_square() {
+        let p = Formation::defensive(8.0).unwrap().target_positions();
+        let yaw = [0.0, 0.5, 1.0, 1.5];
+        let mut assoc = Associator::new(0, 4, AssociationParams::default());
+        let detections = detect(&scan_of(&p, &yaw, 0), &PerceptionParams::default());
+        assert_eq!(detections.len(), 3);
+        let reports: Vec<_> = (1..4).map(|j| report(&p, &yaw, j)).collect();
+        let ids = assoc.update(&detections, EgoMotion::default(), &reports);
+        assert!(ids.iter().all(|x| x.is_none()), "{ids:?}");
+    }
+
+    /// From an asymmetric start, the radio alone names every neighbour correctly.
+    #[test]
+    fn radio_range_lists_name_neighbours_in_an_asymmetric_team() {
+        let p = [Vector2::new(0.0, 0.0), Vector2::new(12.0, 1.0), Vector2::new(4.0, 15.0), Vector2::new(-7.0, 5.0)];
+        let yaw = [0.2, 1.0, -2.0, 3.0];
+        let mut assoc = Associator::new(0, 4, AssociationParams::default());
+        let detections = detect(&scan_of(&p, &yaw, 0), &PerceptionParams::default());
+        let reports: Vec<_> = (1..4).map(|j| report(&p, &yaw, j)).collect();
+        let ids = assoc.update(&detections, EgoMotion::default(), &reports);
+        assert_eq!(ids.len(), 3);
+        for (d, id) in detections.iter().zip(&ids) {
+            assert_eq!(*id, Some(truth(&p, &yaw, 0, d.centre_in_body)));
+        }
+    }
+}

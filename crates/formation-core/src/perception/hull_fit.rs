@@ -4,6 +4,12 @@
 //! sensor pass through the extreme returns (a face the sensor sees broadside is centred
 //! on its returns), and scored by the squared distance of every return to the rectangle's
 //! boundary. θ is searched coarse to fine over [0, π): 36 + 11 + 11 evaluations.
+//!
+//! Boundary distance alone cannot tell an end face seen broadside (1.4 m of returns)
+//! from part of a side face: both fit perfectly. Free space can: a convex hull's face
+//! seen broadside is seen whole, so if the hypothesis says the face is longer than the
+//! returns span (by more than the beam spacing at each end), the beams beside the
+//! segment would have hit it. That deficit is penalized.
 
 use nalgebra::Vector2;
 
@@ -19,12 +25,15 @@ pub struct HullFit {
 }
 
 /// Fit a `length × width` rectangle to `points` (sensor frame, sensor at the origin).
-pub fn fit(points: &[Vector2<f64>], length: f64, width: f64) -> HullFit {
+///
+/// `beam_spacing` is the distance between neighbouring beams at the segment's range
+/// (range × angle increment), m.
+pub fn fit(points: &[Vector2<f64>], length: f64, width: f64, beam_spacing: f64) -> HullFit {
     let pi = std::f64::consts::PI;
-    let mut best = place(points, 0.0, length, width);
+    let mut best = place(points, 0.0, length, width, beam_spacing);
     let mut step = pi / 36.0;
     for k in 1..36 {
-        let candidate = place(points, k as f64 * step, length, width);
+        let candidate = place(points, k as f64 * step, length, width, beam_spacing);
         if candidate.cost < best.cost {
             best = candidate;
         }
@@ -38,6 +47,7 @@ pub fn fit(points: &[Vector2<f64>], length: f64, width: f64) -> HullFit {
                 (centre + k as f64 * step).rem_euclid(pi),
                 length,
                 width,
+                beam_spacing,
             );
             if candidate.cost < best.cost {
                 best = candidate;
@@ -47,7 +57,7 @@ pub fn fit(points: &[Vector2<f64>], length: f64, width: f64) -> HullFit {
     best
 }
 
-fn place(points: &[Vector2<f64>], yaw: f64, length: f64, width: f64) -> HullFit {
+fn place(points: &[Vector2<f64>], yaw: f64, length: f64, width: f64, beam_spacing: f64) -> HullFit {
     let (s, c) = yaw.sin_cos();
     let e1 = Vector2::new(c, s);
     let e2 = Vector2::new(-s, c);
@@ -64,7 +74,9 @@ fn place(points: &[Vector2<f64>], yaw: f64, length: f64, width: f64) -> HullFit 
         min2 = min2.min(b);
         max2 = max2.max(b);
     }
-    // The sensor sits at coordinate 0 on both axes.
+    // The sensor sits at coordinate 0 on both axes: along an axis whose span of returns
+    // contains 0 the face is seen broadside and centred on its returns; otherwise the
+    // near corner anchors it.
     let centre_on = |min: f64, max: f64, size: f64| {
         if 0.0 < min {
             min + 0.5 * size
@@ -76,6 +88,19 @@ fn place(points: &[Vector2<f64>], yaw: f64, length: f64, width: f64) -> HullFit 
     };
     let c1 = centre_on(min1, max1, length);
     let c2 = centre_on(min2, max2, width);
+    // Free space: the face running along axis a is visible whole (a convex hull does not
+    // hide its own facing faces), so its returns should span its size, short by at most
+    // the beam spacing on that face at each end, which grows at grazing incidence.
+    let line_of_sight = {
+        let m = points.iter().sum::<Vector2<f64>>();
+        m / m.norm().max(1e-12)
+    };
+    let deficit = |span: f64, size: f64, normal: Vector2<f64>| {
+        let spacing = beam_spacing / line_of_sight.dot(&normal).abs().max(0.05);
+        let d = (size - span - 2.0 * spacing).max(0.0);
+        d * d
+    };
+    let free = deficit(max1 - min1, length, e2) + deficit(max2 - min2, width, e1);
     let (ha, hb) = (0.5 * length, 0.5 * width);
     let cost = points
         .iter()
@@ -89,7 +114,8 @@ fn place(points: &[Vector2<f64>], yaw: f64, length: f64, width: f64) -> HullFit 
             };
             d * d
         })
-        .sum();
+        .sum::<f64>()
+        + points.len() as f64 * free;
     HullFit {
         centre: c1 * e1 + c2 * e2,
         yaw,
