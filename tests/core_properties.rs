@@ -1,12 +1,12 @@
 //! Properties of `formation-core`, one module per topic. Cheap properties run under
 //! proptest with many cases; each test name states the property it checks.
 
+use formation_core::nalgebra::{Rotation2, Vector2};
 use formation_core::{
     Formation,
     law::{Law, LawParams},
     metrics, rigidity,
 };
-use formation_core::nalgebra::{Rotation2, Vector2};
 use formation_tests::views;
 use proptest::prelude::*;
 
@@ -40,9 +40,17 @@ fn min_pair_distance(p: &[Vector2<f64>]) -> f64 {
 
 /// World-frame velocity of every robot under `law`, each robot computing in its own
 /// body frame with its own heading.
-fn world_velocities(law: Law, f: &Formation, p: &[Vector2<f64>], headings: &[f64], params: &LawParams) -> Vec<Vector2<f64>> {
+fn world_velocities(
+    law: Law,
+    f: &Formation,
+    p: &[Vector2<f64>],
+    headings: &[f64],
+    params: &LawParams,
+) -> Vec<Vector2<f64>> {
     (0..p.len())
-        .map(|i| Rotation2::new(headings[i]) * law.velocity(f, i, &views(p, headings[i], i), params))
+        .map(|i| {
+            Rotation2::new(headings[i]) * law.velocity(f, i, &views(p, headings[i], i), params)
+        })
         .collect()
 }
 
@@ -157,7 +165,10 @@ mod target {
     fn robot_with_no_neighbours_in_view_stops() {
         let f = Formation::defensive(8.0).unwrap();
         for law in Law::ALL {
-            assert_eq!(law.velocity(&f, 0, &[], &LawParams::default()), Vector2::zeros());
+            assert_eq!(
+                law.velocity(&f, 0, &[], &LawParams::default()),
+                Vector2::zeros()
+            );
         }
     }
 }
@@ -196,7 +207,10 @@ mod rigidity_props {
 
     #[test]
     fn a_four_cycle_is_not_rigid() {
-        let f = Formation::defensive(8.0).unwrap().with_edges(&[(0, 1), (1, 2), (2, 3), (3, 0)]).unwrap();
+        let f = Formation::defensive(8.0)
+            .unwrap()
+            .with_edges(&[(0, 1), (1, 2), (2, 3), (3, 0)])
+            .unwrap();
         let r = f.rigidity();
         assert!(!r.infinitesimally_rigid);
         assert_eq!(r.rank, 4);
@@ -257,10 +271,10 @@ mod shape {
 }
 
 mod perception {
-    use std::f64::consts::{FRAC_PI_2, PI};
     use super::*;
     use formation_core::perception::{PerceptionParams, detect};
     use formation_tests::{Hull, synthetic_scan};
+    use std::f64::consts::{FRAC_PI_2, PI};
 
     /// Stated worst-case tolerance of the hull-centre estimate from a 360-beam scan with
     /// ±5 cm uniform range noise, hulls 3–25 m away, any orientation. Measured over 2000
@@ -294,29 +308,76 @@ mod perception {
     #[test]
     fn separate_hulls_give_separate_detections_and_empty_scans_none() {
         let hulls = [
-            Hull { centre: Vector2::new(8.0, 0.0), yaw: 0.3, length: 2.4, width: 1.4 },
-            Hull { centre: Vector2::new(0.0, -6.0), yaw: 1.2, length: 2.4, width: 1.4 },
-            Hull { centre: Vector2::new(-10.0, 10.0), yaw: 2.0, length: 2.4, width: 1.4 },
+            Hull {
+                centre: Vector2::new(8.0, 0.0),
+                yaw: 0.3,
+                length: 2.4,
+                width: 1.4,
+            },
+            Hull {
+                centre: Vector2::new(0.0, -6.0),
+                yaw: 1.2,
+                length: 2.4,
+                width: 1.4,
+            },
+            Hull {
+                centre: Vector2::new(-10.0, 10.0),
+                yaw: 2.0,
+                length: 2.4,
+                width: 1.4,
+            },
         ];
-        let found = detect(&synthetic_scan(&hulls, 360, 40.0, |_| 0.0), &PerceptionParams::default());
+        let found = detect(
+            &synthetic_scan(&hulls, 360, 40.0, |_| 0.0),
+            &PerceptionParams::default(),
+        );
         assert_eq!(found.len(), 3);
         for h in &hulls {
-            assert!(found.iter().any(|d| (d.centre_in_body - h.centre).norm() < CENTRE_TOLERANCE_M));
+            assert!(
+                found
+                    .iter()
+                    .any(|d| (d.centre_in_body - h.centre).norm() < CENTRE_TOLERANCE_M)
+            );
         }
-        assert!(detect(&synthetic_scan(&[], 360, 40.0, |_| 0.0), &PerceptionParams::default()).is_empty());
+        assert!(
+            detect(
+                &synthetic_scan(&[], 360, 40.0, |_| 0.0),
+                &PerceptionParams::default()
+            )
+            .is_empty()
+        );
     }
 
     #[test]
     fn segments_too_large_for_a_hull_are_rejected() {
-        let wall = Hull { centre: Vector2::new(6.0, 0.0), yaw: FRAC_PI_2, length: 20.0, width: 0.5 };
-        assert!(detect(&synthetic_scan(&[wall], 360, 40.0, |_| 0.0), &PerceptionParams::default()).is_empty());
+        let wall = Hull {
+            centre: Vector2::new(6.0, 0.0),
+            yaw: FRAC_PI_2,
+            length: 20.0,
+            width: 0.5,
+        };
+        assert!(
+            detect(
+                &synthetic_scan(&[wall], 360, 40.0, |_| 0.0),
+                &PerceptionParams::default()
+            )
+            .is_empty()
+        );
     }
 
     #[test]
     fn a_hull_across_the_scan_seam_is_one_detection() {
         // Beam 0 points at −π: a hull straight behind straddles the first and last beams.
-        let behind = Hull { centre: Vector2::new(-7.0, 0.0), yaw: FRAC_PI_2, length: 2.4, width: 1.4 };
-        let found = detect(&synthetic_scan(&[behind], 360, 40.0, |_| 0.0), &PerceptionParams::default());
+        let behind = Hull {
+            centre: Vector2::new(-7.0, 0.0),
+            yaw: FRAC_PI_2,
+            length: 2.4,
+            width: 1.4,
+        };
+        let found = detect(
+            &synthetic_scan(&[behind], 360, 40.0, |_| 0.0),
+            &PerceptionParams::default(),
+        );
         assert_eq!(found.len(), 1);
         assert!((found[0].centre_in_body - behind.centre).norm() < CENTRE_TOLERANCE_M);
     }
@@ -331,11 +392,20 @@ mod association {
     use formation_tests::{Hull, synthetic_scan};
 
     /// Robot `me`'s scan of every other hull (all 2.4 × 1.4 m), noise-free.
-    fn scan_of(p: &[Vector2<f64>], yaw: &[f64], me: usize) -> formation_core::perception::LidarScan {
+    fn scan_of(
+        p: &[Vector2<f64>],
+        yaw: &[f64],
+        me: usize,
+    ) -> formation_core::perception::LidarScan {
         let body_from_world = Rotation2::new(-yaw[me]);
         let hulls: Vec<Hull> = (0..p.len())
             .filter(|&j| j != me)
-            .map(|j| Hull { centre: body_from_world * (p[j] - p[me]), yaw: yaw[j] - yaw[me], length: 2.4, width: 1.4 })
+            .map(|j| Hull {
+                centre: body_from_world * (p[j] - p[me]),
+                yaw: yaw[j] - yaw[me],
+                length: 2.4,
+                width: 1.4,
+            })
             .collect();
         synthetic_scan(&hulls, 360, 60.0, |_| 0.0)
     }
@@ -353,7 +423,10 @@ mod association {
     /// Ground-truth identity of a detection: the robot nearest to it.
     fn truth(p: &[Vector2<f64>], yaw: &[f64], me: usize, centre_in_body: Vector2<f64>) -> usize {
         let world = p[me] + Rotation2::new(yaw[me]) * centre_in_body;
-        (0..p.len()).filter(|&j| j != me).min_by(|&a, &b| (p[a] - world).norm().total_cmp(&(p[b] - world).norm())).unwrap_or(0)
+        (0..p.len())
+            .filter(|&j| j != me)
+            .min_by(|&a, &b| (p[a] - world).norm().total_cmp(&(p[b] - world).norm()))
+            .unwrap_or(0)
     }
 
     /// Identities found while the team is asymmetric survive a full turn of the exact
@@ -363,11 +436,17 @@ mod association {
     fn association_keeps_identities_through_a_full_square_symmetry() {
         let f = Formation::defensive(8.0).unwrap();
         let square: Vec<Vector2<f64>> = f.target_positions();
-        let start = [Vector2::new(-9.0, -3.0), Vector2::new(6.0, -8.0), Vector2::new(3.0, 9.5), Vector2::new(-2.0, 4.0)];
+        let start = [
+            Vector2::new(-9.0, -3.0),
+            Vector2::new(6.0, -8.0),
+            Vector2::new(3.0, 9.5),
+            Vector2::new(-2.0, 4.0),
+        ];
         let yaw0 = [0.3, -1.0, 2.0, 0.8];
         let me = 0;
         let mut assoc = Associator::new(me, 4, AssociationParams::default());
-        let (mut p_prev, mut yaw_prev): (Vec<Vector2<f64>>, Vec<f64>) = (start.to_vec(), yaw0.to_vec());
+        let (mut p_prev, mut yaw_prev): (Vec<Vector2<f64>>, Vec<f64>) =
+            (start.to_vec(), yaw0.to_vec());
         let mut named_at_end = 0;
         let ticks_in = 150;
         let ticks_turn = 600;
@@ -375,11 +454,19 @@ mod association {
             // Phase 1: walk into the square. Phase 2: rotate the square a full turn.
             let (p, yaw): (Vec<_>, Vec<_>) = if tick < ticks_in {
                 let s = tick as f64 / ticks_in as f64;
-                ((0..4).map(|k| start[k] * (1.0 - s) + square[k] * s).collect(), (0..4).map(|k| yaw0[k] * (1.0 - s)).collect())
+                (
+                    (0..4)
+                        .map(|k| start[k] * (1.0 - s) + square[k] * s)
+                        .collect(),
+                    (0..4).map(|k| yaw0[k] * (1.0 - s)).collect(),
+                )
             } else {
                 let a = std::f64::consts::TAU * (tick - ticks_in) as f64 / ticks_turn as f64;
                 let r = Rotation2::new(a);
-                ((0..4).map(|k| r * square[k]).collect(), (0..4).map(|_| a).collect())
+                (
+                    (0..4).map(|k| r * square[k]).collect(),
+                    (0..4).map(|_| a).collect(),
+                )
             };
             // The test plays dead reckoning: the observer's motion in its previous frame.
             let ego = EgoMotion {
@@ -392,7 +479,11 @@ mod association {
             let ids = assoc.update(&detections, ego, &reports);
             for (d, id) in detections.iter().zip(&ids) {
                 if let Some(id) = id {
-                    assert_eq!(*id, truth(&p, &yaw, me, d.centre_in_body), "wrong identity at tick {tick}");
+                    assert_eq!(
+                        *id,
+                        truth(&p, &yaw, me, d.centre_in_body),
+                        "wrong identity at tick {tick}"
+                    );
                 }
             }
             if tick == ticks_in + ticks_turn - 1 {
@@ -400,7 +491,10 @@ mod association {
             }
             (p_prev, yaw_prev) = (p, yaw);
         }
-        assert_eq!(named_at_end, 3, "all three neighbours keep a name through the turn");
+        assert_eq!(
+            named_at_end, 3,
+            "all three neighbours keep a name through the turn"
+        );
     }
 
     /// In the exact square with no history, range lists cannot name anyone: the
@@ -420,7 +514,12 @@ mod association {
     /// From an asymmetric start, the radio alone names every neighbour correctly.
     #[test]
     fn radio_range_lists_name_neighbours_in_an_asymmetric_team() {
-        let p = [Vector2::new(0.0, 0.0), Vector2::new(12.0, 1.0), Vector2::new(4.0, 15.0), Vector2::new(-7.0, 5.0)];
+        let p = [
+            Vector2::new(0.0, 0.0),
+            Vector2::new(12.0, 1.0),
+            Vector2::new(4.0, 15.0),
+            Vector2::new(-7.0, 5.0),
+        ];
         let yaw = [0.2, 1.0, -2.0, 3.0];
         let mut assoc = Associator::new(0, 4, AssociationParams::default());
         let detections = detect(&scan_of(&p, &yaw, 0), &PerceptionParams::default());

@@ -14,6 +14,8 @@
 //! - [`perception`]: lidar scan → segments → hull detections in the body frame.
 //! - [`association`]: detections → neighbour identities (radio range lists + tracking).
 //! - [`assignment`]: optimal assignment (Hungarian algorithm) shared by the above.
+//! - [`robot`]: one robot's whole tick (perception → association → law → drive) as a
+//!   pure `step(input) -> output`.
 //!
 //! # Embedding example
 //!
@@ -45,6 +47,7 @@ pub mod law;
 pub mod metrics;
 pub mod perception;
 pub mod rigidity;
+pub mod robot;
 
 pub use error::FormationError;
 pub use formation::{Formation, RobotId};
@@ -52,3 +55,8 @@ pub use rigidity::{GlobalRigidity, RigidityReport};
 
 /// Re-export of the linear algebra crate the public API speaks.
 pub use nalgebra;
+
+/// The README's embedding example, compiled as a doc test so it cannot rot.
+#[cfg(doctest)]
+#[doc = include_str!("../../../README.md")]
+struct ReadmeDoctests;

@@ -1,1 +1,27 @@
-//! Simulator (work in progress).
+//! `formation-sim`: a world in which `formation-core` robots run.
+//!
+//! - [`scenario`]: everything a run is made of (formation, hulls, drive, lidar, radio,
+//!   spawn, law, timing, seed), with validation that names the bad field.
+//! - [`world`]: the rapier2d world of tank hulls (zero gravity, real contacts) and the
+//!   drive model that turns commands into body velocities with limits.
+//! - [`lidar`]: parry ray casts against the *other* hulls, with noise, dropout, bias,
+//!   and an angular broad-phase so that only beams that can hit are cast.
+//! - [`radio`]: lossy, delayed broadcast of what robots measured.
+//! - [`actor`]: one named OS thread per robot, lockstep over channels.
+//! - [`run`]: the runner, its [`run::Observer`] hook and the [`run::RunSummary`].
+//! - [`seeds`]: one run seed split per purpose and per robot.
+//!
+//! Ground truth lives in [`world`] and in what the runner hands to observers; robot
+//! threads receive only `formation_core::robot::RobotInput` (their scan, radio inbox and
+//! odometry), a type from a crate that cannot name anything here.
+
+pub mod actor;
+pub mod lidar;
+pub mod radio;
+pub mod run;
+pub mod scenario;
+pub mod seeds;
+pub mod world;
+
+pub use run::{Observer, RunError, RunSummary, TickRecord, run};
+pub use scenario::Scenario;

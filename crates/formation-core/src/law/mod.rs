@@ -40,6 +40,9 @@ pub struct LawParams {
     pub repulsion_distance: f64,
     /// Repulsion gain relative to the law's own gain (the source uses 0.5).
     pub repulsion_gain: f64,
+    /// Centre distance at which the `squared` law's collision filter has removed every
+    /// approaching velocity component, m (hull diagonal plus a margin).
+    pub safe_distance: f64,
 }
 
 impl Default for LawParams {
@@ -50,6 +53,7 @@ impl Default for LawParams {
             max_speed: 2.0,
             repulsion_distance: 4.0,
             repulsion_gain: 0.5,
+            safe_distance: 3.2,
         }
     }
 }
@@ -62,6 +66,14 @@ impl LawParams {
         positive("law.max_speed", self.max_speed)?;
         non_negative("law.repulsion_distance", self.repulsion_distance)?;
         non_negative("law.repulsion_gain", self.repulsion_gain)?;
+        non_negative("law.safe_distance", self.safe_distance)?;
+        if self.safe_distance >= self.repulsion_distance && self.repulsion_distance > 0.0 {
+            return Err(FormationError::BadParameter {
+                field: "law.safe_distance",
+                value: self.safe_distance,
+                reason: "must be below law.repulsion_distance",
+            });
+        }
         Ok(())
     }
 }
@@ -144,6 +156,41 @@ pub fn repulsion(neighbours: &[NeighbourView], delta: f64, gain: f64) -> Vector2
             (d > 0.0 && d < delta).then(|| -gain * (delta - d) * n.position_in_body / d)
         })
         .sum()
+}
+
+/// Remove, from a nominal velocity, the part that closes on each neighbour nearer than
+/// `start` (centre distance, m): nothing is removed at `start`, all of it at `safe` and
+/// closer. Both robots of a pair apply it, so their closing speed vanishes at `safe`.
+/// What is removed is given back turned to the right (the pair circles past each other,
+/// as on a road), so that a head-on approach, where nothing tangential is left, does not
+/// deadlock. A simple decentralized stand-in for a barrier-certificate filter; it does not
+/// guarantee safety under actuator limits (a tracked vehicle cannot stop sideways motion
+/// it does not have, but it cannot create any either).
+pub fn collision_filter(
+    v: Vector2<f64>,
+    neighbours: &[NeighbourView],
+    safe: f64,
+    start: f64,
+) -> Vector2<f64> {
+    let mut out = v;
+    for n in neighbours {
+        let d = n.position_in_body.norm();
+        if d <= 0.0 || d >= start {
+            continue;
+        }
+        let u = n.position_in_body / d;
+        let closing = out.dot(&u);
+        if closing > 0.0 {
+            let weight = if start > safe {
+                ((start - d) / (start - safe)).clamp(0.0, 1.0)
+            } else {
+                1.0
+            };
+            let right = Vector2::new(u.y, -u.x);
+            out += weight * closing * (right - u);
+        }
+    }
+    out
 }
 
 /// Scale `v` down to at most `max_norm` (keeps direction; zero stays zero).

@@ -171,9 +171,15 @@ pub fn detect(scan: &LidarScan, params: &PerceptionParams) -> Vec<Detection> {
                 .iter()
                 .map(|p| p.norm())
                 .fold(f64::INFINITY, f64::min);
-            let mean_range = points_in_sensor.iter().map(|p| p.norm()).sum::<f64>() / points_in_sensor.len() as f64;
+            let mean_range = points_in_sensor.iter().map(|p| p.norm()).sum::<f64>()
+                / points_in_sensor.len() as f64;
             let beam_spacing = mean_range * scan.angle_increment.abs();
-            let fit = hull_fit::fit(&points_in_sensor, params.hull_length, params.hull_width, beam_spacing);
+            let fit = hull_fit::fit(
+                &points_in_sensor,
+                params.hull_length,
+                params.hull_width,
+                beam_spacing,
+            );
             Some(Detection {
                 centre_in_body: params.mount.body_from_sensor(fit.centre),
                 hull_yaw_in_body: (fit.yaw + params.mount.yaw).rem_euclid(std::f64::consts::PI),

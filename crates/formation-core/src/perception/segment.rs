@@ -64,13 +64,17 @@ pub fn segments(scan: &LidarScan, params: &PerceptionParams) -> Vec<Vec<Vector2<
 fn fragments_join(a: &[Vector2<f64>], b: &[Vector2<f64>], params: &PerceptionParams) -> bool {
     match (a.first(), a.last(), b.first(), b.last()) {
         (Some(a_first), Some(a_last), Some(b_first), Some(b_last)) => {
-            (b_first - a_last).norm() <= params.hull_length && (b_last - a_first).norm() <= params.max_extent
+            (b_first - a_last).norm() <= params.hull_length
+                && (b_last - a_first).norm() <= params.max_extent
         }
         _ => false,
     }
 }
 
-fn merge_fragments(segments: Vec<Vec<Vector2<f64>>>, params: &PerceptionParams) -> Vec<Vec<Vector2<f64>>> {
+fn merge_fragments(
+    segments: Vec<Vec<Vector2<f64>>>,
+    params: &PerceptionParams,
+) -> Vec<Vec<Vector2<f64>>> {
     let mut merged: Vec<Vec<Vector2<f64>>> = Vec::with_capacity(segments.len());
     for seg in segments {
         if let Some(prev) = merged.last_mut() {

@@ -1,0 +1,211 @@
+//! One robot's whole decision per tick: scan + radio inbox + odometry in, command and
+//! radio report out. Pure and deterministic; the simulator wraps it in an actor thread,
+//! another team calls it from its own control loop.
+//!
+//! [`RobotInput`] is the *only* thing a robot receives. It is built from types of this
+//! crate, which depends on no simulator, so it cannot carry ground truth: a robot never
+//! knows its own pose, nor any peer's, except through what it measures.
+
+use crate::{
+    Formation, FormationError, RobotId,
+    association::{AssociationParams, Associator, EgoMotion, PeerReport},
+    law::{DriveCommand, DriveLimits, Law, LawParams, NeighbourView},
+    perception::{Detection, LidarScan, PerceptionParams, detect},
+};
+
+/// How the robot moves.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum DriveMode {
+    /// A tracked vehicle: forward speed and yaw rate.
+    Tracked(DriveLimits),
+    /// A point robot that moves in any direction (the source report's model), m/s limit.
+    Holonomic {
+        /// Speed limit, m/s.
+        max_speed: f64,
+    },
+}
+
+/// Everything a robot is configured with before it starts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotConfig {
+    /// Its own identity.
+    pub id: RobotId,
+    /// The commanded formation (reference distances, graph).
+    pub formation: Formation,
+    /// Control law.
+    pub law: Law,
+    /// Gains.
+    pub law_params: LawParams,
+    /// Drive model.
+    pub drive: DriveMode,
+    /// Perception settings.
+    pub perception: PerceptionParams,
+    /// Association settings.
+    pub association: AssociationParams,
+}
+
+impl RobotConfig {
+    /// Check every part, naming the first bad field.
+    pub fn validate(&self) -> Result<(), FormationError> {
+        if self.id >= self.formation.len() {
+            return Err(FormationError::BadParameter {
+                field: "robot.id",
+                value: self.id as f64,
+                reason: "must be below the number of robots in the formation",
+            });
+        }
+        self.law_params.validate()?;
+        self.perception.validate()?;
+        match &self.drive {
+            DriveMode::Tracked(limits) => limits.validate(),
+            DriveMode::Holonomic { max_speed } => {
+                crate::law::positive("drive.max_speed", *max_speed)
+            }
+        }
+    }
+}
+
+/// What a robot receives each tick.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RobotInput {
+    /// The robot's own tick counter (its local clock; no shared clock is implied).
+    pub tick: u64,
+    /// Its own lidar scan.
+    pub scan: LidarScan,
+    /// Radio reports received since the last tick.
+    pub inbox: Vec<PeerReport>,
+    /// Its own motion over the last tick from wheel odometry, in its previous body frame.
+    pub odometry: EgoMotion,
+}
+
+/// What a robot decides each tick.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RobotOutput {
+    /// Drive command (body frame).
+    pub command: DriveCommand,
+    /// Desired body-frame velocity before the drive model, m/s.
+    pub velocity_in_body: [f64; 2],
+    /// Hulls detected in the scan.
+    pub detections: Vec<Detection>,
+    /// Identity given to each detection (same order).
+    pub identities: Vec<Option<RobotId>>,
+    /// Report to broadcast.
+    pub broadcast: PeerReport,
+}
+
+/// A robot's controller: anything that turns inputs into outputs, one tick at a time.
+pub trait Controller: Send {
+    /// One control tick.
+    fn step(&mut self, input: RobotInput) -> RobotOutput;
+}
+
+/// The formation-keeping robot of this crate.
+#[derive(Debug, Clone)]
+pub struct Robot {
+    config: RobotConfig,
+    associator: Associator,
+    /// Latest report of every peer (index = peer id).
+    latest: Vec<Option<PeerReport>>,
+}
+
+impl Robot {
+    /// A robot from a validated configuration.
+    pub fn new(config: RobotConfig) -> Result<Self, FormationError> {
+        config.validate()?;
+        let n = config.formation.len();
+        Ok(Self {
+            associator: Associator::new(config.id, n, config.association.clone()),
+            latest: vec![None; n],
+            config,
+        })
+    }
+
+    /// Its configuration.
+    pub fn config(&self) -> &RobotConfig {
+        &self.config
+    }
+}
+
+impl Controller for Robot {
+    fn step(&mut self, input: RobotInput) -> RobotOutput {
+        for report in input.inbox {
+            // Keep the freshest report per peer; late deliveries do not overwrite.
+            let from = report.from;
+            if from < self.latest.len() && from != self.config.id {
+                let newer = self.latest[from]
+                    .as_ref()
+                    .is_none_or(|old| old.sender_tick <= report.sender_tick);
+                if newer {
+                    self.latest[from] = Some(report);
+                }
+            }
+        }
+        let detections = detect(&input.scan, &self.config.perception);
+        let reports: Vec<PeerReport> = self.latest.iter().flatten().cloned().collect();
+        let identities = self
+            .associator
+            .update(&detections, input.odometry, &reports);
+        let neighbours: Vec<NeighbourView> = detections
+            .iter()
+            .zip(&identities)
+            .filter_map(|(d, id)| {
+                id.map(|id| NeighbourView {
+                    id,
+                    position_in_body: d.centre_in_body,
+                })
+            })
+            .collect();
+        let f = &self.config.formation;
+        let mut v =
+            self.config
+                .law
+                .velocity(f, self.config.id, &neighbours, &self.config.law_params);
+        // Unnamed detections still repel: collision avoidance must not wait for identity.
+        let unnamed: Vec<NeighbourView> = detections
+            .iter()
+            .zip(&identities)
+            .filter(|(_, id)| id.is_none())
+            .map(|(d, _)| NeighbourView {
+                id: self.config.id,
+                position_in_body: d.centre_in_body,
+            })
+            .collect();
+        let gain = self.config.law_params.repulsion_gain
+            * match self.config.law {
+                Law::Seed => self.config.law_params.k_v,
+                Law::Squared => self.config.law_params.k_squared,
+            };
+        let p = &self.config.law_params;
+        if self.config.law == Law::Squared {
+            v = crate::law::collision_filter(v, &unnamed, p.safe_distance, p.repulsion_distance);
+        }
+        v += crate::law::repulsion(&unnamed, p.repulsion_distance, gain);
+        let command = if neighbours.is_empty() && unnamed.is_empty() {
+            DriveCommand::STOP
+        } else {
+            match &self.config.drive {
+                DriveMode::Tracked(limits) => limits.tracked(v),
+                DriveMode::Holonomic { max_speed } => {
+                    DriveCommand::holonomic(crate::law::saturate(v, *max_speed))
+                }
+            }
+        };
+        let broadcast = PeerReport {
+            from: self.config.id,
+            sender_tick: input.tick,
+            ranges: detections.iter().map(Detection::range).collect(),
+            bearings: detections.iter().map(Detection::bearing).collect(),
+            identities: identities.clone(),
+            turret_in_body: 0.0,
+        };
+        RobotOutput {
+            command,
+            velocity_in_body: [v.x, v.y],
+            detections,
+            identities,
+            broadcast,
+        }
+    }
+}

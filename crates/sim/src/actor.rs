@@ -1,0 +1,140 @@
+//! One named OS thread per robot, driven in lockstep over channels.
+//!
+//! A robot thread owns its controller and two channel ends: it receives
+//! `(tick, RobotInput)` and answers `(tick, RobotOutput)`. Nothing else crosses: the
+//! thread closure captures only the controller and the channels, and `RobotInput` is a
+//! `formation-core` type (scan, radio inbox, odometry) that cannot name the simulator's
+//! ground truth. Dropping the input sender stops the thread; [`Team::shutdown`] joins
+//! every thread and reports any that panicked, by id.
+
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, bounded};
+use formation_core::robot::{Controller, RobotInput, RobotOutput};
+
+/// Why a robot did not answer.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RobotFailure {
+    /// Its thread ended (it panicked); the message is filled in at shutdown.
+    Died,
+    /// It did not answer within the timeout.
+    TimedOut,
+}
+
+struct Member {
+    input: Option<Sender<(u64, RobotInput)>>,
+    output: Receiver<(u64, RobotOutput)>,
+    handle: Option<JoinHandle<()>>,
+    failed: Option<RobotFailure>,
+}
+
+/// The robot threads of one run.
+pub struct Team {
+    members: Vec<Member>,
+}
+
+impl Team {
+    /// Spawn one thread `robot-{id}` per controller (id = index).
+    pub fn spawn(controllers: Vec<Box<dyn Controller>>) -> std::io::Result<Team> {
+        let mut members = Vec::with_capacity(controllers.len());
+        for (id, mut controller) in controllers.into_iter().enumerate() {
+            let (in_tx, in_rx) = bounded::<(u64, RobotInput)>(1);
+            let (out_tx, out_rx) = bounded::<(u64, RobotOutput)>(1);
+            let handle = std::thread::Builder::new()
+                .name(format!("robot-{id}"))
+                .spawn(move || {
+                    while let Ok((tick, input)) = in_rx.recv() {
+                        let output = controller.step(input);
+                        if out_tx.send((tick, output)).is_err() {
+                            break;
+                        }
+                    }
+                })?;
+            members.push(Member {
+                input: Some(in_tx),
+                output: out_rx,
+                handle: Some(handle),
+                failed: None,
+            });
+        }
+        Ok(Team { members })
+    }
+
+    /// Send every live robot its input for `tick`, then collect every answer (in id
+    /// order). A robot that dies or does not answer within `timeout` is marked failed,
+    /// reported once in the second return value, and gets no more inputs.
+    pub fn exchange(
+        &mut self,
+        tick: u64,
+        inputs: Vec<RobotInput>,
+        timeout: Duration,
+    ) -> (Vec<Option<RobotOutput>>, Vec<(usize, RobotFailure)>) {
+        let mut newly_failed = Vec::new();
+        for (id, (m, input)) in self.members.iter_mut().zip(inputs).enumerate() {
+            if m.failed.is_some() {
+                continue;
+            }
+            if let Some(tx) = &m.input {
+                if tx.send((tick, input)).is_err() {
+                    m.failed = Some(RobotFailure::Died);
+                    newly_failed.push((id, RobotFailure::Died));
+                }
+            }
+        }
+        let mut outputs = Vec::with_capacity(self.members.len());
+        for (id, m) in self.members.iter_mut().enumerate() {
+            if m.failed.is_some() {
+                outputs.push(None);
+                continue;
+            }
+            let answer = loop {
+                match m.output.recv_timeout(timeout) {
+                    // A late answer to an earlier tick is dropped.
+                    Ok((t, _)) if t != tick => continue,
+                    Ok((_, out)) => break Ok(out),
+                    Err(RecvTimeoutError::Timeout) => break Err(RobotFailure::TimedOut),
+                    Err(RecvTimeoutError::Disconnected) => break Err(RobotFailure::Died),
+                }
+            };
+            match answer {
+                Ok(out) => outputs.push(Some(out)),
+                Err(why) => {
+                    m.failed = Some(why.clone());
+                    // Stop feeding it; a hung thread is left to finish on its own.
+                    m.input = None;
+                    newly_failed.push((id, why));
+                    outputs.push(None);
+                }
+            }
+        }
+        (outputs, newly_failed)
+    }
+
+    /// Close every channel and join every thread. Returns `(id, panic message)` for each
+    /// robot whose thread panicked. A thread that timed out and is still running is not
+    /// waited for.
+    pub fn shutdown(mut self) -> Vec<(usize, String)> {
+        let mut panics = Vec::new();
+        for m in &mut self.members {
+            m.input = None;
+        }
+        for (id, m) in self.members.iter_mut().enumerate() {
+            let Some(handle) = m.handle.take() else {
+                continue;
+            };
+            if m.failed == Some(RobotFailure::TimedOut) && !handle.is_finished() {
+                continue;
+            }
+            if let Err(payload) = handle.join() {
+                let msg = payload
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| payload.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "unknown panic".to_owned());
+                panics.push((id, msg));
+            }
+        }
+        panics
+    }
+}

@@ -1,0 +1,137 @@
+//! Ray-cast lidar with parry, against the *other* hulls only.
+//!
+//! Broad phase: each other hull's bounding circle covers an angular sector as seen from
+//! the sensor; only beams inside some sector are cast (with parry's exact ray–cuboid
+//! test, against just the hulls whose sector holds the beam). Beams outside every sector
+//! cannot hit and return "no return" without a cast. The robot's own hull is never in
+//! the candidate list. Noise (Gaussian σ), bias and dropout are drawn from the robot's own
+//! seeded stream in beam order, for every beam that hits, so a run replays bit for bit.
+
+use formation_core::perception::LidarScan;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use rapier2d::prelude::*;
+
+use crate::scenario::LidarSpec;
+use crate::world::{Pose2D, World};
+
+/// One robot's lidar.
+pub struct Lidar {
+    spec: LidarSpec,
+    rng: ChaCha8Rng,
+    noise: Normal<f64>,
+}
+
+/// Counters of the work a scan did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ScanStats {
+    /// Beams in the scan.
+    pub beams: u64,
+    /// Ray casts actually performed (beams × candidate hulls inside sectors).
+    pub rays_cast: u64,
+}
+
+impl Lidar {
+    /// A lidar with its own random stream.
+    pub fn new(spec: &LidarSpec, rng: ChaCha8Rng) -> Self {
+        let noise = Normal::new(0.0, spec.noise_sigma.max(0.0))
+            .unwrap_or_else(|_| Normal::new(0.0, 0.0).expect("σ = 0 is valid"));
+        Self {
+            spec: spec.clone(),
+            rng,
+            noise,
+        }
+    }
+
+    /// Angle increment, rad.
+    pub fn increment(&self) -> f64 {
+        let full = (self.spec.fov - std::f64::consts::TAU).abs() < 1e-9;
+        if full || self.spec.beams < 2 {
+            self.spec.fov / self.spec.beams as f64
+        } else {
+            self.spec.fov / (self.spec.beams - 1) as f64
+        }
+    }
+
+    /// Scan from robot `me` at `pose` in `world`.
+    pub fn scan(&mut self, world: &World, me: usize, pose: &Pose2D) -> (LidarScan, ScanStats) {
+        let (sin, cos) = pose.heading.sin_cos();
+        let origin = (
+            pose.x + cos * self.spec.mount_x - sin * self.spec.mount_y,
+            pose.y + sin * self.spec.mount_x + cos * self.spec.mount_y,
+        );
+        let angle_min = -self.spec.fov / 2.0;
+        let increment = self.increment();
+        let beams = self.spec.beams;
+        // Sectors [lo, hi] in sensor angles (relative to angle_min, unwrapped) per hull.
+        let mut candidates: Vec<(f64, f64, &dyn Shape, Pose)> = Vec::new();
+        for (j, (shape, hull_pose)) in world.collider_shape_poses().enumerate() {
+            if j == me {
+                continue;
+            }
+            let dx = hull_pose.translation.x as f64 - origin.0;
+            let dy = hull_pose.translation.y as f64 - origin.1;
+            let dist = dx.hypot(dy);
+            let radius = shape.compute_local_bounding_sphere().radius() as f64;
+            if dist - radius > self.spec.range_max {
+                continue;
+            }
+            let half = if dist <= radius {
+                std::f64::consts::PI
+            } else {
+                (radius / dist).asin()
+            };
+            let bearing = dy.atan2(dx) - pose.heading;
+            candidates.push((bearing - half, bearing + half, shape, hull_pose));
+        }
+        let mut ranges = vec![f64::INFINITY; beams];
+        let mut stats = ScanStats {
+            beams: beams as u64,
+            rays_cast: 0,
+        };
+        let origin_v = Vector::new(origin.0 as f32, origin.1 as f32);
+        for (k, range) in ranges.iter_mut().enumerate() {
+            let angle = angle_min + k as f64 * increment;
+            let mut best: Option<f64> = None;
+            for (lo, hi, shape, hull_pose) in &candidates {
+                if !angle_in(angle, *lo, *hi) {
+                    continue;
+                }
+                let world_angle = pose.heading + angle;
+                let dir = Vector::new(world_angle.cos() as f32, world_angle.sin() as f32);
+                let ray = Ray::new(origin_v, dir);
+                stats.rays_cast += 1;
+                if let Some(t) = shape.cast_ray(hull_pose, &ray, self.spec.range_max as f32, true) {
+                    let t = t as f64;
+                    best = Some(best.map_or(t, |b: f64| b.min(t)));
+                }
+            }
+            // Draws only for beams that hit: the same seed gives the same geometry, so the
+            // stream stays in step on replay, and misses cost nothing.
+            if let Some(t) = best {
+                let dropped = self.rng.random::<f64>() < self.spec.dropout;
+                let r = t + self.noise.sample(&mut self.rng) + self.spec.bias;
+                if !dropped && r > 0.0 && r <= self.spec.range_max {
+                    *range = r;
+                }
+            }
+        }
+        let scan = LidarScan {
+            angle_min,
+            angle_increment: increment,
+            range_max: self.spec.range_max,
+            ranges,
+        };
+        (scan, stats)
+    }
+}
+
+/// Whether `angle` lies in the sector [lo, hi] (hi − lo ≤ 2π), modulo 2π.
+fn angle_in(angle: f64, lo: f64, hi: f64) -> bool {
+    if hi - lo >= std::f64::consts::TAU {
+        return true;
+    }
+    let offset = (angle - lo).rem_euclid(std::f64::consts::TAU);
+    offset <= hi - lo
+}

@@ -1,0 +1,490 @@
+//! The runner: spawn, lockstep ticks, metrics, observer callbacks, summary.
+//!
+//! One tick: every robot is scanned in its current pose; radio messages due are
+//! delivered; every robot thread gets its scan, inbox and odometry and answers; its
+//! report goes on the radio; the commands are applied and rapier steps. Observers see
+//! each tick's ground truth, scans, outputs and metrics.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use formation_core::{
+    FormationError,
+    association::EgoMotion,
+    law::{DriveCommand, Law},
+    metrics::{self, DistanceErrors},
+    nalgebra::{Rotation2, Vector2},
+    perception::LidarScan,
+    robot::{Controller, DriveMode, Robot, RobotConfig, RobotInput, RobotOutput},
+};
+use rand::Rng;
+use serde::Serialize;
+use thiserror::Error;
+
+use crate::{
+    actor::{RobotFailure, Team},
+    lidar::Lidar,
+    radio::Radio,
+    scenario::{DriveKind, Scenario, SpawnSpec},
+    seeds::{Purpose, stream},
+    world::{Pose2D, World},
+};
+
+/// Largest team for which the label-free shape error is computed every tick (it is
+/// exact and cheap up to here; above, only the final shape error is computed).
+pub const PER_TICK_SHAPE_ERROR_MAX_ROBOTS: usize = 6;
+
+/// Everything observers see about one tick (ground truth included: observers are the
+/// sim's side, never a robot's).
+#[derive(Debug)]
+pub struct TickRecord<'a> {
+    /// Tick index.
+    pub tick: u64,
+    /// Simulated time, ns.
+    pub time_ns: u64,
+    /// Ground-truth poses when the scans were taken.
+    pub poses: &'a [Pose2D],
+    /// Turret angles relative to hulls, rad.
+    pub turrets: &'a [f64],
+    /// Each robot's scan.
+    pub scans: &'a [LidarScan],
+    /// Each robot's output (None: failed robot).
+    pub outputs: &'a [Option<RobotOutput>],
+    /// Distance errors of the poses.
+    pub errors: DistanceErrors,
+    /// Label-free shape error, m (None when not computed this tick).
+    pub shape_error: Option<f64>,
+    /// Contacts so far.
+    pub contacts: u64,
+    /// Smallest hull gap now, m.
+    pub clearance: f64,
+}
+
+/// Something notable that happened.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// The convergence criterion has held since `since_tick`.
+    Converged {
+        /// Tick the criterion was declared met.
+        tick: u64,
+        /// First tick of the window.
+        since_tick: u64,
+    },
+    /// Two hulls started touching.
+    Contact {
+        /// Tick.
+        tick: u64,
+        /// First robot.
+        a: usize,
+        /// Second robot.
+        b: usize,
+    },
+    /// A robot stopped answering.
+    RobotFailed {
+        /// Tick.
+        tick: u64,
+        /// Robot id.
+        robot: usize,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// Receives every tick of a run. The MCAP logger is one; tests can be another.
+pub trait Observer {
+    /// Called once per tick, after the robots answered and before the world steps.
+    fn on_tick(&mut self, _record: &TickRecord<'_>) {}
+    /// Called for each event, in order.
+    fn on_event(&mut self, _event: &Event) {}
+}
+
+/// An observer that ignores everything.
+pub struct NoObserver;
+impl Observer for NoObserver {}
+
+/// Wall-clock figures (the only part of a summary that differs between replays).
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct Timing {
+    /// Wall time of the whole run, s.
+    pub wall_s: f64,
+    /// Mean time to send every robot its input and collect every answer, µs.
+    pub actor_round_trip_us: f64,
+    /// Time spent casting lidar rays, s.
+    pub lidar_s: f64,
+}
+
+/// The outcome of a run. Distances in metres; `_rel` = divided by the formation scale.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunSummary {
+    /// Robots.
+    pub robots: usize,
+    /// Ticks run.
+    pub steps: u64,
+    /// Control period, s.
+    pub dt: f64,
+    /// Run seed.
+    pub seed: u64,
+    /// Law name.
+    pub law: String,
+    /// Formation name.
+    pub formation: String,
+    /// Formation scale S, m.
+    pub scale: f64,
+    /// Max distance error / S stayed below `convergence_threshold_rel` for `convergence_hold_s`.
+    pub converged: bool,
+    /// First tick of the held window.
+    pub converged_step: Option<u64>,
+    /// Threshold used, relative to S.
+    pub convergence_threshold_rel: f64,
+    /// Hold window used, s.
+    pub convergence_hold_s: f64,
+    /// Not converged, and the label-free shape error is above the wrong-shape threshold.
+    pub wrong_shape: bool,
+    /// Final max |d − d*|, m.
+    pub final_max_error: f64,
+    /// Final max |d − d*| / S.
+    pub final_max_error_rel: f64,
+    /// Final RMS distance error, m.
+    pub final_rms_error: f64,
+    /// Final RMS distance error / S.
+    pub final_rms_error_rel: f64,
+    /// Final label-free shape error, m.
+    pub shape_error: f64,
+    /// Final shape error / S.
+    pub shape_error_rel: f64,
+    /// V at the first tick, m².
+    pub lyapunov_initial: f64,
+    /// V at the last tick, m².
+    pub lyapunov_final: f64,
+    /// Smallest hull gap over the run, m.
+    pub min_clearance: f64,
+    /// Hull contacts started.
+    pub contacts: u64,
+    /// Lidar ray casts performed.
+    pub rays_cast: u64,
+    /// Lidar beams produced.
+    pub beams: u64,
+    /// Radio messages sent (per receiver) and lost.
+    pub radio_sent: u64,
+    /// Radio messages lost.
+    pub radio_lost: u64,
+    /// Robots that failed, with the reason.
+    pub failed_robots: Vec<(usize, String)>,
+    /// Whether the run was stopped early (Ctrl-C or the stop flag).
+    pub interrupted: bool,
+    /// Wall-clock figures.
+    #[serde(flatten)]
+    pub timing: Timing,
+}
+
+/// Why a run could not start.
+#[derive(Debug, Error)]
+pub enum RunError {
+    /// The scenario is invalid.
+    #[error(transparent)]
+    Invalid(#[from] FormationError),
+    /// The spawn box cannot hold the robots with the requested clearance.
+    #[error(
+        "spawn: could not place robot {robot} in the box after {attempts} tries (box too small for the clearance?)"
+    )]
+    Spawn {
+        /// The robot that did not fit.
+        robot: usize,
+        /// Tries made.
+        attempts: u32,
+    },
+    /// A robot thread could not be started.
+    #[error("could not start robot threads: {0}")]
+    Threads(#[from] std::io::Error),
+}
+
+/// Run a scenario with the crate's robots.
+pub fn run(scenario: &Scenario, observer: &mut dyn Observer) -> Result<RunSummary, RunError> {
+    let never = AtomicBool::new(false);
+    run_with(scenario, observer, &never, None)
+}
+
+/// Robot configuration for robot `id` of a scenario.
+pub fn robot_config(scenario: &Scenario, id: usize) -> RobotConfig {
+    let d = &scenario.drive;
+    RobotConfig {
+        id,
+        formation: scenario.formation.clone(),
+        law: scenario.law,
+        law_params: scenario.gains.clone(),
+        drive: match d.kind {
+            DriveKind::Tracked => DriveMode::Tracked(formation_core::law::DriveLimits {
+                max_speed: d.max_speed,
+                max_yaw_rate: d.max_yaw_rate,
+                heading_gain: d.heading_gain,
+            }),
+            DriveKind::Holonomic => DriveMode::Holonomic {
+                max_speed: d.max_speed,
+            },
+        },
+        perception: scenario.perception(),
+        association: scenario.association.clone(),
+    }
+}
+
+/// Initial poses of a scenario (from its spawn spec and the spawn stream of its seed).
+pub fn spawn_poses(scenario: &Scenario) -> Result<Vec<Pose2D>, RunError> {
+    let n = scenario.formation.len();
+    match &scenario.spawn {
+        SpawnSpec::Poses(p) => Ok(p
+            .iter()
+            .map(|q| Pose2D {
+                x: q[0],
+                y: q[1],
+                heading: q[2],
+            })
+            .collect()),
+        SpawnSpec::Box {
+            min,
+            max,
+            clearance,
+        } => {
+            let mut rng = stream(scenario.seed, Purpose::Spawn);
+            let diag = scenario.hull.length.hypot(scenario.hull.width);
+            let mut poses: Vec<Pose2D> = Vec::with_capacity(n);
+            const ATTEMPTS: u32 = 100_000;
+            for robot in 0..n {
+                let mut placed = false;
+                for _ in 0..ATTEMPTS {
+                    let p = Pose2D {
+                        x: rng.random_range(min[0]..max[0]),
+                        y: rng.random_range(min[1]..max[1]),
+                        heading: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+                    };
+                    if poses
+                        .iter()
+                        .all(|q| (q.position() - p.position()).norm() >= diag + clearance)
+                    {
+                        poses.push(p);
+                        placed = true;
+                        break;
+                    }
+                }
+                if !placed {
+                    return Err(RunError::Spawn {
+                        robot,
+                        attempts: ATTEMPTS,
+                    });
+                }
+            }
+            Ok(poses)
+        }
+    }
+}
+
+/// Run with a stop flag (checked every tick) and, optionally, custom controllers (one per
+/// robot; tests use this to inject faults).
+pub fn run_with(
+    scenario: &Scenario,
+    observer: &mut dyn Observer,
+    stop: &AtomicBool,
+    controllers: Option<Vec<Box<dyn Controller>>>,
+) -> Result<RunSummary, RunError> {
+    let started = Instant::now();
+    scenario.validate()?;
+    let f = &scenario.formation;
+    let n = f.len();
+    let controllers = match controllers {
+        Some(c) => c,
+        None => {
+            let mut c: Vec<Box<dyn Controller>> = Vec::with_capacity(n);
+            for id in 0..n {
+                c.push(Box::new(Robot::new(robot_config(scenario, id))?));
+            }
+            c
+        }
+    };
+    let poses0 = spawn_poses(scenario)?;
+    let mut world = World::new(&poses0, &scenario.hull, &scenario.drive, scenario.dt);
+    let mut lidars: Vec<Lidar> = (0..n)
+        .map(|i| Lidar::new(&scenario.lidar, stream(scenario.seed, Purpose::Lidar(i))))
+        .collect();
+    let mut radio = Radio::new(&scenario.radio, stream(scenario.seed, Purpose::Radio));
+    let mut team = Team::spawn(controllers)?;
+    let timeout = Duration::from_millis(scenario.robot_timeout_ms);
+    let dt_ns = (scenario.dt * 1e9).round() as u64;
+    let hold_ticks = (scenario.convergence.hold_s / scenario.dt).ceil() as u64;
+
+    let mut odometry = vec![EgoMotion::default(); n];
+    let mut failed: Vec<(usize, String)> = Vec::new();
+    let mut timing = Timing::default();
+    let mut round_trip_total = Duration::ZERO;
+    let (mut rays_cast, mut beams) = (0u64, 0u64);
+    let mut window_start: Option<u64> = None;
+    let mut converged_step: Option<u64> = None;
+    let mut lyapunov_initial = f64::NAN;
+    let mut last_errors =
+        metrics::distance_errors(f, &poses0.iter().map(Pose2D::position).collect::<Vec<_>>());
+    let mut min_clearance = f64::INFINITY;
+    let mut contacts_seen = 0u64;
+    let mut steps_run = 0u64;
+    let mut interrupted = false;
+    let mut final_poses = poses0.clone();
+
+    for tick in 0..scenario.steps {
+        if stop.load(Ordering::Relaxed) {
+            interrupted = true;
+            break;
+        }
+        let poses = world.poses();
+        let lidar_started = Instant::now();
+        let mut scans = Vec::with_capacity(n);
+        for (i, lidar) in lidars.iter_mut().enumerate() {
+            let (scan, stats) = lidar.scan(&world, i, &poses[i]);
+            rays_cast += stats.rays_cast;
+            beams += stats.beams;
+            scans.push(scan);
+        }
+        timing.lidar_s += lidar_started.elapsed().as_secs_f64();
+        let inboxes = radio.deliver(tick, n);
+        let inputs: Vec<RobotInput> = scans
+            .iter()
+            .zip(inboxes)
+            .zip(&odometry)
+            .map(|((scan, inbox), odo)| RobotInput {
+                tick,
+                scan: scan.clone(),
+                inbox,
+                odometry: *odo,
+            })
+            .collect();
+        let exchange_started = Instant::now();
+        let (outputs, newly_failed) = team.exchange(tick, inputs, timeout);
+        round_trip_total += exchange_started.elapsed();
+        for (robot, why) in newly_failed {
+            let reason = match why {
+                RobotFailure::Died => "robot thread ended (panicked)".to_owned(),
+                RobotFailure::TimedOut => {
+                    format!("no answer within {} ms", scenario.robot_timeout_ms)
+                }
+            };
+            observer.on_event(&Event::RobotFailed {
+                tick,
+                robot,
+                reason: reason.clone(),
+            });
+            failed.push((robot, reason));
+        }
+        for (i, out) in outputs.iter().enumerate() {
+            if let Some(out) = out {
+                radio.broadcast(tick, i, n, &out.broadcast);
+            }
+        }
+
+        let positions: Vec<Vector2<f64>> = poses.iter().map(Pose2D::position).collect();
+        let errors = metrics::distance_errors(f, &positions);
+        if tick == 0 {
+            lyapunov_initial = errors.lyapunov;
+        }
+        let shape_error =
+            (n <= PER_TICK_SHAPE_ERROR_MAX_ROBOTS).then(|| metrics::shape_error(f, &positions));
+        let clearance = world.min_clearance();
+        min_clearance = min_clearance.min(clearance);
+        let turrets: Vec<f64> = (0..n).map(|i| world.turret(i)).collect();
+        observer.on_tick(&TickRecord {
+            tick,
+            time_ns: tick * dt_ns,
+            poses: &poses,
+            turrets: &turrets,
+            scans: &scans,
+            outputs: &outputs,
+            errors,
+            shape_error,
+            contacts: world.contacts(),
+            clearance,
+        });
+
+        // Convergence: the criterion must hold for `hold_ticks` consecutive ticks.
+        if errors.max_error_rel < scenario.convergence.max_error_rel {
+            let start = *window_start.get_or_insert(tick);
+            if converged_step.is_none() && tick + 1 - start >= hold_ticks {
+                converged_step = Some(start);
+                observer.on_event(&Event::Converged {
+                    tick,
+                    since_tick: start,
+                });
+            }
+        } else {
+            window_start = None;
+            converged_step = None;
+        }
+
+        let commands: Vec<DriveCommand> = outputs
+            .iter()
+            .map(|o| o.as_ref().map_or(DriveCommand::STOP, |o| o.command))
+            .collect();
+        world.step(&commands, &vec![0.0; n]);
+        if world.contacts() > contacts_seen {
+            for (a, b) in world.touching_pairs() {
+                observer.on_event(&Event::Contact { tick, a, b });
+            }
+            contacts_seen = world.contacts();
+        }
+        let after = world.poses();
+        for i in 0..n {
+            odometry[i] = EgoMotion {
+                translation: Rotation2::new(-poses[i].heading)
+                    * (after[i].position() - poses[i].position()),
+                rotation: crate::world::wrap_angle(after[i].heading - poses[i].heading),
+            };
+        }
+        last_errors = errors;
+        final_poses = poses;
+        steps_run = tick + 1;
+    }
+    for (id, msg) in team.shutdown() {
+        if let Some(entry) = failed.iter_mut().find(|(r, _)| *r == id) {
+            entry.1 = format!("panicked: {msg}");
+        } else {
+            failed.push((id, format!("panicked: {msg}")));
+        }
+    }
+    let final_positions: Vec<Vector2<f64>> = final_poses.iter().map(Pose2D::position).collect();
+    let shape = metrics::shape_error(f, &final_positions);
+    let s = f.scale();
+    let converged = converged_step.is_some();
+    let (radio_sent, radio_lost) = radio.counts();
+    timing.wall_s = started.elapsed().as_secs_f64();
+    timing.actor_round_trip_us = round_trip_total.as_secs_f64() * 1e6 / steps_run.max(1) as f64;
+    Ok(RunSummary {
+        robots: n,
+        steps: steps_run,
+        dt: scenario.dt,
+        seed: scenario.seed,
+        law: scenario.law.name().to_owned(),
+        formation: f.name().to_owned(),
+        scale: s,
+        converged,
+        converged_step,
+        convergence_threshold_rel: scenario.convergence.max_error_rel,
+        convergence_hold_s: scenario.convergence.hold_s,
+        wrong_shape: !converged && shape / s > scenario.convergence.wrong_shape_rel,
+        final_max_error: last_errors.max_error,
+        final_max_error_rel: last_errors.max_error_rel,
+        final_rms_error: last_errors.rms_error,
+        final_rms_error_rel: last_errors.rms_error_rel,
+        shape_error: shape,
+        shape_error_rel: shape / s,
+        lyapunov_initial,
+        lyapunov_final: last_errors.lyapunov,
+        min_clearance,
+        contacts: world.contacts(),
+        rays_cast,
+        beams,
+        radio_sent,
+        radio_lost,
+        failed_robots: failed,
+        interrupted,
+        timing,
+    })
+}
+
+/// Whether `law` is one the crate's robots run (all of [`Law::ALL`]).
+pub fn supported_law(law: Law) -> bool {
+    Law::ALL.contains(&law)
+}
