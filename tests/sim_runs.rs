@@ -1,36 +1,363 @@
-//! Simulator runs (fixed seeds: each run is a few hundred milliseconds).
+//! Simulator properties, one module per topic. Runs are expensive (≈0.5 s for 4000
+//! ticks), so they use fixed seeds rather than proptest.
 
-use formation_core::{Formation, law::Law};
-use formation_sim::{Scenario, run, run::NoObserver};
+use std::sync::atomic::AtomicBool;
+
+use formation_core::{
+    Formation,
+    law::Law,
+    robot::{Controller, Robot, RobotInput, RobotOutput},
+};
+use formation_sim::{
+    Observer, Scenario, TickRecord, run,
+    run::{NoObserver, robot_config, run_with},
+};
 
 fn defensive(law: Law, seed: u64) -> Scenario {
-    let mut s = Scenario::new(Formation::defensive(8.0).unwrap());
+    let mut s = Scenario::new(Formation::defensive(8.0).expect("the built-in square is valid"));
     s.law = law;
     s.seed = seed;
     s
 }
 
-#[test]
-fn explore() {
-    for law in [Law::Squared, Law::Seed] {
-        for seed in 0..10 {
-            let r = run(&defensive(law, seed), &mut NoObserver).unwrap();
-            println!(
-                "{} seed {seed}: conv {} step {:?} maxrel {:.3} shape {:.3} V {:.1}->{:.3} clear {:.2} contacts {} rays {} wall {:.3} rt {:.1}us lidar {:.3}",
-                r.law,
-                r.converged,
-                r.converged_step,
-                r.final_max_error_rel,
-                r.shape_error_rel,
-                r.lyapunov_initial,
-                r.lyapunov_final,
-                r.min_clearance,
-                r.contacts,
-                r.rays_cast,
-                r.timing.wall_s,
-                r.timing.actor_round_trip_us,
-                r.timing.lidar_s
-            );
+/// Records V and a bit-exact fingerprint of every tick's poses and commands.
+#[derive(Default)]
+struct Recorder {
+    lyapunov: Vec<f64>,
+    fingerprint: Vec<u64>,
+}
+
+impl Observer for Recorder {
+    fn on_tick(&mut self, r: &TickRecord<'_>) {
+        self.lyapunov.push(r.errors.lyapunov);
+        let mut h: u64 = 0xcbf29ce484222325;
+        let mut mix = |x: f64| {
+            h ^= x.to_bits();
+            h = h.wrapping_mul(0x100000001b3);
+        };
+        for p in r.poses {
+            mix(p.x);
+            mix(p.y);
+            mix(p.heading);
         }
+        for o in r.outputs.iter().flatten() {
+            mix(o.command.forward);
+            mix(o.command.yaw_rate);
+        }
+        self.fingerprint.push(h);
+    }
+}
+
+mod convergence {
+    use super::*;
+
+    /// Squared law, tracked tanks, lidar noise σ = 2 cm and 1% dropout, 10% radio loss:
+    /// every fixed seed converges (max error < 2% of S held 5 s) with no hull contact.
+    #[test]
+    fn squared_law_square_converges_without_contacts_for_fixed_seeds() {
+        for seed in [0, 1, 2, 3, 4, 5] {
+            let r = run(&defensive(Law::Squared, seed), &mut NoObserver).unwrap();
+            assert!(r.converged, "seed {seed}: {r:?}");
+            assert_eq!(r.contacts, 0, "seed {seed}");
+            assert!(r.min_clearance > 0.0, "seed {seed}");
+            assert!(r.shape_error_rel < 0.02, "seed {seed}");
+        }
+    }
+
+    /// Seed 0 is a known wrong-rectangle start for the source's law: V stops decreasing
+    /// well above zero and the label-free shape error stays high (not just a relabelling).
+    #[test]
+    fn seed_law_reproduces_a_wrong_rectangle() {
+        let mut rec = Recorder::default();
+        let r = run(&defensive(Law::Seed, 0), &mut rec).unwrap();
+        assert!(!r.converged);
+        assert!(r.wrong_shape, "{r:?}");
+        assert!(r.shape_error_rel > 0.05);
+        let late = rec.lyapunov[3000];
+        let last = *rec.lyapunov.last().unwrap();
+        assert!(last > 1.0, "V = {last}");
+        assert!(
+            (late - last).abs() < 0.01 * late,
+            "V still moving: {late} → {last}"
+        );
+    }
+}
+
+mod determinism {
+    use super::*;
+
+    /// Same seed ⇒ identical summaries (but for wall-clock timing) and identical per-tick
+    /// poses and commands, bit for bit; another seed ⇒ another run.
+    #[test]
+    fn same_seed_replays_bit_for_bit_and_another_seed_differs() {
+        let mut s = defensive(Law::Squared, 7);
+        s.steps = 1500;
+        let (mut a, mut b, mut c) = (
+            Recorder::default(),
+            Recorder::default(),
+            Recorder::default(),
+        );
+        let mut ra = run(&s, &mut a).unwrap();
+        let mut rb = run(&s, &mut b).unwrap();
+        ra.timing = Default::default();
+        rb.timing = Default::default();
+        assert_eq!(ra, rb);
+        assert_eq!(a.fingerprint, b.fingerprint);
+        s.seed = 8;
+        run(&s, &mut c).unwrap();
+        assert_ne!(a.fingerprint, c.fingerprint);
+    }
+}
+
+mod isolation {
+    use super::*;
+
+    /// API-level check: a robot's controller receives exactly these four fields. The
+    /// exhaustive destructuring stops compiling if anyone adds a field (a pose, say), so
+    /// that change cannot slip in unreviewed. `RobotInput` lives in `formation-core`,
+    /// which does not depend on the simulator, so none of its fields can be the sim's
+    /// ground truth; robot threads capture only their controller and channel ends.
+    #[test]
+    fn robot_threads_receive_only_scan_inbox_odometry_and_tick() {
+        let RobotInput {
+            tick,
+            scan,
+            inbox,
+            odometry,
+        } = RobotInput::default();
+        let _: (
+            u64,
+            formation_core::perception::LidarScan,
+            Vec<formation_core::association::PeerReport>,
+        ) = (tick, scan, inbox);
+        let _: formation_core::association::EgoMotion = odometry;
+    }
+}
+
+mod faults {
+    use super::*;
+
+    struct PanicsAt(Robot, u64);
+    impl Controller for PanicsAt {
+        fn step(&mut self, input: RobotInput) -> RobotOutput {
+            assert!(input.tick < self.1, "robot hit by a shell");
+            self.0.step(input)
+        }
+    }
+
+    struct Hangs;
+    impl Controller for Hangs {
+        fn step(&mut self, _: RobotInput) -> RobotOutput {
+            std::thread::sleep(std::time::Duration::from_millis(400));
+            RobotOutput::default()
+        }
+    }
+
+    /// A robot whose thread panics is reported by id; the run goes on to the end with it
+    /// stopped, and every other thread is joined.
+    #[test]
+    fn a_panicking_robot_is_reported_and_the_run_ends_cleanly() {
+        let mut s = defensive(Law::Squared, 1);
+        s.steps = 300;
+        let controllers: Vec<Box<dyn Controller>> = (0..4)
+            .map(|id| {
+                let robot = Robot::new(robot_config(&s, id)).unwrap();
+                if id == 2 {
+                    Box::new(PanicsAt(robot, 50)) as Box<dyn Controller>
+                } else {
+                    Box::new(robot)
+                }
+            })
+            .collect();
+        let r = run_with(
+            &s,
+            &mut NoObserver,
+            &AtomicBool::new(false),
+            Some(controllers),
+        )
+        .unwrap();
+        assert_eq!(r.steps, 300);
+        assert_eq!(r.failed_robots.len(), 1);
+        assert_eq!(r.failed_robots[0].0, 2);
+        assert!(
+            r.failed_robots[0].1.contains("robot hit by a shell"),
+            "{:?}",
+            r.failed_robots
+        );
+    }
+
+    /// A robot that does not answer within the timeout is reported and the run finishes.
+    #[test]
+    fn a_silent_robot_times_out_without_hanging_the_run() {
+        let mut s = defensive(Law::Squared, 1);
+        s.steps = 20;
+        s.robot_timeout_ms = 50;
+        let controllers: Vec<Box<dyn Controller>> = (0..4)
+            .map(|id| {
+                if id == 3 {
+                    Box::new(Hangs) as Box<dyn Controller>
+                } else {
+                    Box::new(Robot::new(robot_config(&s, id)).unwrap())
+                }
+            })
+            .collect();
+        let r = run_with(
+            &s,
+            &mut NoObserver,
+            &AtomicBool::new(false),
+            Some(controllers),
+        )
+        .unwrap();
+        assert_eq!(r.steps, 20);
+        assert_eq!(r.failed_robots.len(), 1);
+        assert_eq!(r.failed_robots[0].0, 3);
+        assert!(r.failed_robots[0].1.contains("no answer"));
+    }
+
+    /// The stop flag (Ctrl-C in the CLI) ends a run early and says so.
+    #[test]
+    fn the_stop_flag_interrupts_a_run() {
+        let s = defensive(Law::Squared, 1);
+        let r = run_with(&s, &mut NoObserver, &AtomicBool::new(true), None).unwrap();
+        assert!(r.interrupted);
+        assert_eq!(r.steps, 0);
+    }
+}
+
+mod lidar {
+    use formation_core::nalgebra::Vector2;
+    use formation_sim::{
+        lidar::Lidar,
+        scenario::{DriveSpec, HullSpec, LidarSpec},
+        seeds::{Purpose, stream},
+        world::{Pose2D, World},
+    };
+    use formation_tests::{Hull, ray_hits};
+
+    fn world(poses: &[Pose2D]) -> World {
+        World::new(poses, &HullSpec::default(), &DriveSpec::default(), 0.05)
+    }
+
+    /// A scan of a known hull at a known pose matches the analytic ranges within 5σ, on
+    /// every beam, and hits only where the analytic ray hits.
+    #[test]
+    fn scan_of_a_known_hull_matches_analytic_ranges() {
+        let sigma = 0.01;
+        let spec = LidarSpec {
+            noise_sigma: sigma,
+            dropout: 0.0,
+            ..LidarSpec::default()
+        };
+        let me = Pose2D {
+            x: 3.0,
+            y: -2.0,
+            heading: 0.7,
+        };
+        let other = Pose2D {
+            x: 11.0,
+            y: 4.0,
+            heading: -0.4,
+        };
+        let w = world(&[me, other]);
+        let mut lidar = Lidar::new(&spec, stream(1, Purpose::Lidar(0)));
+        let (scan, stats) = lidar.scan(&w, 0, &me);
+        // The other hull in my sensor frame.
+        let rel = formation_core::nalgebra::Rotation2::new(-me.heading)
+            * Vector2::new(other.x - me.x, other.y - me.y);
+        let hull = Hull {
+            centre: rel,
+            yaw: other.heading - me.heading,
+            length: 2.4,
+            width: 1.4,
+        };
+        let mut hits = 0;
+        for (k, r) in scan.ranges.iter().enumerate() {
+            match ray_hits(&hull, scan.beam_angle(k)) {
+                Some(t) => {
+                    hits += 1;
+                    assert!((r - t).abs() < 5.0 * sigma + 1e-4, "beam {k}: {r} vs {t}");
+                }
+                None => assert!(
+                    !r.is_finite(),
+                    "beam {k} hit nothing analytically but returned {r}"
+                ),
+            }
+        }
+        assert!(hits >= 5, "{hits} hits");
+        // The broad phase casts only inside the hull's sector: a small fraction of beams.
+        assert!(
+            stats.rays_cast < 40 && stats.rays_cast >= hits as u64,
+            "{stats:?}"
+        );
+    }
+
+    /// The fraction of hitting beams that return nothing matches the dropout setting.
+    #[test]
+    fn dropout_rate_matches_its_setting() {
+        let spec = LidarSpec {
+            dropout: 0.3,
+            noise_sigma: 0.0,
+            ..LidarSpec::default()
+        };
+        let me = Pose2D::default();
+        let w = world(&[
+            me,
+            Pose2D {
+                x: 4.0,
+                y: 0.0,
+                heading: 1.5,
+            },
+            Pose2D {
+                x: -3.0,
+                y: 3.0,
+                heading: 0.2,
+            },
+        ]);
+        let mut clean = Lidar::new(
+            &LidarSpec {
+                dropout: 0.0,
+                ..spec.clone()
+            },
+            stream(2, Purpose::Lidar(0)),
+        );
+        let reference = clean.scan(&w, 0, &me).0;
+        let mut lidar = Lidar::new(&spec, stream(2, Purpose::Lidar(0)));
+        let (mut hitting, mut dropped) = (0u32, 0u32);
+        for _ in 0..200 {
+            let scan = lidar.scan(&w, 0, &me).0;
+            for (a, b) in reference.ranges.iter().zip(&scan.ranges) {
+                if a.is_finite() {
+                    hitting += 1;
+                    dropped += u32::from(!b.is_finite());
+                }
+            }
+        }
+        let rate = dropped as f64 / hitting as f64;
+        // 200 scans × ~60 hitting beams: the standard error is about 0.008.
+        assert!(
+            (rate - 0.3).abs() < 0.03,
+            "dropout {rate} over {hitting} beams"
+        );
+    }
+
+    /// A robot alone in the world sees nothing: its own hull is never hit (nor cast at).
+    #[test]
+    fn own_hull_is_never_hit() {
+        let me = Pose2D {
+            x: 1.0,
+            y: 2.0,
+            heading: 0.3,
+        };
+        let w = world(&[me]);
+        let mut lidar = Lidar::new(
+            &LidarSpec {
+                mount_x: 0.5,
+                ..LidarSpec::default()
+            },
+            stream(3, Purpose::Lidar(0)),
+        );
+        let (scan, stats) = lidar.scan(&w, 0, &me);
+        assert!(scan.ranges.iter().all(|r| !r.is_finite()));
+        assert_eq!(stats.rays_cast, 0);
     }
 }

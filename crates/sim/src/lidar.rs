@@ -91,31 +91,41 @@ impl Lidar {
             rays_cast: 0,
         };
         let origin_v = Vector::new(origin.0 as f32, origin.1 as f32);
-        for (k, range) in ranges.iter_mut().enumerate() {
-            let angle = angle_min + k as f64 * increment;
-            let mut best: Option<f64> = None;
-            for (lo, hi, shape, hull_pose) in &candidates {
-                if !angle_in(angle, *lo, *hi) {
+        let full_circle = (self.spec.fov - std::f64::consts::TAU).abs() < 1e-9;
+        // Cast each candidate's sector: beam indices k with lo ≤ angle_min + k·inc ≤ hi
+        // (modulo 2π on a full circle), keeping the nearest hit per beam.
+        for (lo, hi, shape, hull_pose) in &candidates {
+            let first = ((lo - angle_min) / increment).ceil() as i64;
+            let last = ((hi - angle_min) / increment).floor() as i64;
+            for k in first..=last {
+                let k = if full_circle {
+                    k.rem_euclid(beams as i64) as usize
+                } else if k < 0 || k >= beams as i64 {
                     continue;
-                }
-                let world_angle = pose.heading + angle;
-                let dir = Vector::new(world_angle.cos() as f32, world_angle.sin() as f32);
-                let ray = Ray::new(origin_v, dir);
+                } else {
+                    k as usize
+                };
+                let world_angle = pose.heading + angle_min + k as f64 * increment;
+                let ray = Ray::new(
+                    origin_v,
+                    Vector::new(world_angle.cos() as f32, world_angle.sin() as f32),
+                );
                 stats.rays_cast += 1;
                 if let Some(t) = shape.cast_ray(hull_pose, &ray, self.spec.range_max as f32, true) {
-                    let t = t as f64;
-                    best = Some(best.map_or(t, |b: f64| b.min(t)));
+                    ranges[k] = ranges[k].min(t as f64);
                 }
             }
-            // Draws only for beams that hit: the same seed gives the same geometry, so the
-            // stream stays in step on replay, and misses cost nothing.
-            if let Some(t) = best {
-                let dropped = self.rng.random::<f64>() < self.spec.dropout;
-                let r = t + self.noise.sample(&mut self.rng) + self.spec.bias;
-                if !dropped && r > 0.0 && r <= self.spec.range_max {
-                    *range = r;
-                }
-            }
+        }
+        // Noise and dropout, in beam order, only for beams that hit: the same seed gives
+        // the same geometry, so the stream stays in step on replay, and misses cost nothing.
+        for range in ranges.iter_mut().filter(|r| r.is_finite()) {
+            let dropped = self.rng.random::<f64>() < self.spec.dropout;
+            let r = *range + self.noise.sample(&mut self.rng) + self.spec.bias;
+            *range = if !dropped && r > 0.0 && r <= self.spec.range_max {
+                r
+            } else {
+                f64::INFINITY
+            };
         }
         let scan = LidarScan {
             angle_min,
@@ -125,13 +135,4 @@ impl Lidar {
         };
         (scan, stats)
     }
-}
-
-/// Whether `angle` lies in the sector [lo, hi] (hi − lo ≤ 2π), modulo 2π.
-fn angle_in(angle: f64, lo: f64, hi: f64) -> bool {
-    if hi - lo >= std::f64::consts::TAU {
-        return true;
-    }
-    let offset = (angle - lo).rem_euclid(std::f64::consts::TAU);
-    offset <= hi - lo
 }

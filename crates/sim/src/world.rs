@@ -54,8 +54,10 @@ pub struct World {
 impl World {
     /// A world with one tank per pose.
     pub fn new(poses: &[Pose2D], hull: &HullSpec, drive: &DriveSpec, dt: f64) -> Self {
-        let mut physics = PhysicsWorld::default();
-        physics.gravity = Vector::ZERO;
+        let mut physics = PhysicsWorld {
+            gravity: Vector::ZERO,
+            ..PhysicsWorld::default()
+        };
         physics.integration_parameters.dt = dt as f32;
         let mut bodies = Vec::with_capacity(poses.len());
         let mut colliders = Vec::with_capacity(poses.len());
