@@ -1,2 +1,239 @@
-//! The `formation` command line (work in progress).
-fn main() {}
+//! The `formation` command line: glue between the user and `formation-sim`.
+//!
+//! It parses arguments, builds a [`Scenario`], calls the simulator and reports. Errors are
+//! printed once, with context; exit codes: 0 success, 2 bad input, 1 a run that could not
+//! complete.
+
+mod bench;
+mod scenarios;
+mod sweep;
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use formation_core::law::Law;
+use formation_sim::{RunSummary, run::NoObserver};
+
+/// Decentralized, lidar-only formation control: run, sweep, check, benchmark.
+#[derive(Parser)]
+#[command(name = "formation", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// Options shared by every command that builds a scenario.
+#[derive(clap::Args, Clone)]
+struct ScenarioArgs {
+    /// Built-in scenario: defensive, offensive, offensive1, patrol.
+    scenario: String,
+    /// Run seed (spawn, lidar noise, radio loss all derive from it).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Ticks to run (dt = 0.05 s by default).
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Control law: seed (the source report's) or squared.
+    #[arg(long, value_parser = parse_law)]
+    law: Option<Law>,
+    /// Robots: replaces the built-in shape by a regular n-gon of the same side.
+    #[arg(long)]
+    robots: Option<usize>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one scenario and print a summary.
+    Run {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// Write the run summary as JSON to this file.
+        #[arg(long)]
+        summary: Option<PathBuf>,
+        /// Print nothing but errors.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Run many seeds in parallel and report success rate and failure modes.
+    Sweep {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// Number of seeds (0..N, offset by --seed).
+        #[arg(long, default_value_t = 100)]
+        seeds: u64,
+        /// Parallel runs (default: available cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print the rigidity report of a scenario's formation, without running.
+    Check {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+    },
+    /// Measure robot-steps/s, rays/s and actor round trip for 4, 16 and 64 robots.
+    Bench {
+        /// Repetitions per size (the median is printed).
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+    },
+}
+
+fn parse_law(s: &str) -> Result<Law, String> {
+    Law::from_name(s).ok_or_else(|| {
+        let names: Vec<_> = Law::ALL.iter().map(|l| l.name()).collect();
+        format!("unknown law {s:?}; expected one of: {}", names.join(", "))
+    })
+}
+
+/// A failure and the exit code it deserves.
+enum Failure {
+    BadInput(anyhow::Error),
+    Run(anyhow::Error),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match dispatch(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure::BadInput(e)) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+        Err(Failure::Run(e)) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn dispatch(cli: Cli) -> Result<(), Failure> {
+    match cli.command {
+        Command::Run {
+            scenario,
+            summary,
+            quiet,
+        } => {
+            let s = scenarios::build(&scenario).map_err(Failure::BadInput)?;
+            if !quiet && std::io::stderr().is_terminal() {
+                eprintln!(
+                    "running {} ({} robots, law {}, seed {}, {} ticks)…",
+                    s.formation.name(),
+                    s.formation.len(),
+                    s.law.name(),
+                    s.seed,
+                    s.steps
+                );
+            }
+            let r = formation_sim::run(&s, &mut NoObserver).map_err(|e| Failure::Run(e.into()))?;
+            if let Some(path) = summary {
+                let json = serde_json::to_string_pretty(&r).map_err(|e| Failure::Run(e.into()))?;
+                std::fs::write(&path, json + "\n").map_err(|e| {
+                    Failure::Run(anyhow::anyhow!("writing {}: {e}", path.display()))
+                })?;
+            }
+            if !quiet {
+                print_summary(&r);
+            }
+            Ok(())
+        }
+        Command::Sweep {
+            scenario,
+            seeds,
+            jobs,
+            json,
+        } => {
+            let s = scenarios::build(&scenario).map_err(Failure::BadInput)?;
+            if seeds == 0 {
+                return Err(Failure::BadInput(anyhow::anyhow!(
+                    "--seeds must be at least 1"
+                )));
+            }
+            let report = sweep::sweep(&s, seeds, jobs).map_err(Failure::Run)?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&report).map_err(|e| Failure::Run(e.into()))?
+                );
+            } else {
+                sweep::print(&report);
+            }
+            Ok(())
+        }
+        Command::Check { scenario } => {
+            let s = scenarios::build(&scenario).map_err(Failure::BadInput)?;
+            let r = s.formation.rigidity();
+            println!(
+                "formation {} ({} robots, {} edges, scale {} m)",
+                s.formation.name(),
+                r.robots,
+                r.edges,
+                s.formation.scale()
+            );
+            println!(
+                "rigidity matrix rank {} of {} (tolerance {:e} × largest singular value)",
+                r.rank,
+                r.required_rank,
+                formation_core::rigidity::RANK_TOLERANCE
+            );
+            println!("infinitesimally rigid: {}", r.infinitesimally_rigid);
+            println!("rigidity eigenvalue: {:.4}", r.rigidity_eigenvalue);
+            println!("laplacian lambda2: {:.4}", r.laplacian_lambda2);
+            println!("globally rigid: {:?}", r.global);
+            if !r.infinitesimally_rigid {
+                return Err(Failure::BadInput(anyhow::anyhow!(
+                    "formation {} is not infinitesimally rigid (rank {} < {}): distances alone cannot hold its shape",
+                    s.formation.name(),
+                    r.rank,
+                    r.required_rank
+                )));
+            }
+            Ok(())
+        }
+        Command::Bench { repeat } => bench::bench(repeat.max(1)).map_err(Failure::Run),
+    }
+}
+
+fn print_summary(r: &RunSummary) {
+    let outcome = if r.converged {
+        format!(
+            "converged at step {} ({:.1} s)",
+            r.converged_step.unwrap_or(0),
+            r.converged_step.unwrap_or(0) as f64 * r.dt
+        )
+    } else if r.wrong_shape {
+        "WRONG SHAPE (stalled away from the target shape)".to_owned()
+    } else {
+        "not converged".to_owned()
+    };
+    println!(
+        "{} · {} robots · law {} · seed {} · {} steps: {}",
+        r.formation, r.robots, r.law, r.seed, r.steps, outcome
+    );
+    println!(
+        "  final max error {:.3} m ({:.2}% of S), rms {:.3} m, shape error {:.3} m ({:.2}% of S)",
+        r.final_max_error,
+        100.0 * r.final_max_error_rel,
+        r.final_rms_error,
+        r.shape_error,
+        100.0 * r.shape_error_rel
+    );
+    println!(
+        "  V {:.2} → {:.4} m², contacts {}, min clearance {:.2} m",
+        r.lyapunov_initial, r.lyapunov_final, r.contacts, r.min_clearance
+    );
+    println!(
+        "  {} rays cast for {} beams, radio {} sent / {} lost, wall {:.3} s",
+        r.rays_cast, r.beams, r.radio_sent, r.radio_lost, r.timing.wall_s
+    );
+    for (id, why) in &r.failed_robots {
+        println!("  robot {id} failed: {why}");
+    }
+    if r.interrupted {
+        println!("  (interrupted)");
+    }
+}

@@ -175,12 +175,28 @@ impl Associator {
         if free_detections.is_empty() || free_peers.is_empty() {
             return identities;
         }
-        let cost = |k: usize, r: &PeerReport| {
-            range_list_disagreement(detections, k, &r.ranges, self.params.range_tolerance)
-        };
-        let costs: Vec<f64> = free_detections
+        // Signatures once per detection, peer lists sorted once per peer, so that each
+        // lookup is a binary search: this match dominates the tick in large teams.
+        let sorted: Vec<Vec<f64>> = free_peers
             .iter()
-            .flat_map(|&k| free_peers.iter().map(move |r| cost(k, r)))
+            .map(|r| {
+                let mut v: Vec<f64> = r.ranges.iter().copied().filter(|x| x.is_finite()).collect();
+                v.sort_by(f64::total_cmp);
+                v
+            })
+            .collect();
+        let tolerance = self.params.range_tolerance;
+        let signatures: Vec<Signature> = free_detections
+            .iter()
+            .map(|&k| Signature::of(detections, k))
+            .collect();
+        let costs: Vec<f64> = signatures
+            .iter()
+            .flat_map(|sig| {
+                sorted
+                    .iter()
+                    .map(move |ranges| sig.disagreement(ranges, tolerance))
+            })
             .collect();
         let cols = free_peers.len();
         let best = assign(&costs, free_detections.len(), cols);
@@ -210,34 +226,59 @@ impl Associator {
     }
 }
 
-/// How badly peer `j`'s radioed ranges disagree with the hypothesis "my detection k is j",
-/// in metres. The shared edge |p_k| must appear in j's list (full weight); the distances
-/// from p_k to my other detections should too (half weight, each capped at twice the
-/// tolerance so that one occluded robot does not veto the match).
-fn range_list_disagreement(
-    detections: &[Detection],
-    k: usize,
-    peer_ranges: &[f64],
-    tolerance: f64,
-) -> f64 {
-    let nearest = |x: f64| {
-        peer_ranges
+/// Most distances from a candidate to my other detections used in its signature: the
+/// nearest ones, which the candidate is also most likely to see. Bounding it keeps the
+/// radio match O(detections × peers) per tick in large teams.
+const SIGNATURE_LEN: usize = 8;
+
+/// What peer j should have measured if my detection k is j: the shared edge |p_k| and
+/// the distances from p_k to my nearest other detections.
+struct Signature {
+    edge: f64,
+    others: Vec<f64>,
+}
+
+impl Signature {
+    fn of(detections: &[Detection], k: usize) -> Self {
+        let p_k = detections[k].centre_in_body;
+        let mut others: Vec<f64> = detections
             .iter()
-            .map(|r| (r - x).abs())
-            .fold(f64::INFINITY, f64::min)
-    };
-    let p_k = detections[k].centre_in_body;
-    let edge = nearest(p_k.norm());
-    let others: Vec<f64> = detections
-        .iter()
-        .enumerate()
-        .filter(|&(m, _)| m != k)
-        .map(|(_, d)| nearest((d.centre_in_body - p_k).norm()).min(2.0 * tolerance))
-        .collect();
-    let mean_other = if others.is_empty() {
-        0.0
-    } else {
-        others.iter().sum::<f64>() / others.len() as f64
-    };
-    edge + 0.5 * mean_other
+            .enumerate()
+            .filter(|&(m, _)| m != k)
+            .map(|(_, d)| (d.centre_in_body - p_k).norm())
+            .collect();
+        others.sort_by(f64::total_cmp);
+        others.truncate(SIGNATURE_LEN);
+        Self {
+            edge: p_k.norm(),
+            others,
+        }
+    }
+
+    /// How badly a peer's radioed ranges (sorted ascending) disagree with this
+    /// signature, m. The shared edge must appear in the peer's list (full weight); the
+    /// other distances should too (half weight, each capped at twice the tolerance so
+    /// that one occluded robot does not veto the match).
+    fn disagreement(&self, sorted_peer_ranges: &[f64], tolerance: f64) -> f64 {
+        let nearest = |x: f64| {
+            let i = sorted_peer_ranges.partition_point(|&r| r < x);
+            let above = sorted_peer_ranges.get(i).map_or(f64::INFINITY, |r| r - x);
+            let below = i
+                .checked_sub(1)
+                .and_then(|j| sorted_peer_ranges.get(j))
+                .map_or(f64::INFINITY, |r| x - r);
+            above.min(below)
+        };
+        let others: f64 = self
+            .others
+            .iter()
+            .map(|&x| nearest(x).min(2.0 * tolerance))
+            .sum();
+        let mean_other = if self.others.is_empty() {
+            0.0
+        } else {
+            others / self.others.len() as f64
+        };
+        nearest(self.edge) + 0.5 * mean_other
+    }
 }

@@ -3,7 +3,7 @@
 //! For each candidate orientation θ the rectangle is placed so that the faces facing the
 //! sensor pass through the extreme returns (a face the sensor sees broadside is centred
 //! on its returns), and scored by the squared distance of every return to the rectangle's
-//! boundary. θ is searched coarse to fine over [0, π): 18 + 8 + 8 evaluations.
+//! boundary. θ is searched coarse to fine over [0, π): 36 + 8 + 8 evaluations.
 //!
 //! Boundary distance alone cannot tell an end face seen broadside (1.4 m of returns)
 //! from part of a side face: both fit perfectly. Free space can: a convex hull's face
@@ -31,8 +31,8 @@ pub struct HullFit {
 pub fn fit(points: &[Vector2<f64>], length: f64, width: f64, beam_spacing: f64) -> HullFit {
     let pi = std::f64::consts::PI;
     let mut best = place(points, 0.0, length, width, beam_spacing);
-    let mut step = pi / 18.0;
-    for k in 1..18 {
+    let mut step = pi / 36.0;
+    for k in 1..36 {
         let candidate = place(points, k as f64 * step, length, width, beam_spacing);
         if candidate.cost < best.cost {
             best = candidate;

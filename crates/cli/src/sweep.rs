@@ -1,0 +1,159 @@
+//! `formation sweep`: many seeded runs in parallel, one report.
+
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use formation_sim::{RunSummary, Scenario, run::NoObserver};
+use serde::Serialize;
+
+/// What a sweep found. Stable, snake_case: scripts read it.
+#[derive(Debug, Serialize)]
+pub struct SweepReport {
+    /// Formation name.
+    pub formation: String,
+    /// Law name.
+    pub law: String,
+    /// Runs made.
+    pub runs: u64,
+    /// Runs that converged.
+    pub converged: u64,
+    /// `converged / runs`.
+    pub success_rate: f64,
+    /// Runs that stalled in a wrong shape.
+    pub wrong_shape: u64,
+    /// Runs that neither converged nor ended in a wrong shape (still moving, relabelled…).
+    pub not_converged: u64,
+    /// Runs with at least one hull contact.
+    pub runs_with_contacts: u64,
+    /// Hull contacts over all runs.
+    pub contacts: u64,
+    /// Smallest hull gap over all runs, m.
+    pub min_clearance: f64,
+    /// Median convergence step over converged runs.
+    pub converged_step_p50: Option<u64>,
+    /// 99th percentile convergence step over converged runs.
+    pub converged_step_p99: Option<u64>,
+    /// Control period, s (step × dt = time).
+    pub dt: f64,
+    /// Seeds that did not converge, for `formation run --seed`.
+    pub failed_seeds: Vec<u64>,
+    /// Seeds that ended in a wrong shape.
+    pub wrong_shape_seeds: Vec<u64>,
+    /// Wall time of the sweep, s.
+    pub wall_s: f64,
+}
+
+/// Run seeds `base..base + n` of `scenario` on `jobs` threads.
+pub fn sweep(scenario: &Scenario, n: u64, jobs: Option<usize>) -> anyhow::Result<SweepReport> {
+    let started = std::time::Instant::now();
+    let jobs = jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |p| p.get()))
+        .max(1);
+    let base = scenario.seed;
+    let next = AtomicU64::new(0);
+    let results: Mutex<Vec<RunSummary>> = Mutex::new(Vec::with_capacity(n as usize));
+    let errors: Mutex<Vec<String>> = Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for _ in 0..jobs {
+            scope.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    if k >= n {
+                        break;
+                    }
+                    let mut s = scenario.clone();
+                    s.seed = base + k;
+                    match formation_sim::run(&s, &mut NoObserver) {
+                        Ok(r) => results.lock().unwrap_or_else(|p| p.into_inner()).push(r),
+                        Err(e) => errors
+                            .lock()
+                            .unwrap_or_else(|p| p.into_inner())
+                            .push(format!("seed {}: {e}", s.seed)),
+                    }
+                    if k % 50 == 49 {
+                        eprintln!("sweep: {}/{} runs", k + 1, n);
+                    }
+                }
+            });
+        }
+    });
+    let errors = errors.into_inner().unwrap_or_else(|p| p.into_inner());
+    if let Some(first) = errors.first() {
+        anyhow::bail!("{} runs could not complete; first: {first}", errors.len());
+    }
+    let mut results = results.into_inner().unwrap_or_else(|p| p.into_inner());
+    results.sort_by_key(|r| r.seed);
+    let mut steps: Vec<u64> = results.iter().filter_map(|r| r.converged_step).collect();
+    steps.sort_unstable();
+    let percentile = |p: f64| {
+        (!steps.is_empty())
+            .then(|| steps[((p * (steps.len() - 1) as f64).round() as usize).min(steps.len() - 1)])
+    };
+    let converged = results.iter().filter(|r| r.converged).count() as u64;
+    let wrong_shape = results.iter().filter(|r| r.wrong_shape).count() as u64;
+    Ok(SweepReport {
+        formation: scenario.formation.name().to_owned(),
+        law: scenario.law.name().to_owned(),
+        runs: results.len() as u64,
+        converged,
+        success_rate: converged as f64 / results.len().max(1) as f64,
+        wrong_shape,
+        not_converged: results.len() as u64 - converged - wrong_shape,
+        runs_with_contacts: results.iter().filter(|r| r.contacts > 0).count() as u64,
+        contacts: results.iter().map(|r| r.contacts).sum(),
+        min_clearance: results
+            .iter()
+            .map(|r| r.min_clearance)
+            .fold(f64::INFINITY, f64::min),
+        converged_step_p50: percentile(0.5),
+        converged_step_p99: percentile(0.99),
+        dt: scenario.dt,
+        failed_seeds: results
+            .iter()
+            .filter(|r| !r.converged)
+            .map(|r| r.seed)
+            .collect(),
+        wrong_shape_seeds: results
+            .iter()
+            .filter(|r| r.wrong_shape)
+            .map(|r| r.seed)
+            .collect(),
+        wall_s: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// Human-readable report.
+pub fn print(r: &SweepReport) {
+    let t = |s: Option<u64>| s.map_or("-".to_owned(), |s| format!("{:.1} s", s as f64 * r.dt));
+    println!(
+        "{} · law {} · {} runs: success {:.1}% ({} converged, {} wrong shape, {} not converged)",
+        r.formation,
+        r.law,
+        r.runs,
+        100.0 * r.success_rate,
+        r.converged,
+        r.wrong_shape,
+        r.not_converged
+    );
+    println!(
+        "  convergence time p50 {} p99 {}; contacts {} in {} runs; worst clearance {:.2} m; {:.1} s wall",
+        t(r.converged_step_p50),
+        t(r.converged_step_p99),
+        r.contacts,
+        r.runs_with_contacts,
+        r.min_clearance,
+        r.wall_s
+    );
+    if !r.failed_seeds.is_empty() {
+        let shown: Vec<String> = r.failed_seeds.iter().take(20).map(u64::to_string).collect();
+        println!(
+            "  failed seeds: {}{}",
+            shown.join(" "),
+            if r.failed_seeds.len() > 20 {
+                " …"
+            } else {
+                ""
+            }
+        );
+    }
+}
