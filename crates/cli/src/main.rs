@@ -5,16 +5,20 @@
 //! complete.
 
 mod bench;
+mod plot;
 mod scenarios;
 mod sweep;
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
+use anyhow::Context;
 use clap::{Parser, Subcommand};
 use formation_core::law::Law;
-use formation_sim::{RunSummary, run::NoObserver};
+use formation_sim::{Observer, RunSummary, TickRecord, log::McapLogger, run::run_with};
 
 /// Decentralized, lidar-only formation control: run, sweep, check, benchmark.
 #[derive(Parser)]
@@ -27,7 +31,7 @@ struct Cli {
 /// Options shared by every command that builds a scenario.
 #[derive(clap::Args, Clone)]
 struct ScenarioArgs {
-    /// Built-in scenario: defensive, offensive, offensive1, patrol.
+    /// Built-in scenario (defensive, offensive, offensive1, patrol) or a TOML file.
     scenario: String,
     /// Run seed (spawn, lidar noise, radio loss all derive from it).
     #[arg(long)]
@@ -49,9 +53,15 @@ enum Command {
     Run {
         #[command(flatten)]
         scenario: ScenarioArgs,
+        /// MCAP log to write (default: runs/<scenario>-seed<seed>.mcap).
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// Write the run summary as JSON to this file.
         #[arg(long)]
         summary: Option<PathBuf>,
+        /// Write an SVG plot (trajectories, target shape, error and V over time).
+        #[arg(long)]
+        plot: Option<PathBuf>,
         /// Print nothing but errors.
         #[arg(long)]
         quiet: bool,
@@ -70,10 +80,18 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Print the rigidity report of a scenario's formation, without running.
+    /// Validate a scenario and print its formation's rigidity report, without running.
     Check {
         #[command(flatten)]
         scenario: ScenarioArgs,
+    },
+    /// Read an MCAP log back: topics, schemas, counts, time span, final errors.
+    Inspect {
+        /// The .mcap file.
+        file: PathBuf,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Measure robot-steps/s, rays/s and actor round trip for 4, 16 and 64 robots.
     Bench {
@@ -115,31 +133,87 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
     match cli.command {
         Command::Run {
             scenario,
+            out,
             summary,
+            plot,
             quiet,
         } => {
             let s = scenarios::build(&scenario).map_err(Failure::BadInput)?;
-            if !quiet && std::io::stderr().is_terminal() {
-                eprintln!(
-                    "running {} ({} robots, law {}, seed {}, {} ticks)…",
-                    s.formation.name(),
-                    s.formation.len(),
-                    s.law.name(),
-                    s.seed,
-                    s.steps
-                );
-            }
-            let r = formation_sim::run(&s, &mut NoObserver).map_err(|e| Failure::Run(e.into()))?;
-            if let Some(path) = summary {
+            let out = out.unwrap_or_else(|| {
+                PathBuf::from(format!(
+                    "runs/{}-seed{}.mcap",
+                    scenarios::short_name(&scenario),
+                    s.seed
+                ))
+            });
+            let stop = Arc::new(AtomicBool::new(false));
+            let handler_stop = Arc::clone(&stop);
+            // Ctrl-C stops the run at the next tick; the log is then finished normally.
+            let _ = ctrlc::set_handler(move || handler_stop.store(true, Ordering::Relaxed));
+            let logger = McapLogger::create(&out, &s).map_err(|e| Failure::Run(e.into()))?;
+            let progress = Progress::new(!quiet && std::io::stderr().is_terminal(), s.steps);
+            let mut recorder = plot::PlotRecorder::default();
+            let mut observers = (logger, (progress, &mut recorder));
+            let result = run_with(&s, &mut observers, &stop, None);
+            let (logger, (progress, _)) = observers;
+            progress.finish();
+            // The log is finished whether or not the run succeeded: nothing logged is lost.
+            let log_path = logger.finish();
+            let r = result.map_err(|e| Failure::Run(e.into()))?;
+            let log_path = log_path.map_err(|e| Failure::Run(e.into()))?;
+            if let Some(path) = &summary {
                 let json = serde_json::to_string_pretty(&r).map_err(|e| Failure::Run(e.into()))?;
-                std::fs::write(&path, json + "\n").map_err(|e| {
-                    Failure::Run(anyhow::anyhow!("writing {}: {e}", path.display()))
-                })?;
+                std::fs::write(path, json + "\n")
+                    .with_context(|| format!("writing {}", path.display()))
+                    .map_err(Failure::Run)?;
+            }
+            if let Some(path) = &plot {
+                let title = format!("{} · law {} · seed {}", r.formation, r.law, r.seed);
+                plot::render(path, &s.formation, &recorder, &title).map_err(Failure::Run)?;
             }
             if !quiet {
                 print_summary(&r);
+                println!("  log: {}", log_path.display());
+                if let Some(path) = &plot {
+                    println!("  plot: {}", path.display());
+                }
+            }
+            if r.interrupted {
+                return Err(Failure::Run(anyhow::anyhow!(
+                    "interrupted after {} steps; the log is complete up to there",
+                    r.steps
+                )));
             }
             Ok(())
+        }
+        Command::Inspect { file, json } => {
+            let bytes = std::fs::read(&file)
+                .with_context(|| format!("cannot read {}", file.display()))
+                .map_err(Failure::BadInput)?;
+            let report = formation_sim::log_reader::inspect(&bytes);
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&report).map_err(|e| Failure::Run(e.into()))?
+                );
+            } else {
+                print_inspection(&file, &report);
+            }
+            match report.problems.first() {
+                None => Ok(()),
+                Some(first) => {
+                    let more = report.problems.len() - 1;
+                    let more = if more > 0 {
+                        format!(" (and {more} more problems)")
+                    } else {
+                        String::new()
+                    };
+                    Err(Failure::BadInput(anyhow::anyhow!(
+                        "{}: {first}{more}",
+                        file.display()
+                    )))
+                }
+            }
         }
         Command::Sweep {
             scenario,
@@ -195,6 +269,78 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
         Command::Bench { repeat } => bench::bench(repeat.max(1)).map_err(Failure::Run),
+    }
+}
+
+/// A progress bar on stderr (hidden when not a terminal or `--quiet`).
+struct Progress(indicatif::ProgressBar);
+
+impl Progress {
+    fn new(visible: bool, steps: u64) -> Self {
+        if !visible {
+            return Self(indicatif::ProgressBar::hidden());
+        }
+        let bar = indicatif::ProgressBar::new(steps);
+        if let Ok(style) =
+            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} ticks {elapsed} {msg}")
+        {
+            bar.set_style(style);
+        }
+        Self(bar)
+    }
+
+    fn finish(&self) {
+        self.0.finish_and_clear();
+    }
+}
+
+impl Observer for Progress {
+    fn on_tick(&mut self, r: &TickRecord<'_>) {
+        if r.tick % 50 == 0 {
+            self.0.set_position(r.tick);
+            self.0
+                .set_message(format!("max error {:.2} m", r.errors.max_error));
+        }
+    }
+}
+
+fn print_inspection(file: &std::path::Path, r: &formation_sim::log_reader::Inspection) {
+    println!(
+        "{}: {} messages over {:.2} s of simulated time",
+        file.display(),
+        r.messages,
+        r.duration_s
+    );
+    let meta = |k: &str| r.formation.get(k).map_or("?", String::as_str);
+    if !r.formation.is_empty() {
+        println!(
+            "  formation {} ({} robots, scale {} m), law {}, seed {}",
+            meta("name"),
+            meta("robots"),
+            meta("scale"),
+            meta("law"),
+            meta("seed")
+        );
+    }
+    for t in &r.topics {
+        println!(
+            "  {:<24} {:<24} {:<9} {:>7} messages",
+            t.topic, t.schema, t.encoding, t.messages
+        );
+    }
+    if let Some(e) = &r.final_errors {
+        println!(
+            "  final (tick {}): max error {:.3} m ({:.2}% of S), rms {:.3} m, shape error {:.3} m, V {:.4} m²",
+            e.tick,
+            e.max_error,
+            100.0 * e.max_error_rel,
+            e.rms_error,
+            e.shape_error,
+            e.lyapunov
+        );
+    }
+    for p in &r.problems {
+        println!("  problem: {p}");
     }
 }
 

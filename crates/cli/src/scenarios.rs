@@ -1,52 +1,79 @@
-//! Built-in scenarios and command-line overrides.
+//! Where a scenario comes from: a built-in name (the files in `scenarios/`, compiled in)
+//! or a TOML file, then the command-line overrides.
 
 use anyhow::{Context, bail};
-use formation_core::Formation;
-use formation_sim::Scenario;
+use formation_sim::{Scenario, scenario_file::ScenarioFile};
 
 use crate::ScenarioArgs;
 
-/// Side (or scale) of every built-in shape, m.
-pub const BUILTIN_SCALE: f64 = 8.0;
+/// Built-in scenarios: the files of `scenarios/`, so that a user copies one and edits it.
+pub const BUILTINS: [(&str, &str); 4] = [
+    (
+        "defensive",
+        include_str!("../../../scenarios/defensive.toml"),
+    ),
+    (
+        "offensive",
+        include_str!("../../../scenarios/offensive.toml"),
+    ),
+    (
+        "offensive1",
+        include_str!("../../../scenarios/offensive1.toml"),
+    ),
+    ("patrol", include_str!("../../../scenarios/patrol.toml")),
+];
 
 /// The scenario a user asked for, validated.
 pub fn build(args: &ScenarioArgs) -> anyhow::Result<Scenario> {
     let name = args.scenario.as_str();
-    let Some(formation) = Formation::builtin(name, BUILTIN_SCALE) else {
-        bail!(
-            "unknown scenario {name:?}; built-ins are: {}",
-            Formation::BUILTIN_NAMES.join(", ")
-        );
+    let (origin, text) = match BUILTINS.iter().find(|(n, _)| *n == name) {
+        Some((n, text)) => (format!("built-in scenario {n}"), (*text).to_owned()),
+        None if name.ends_with(".toml") || std::path::Path::new(name).exists() => {
+            let text = std::fs::read_to_string(name)
+                .with_context(|| format!("cannot read scenario file {name}"))?;
+            (name.to_owned(), text)
+        }
+        None => {
+            let names: Vec<&str> = BUILTINS.iter().map(|(n, _)| *n).collect();
+            bail!(
+                "unknown scenario {name:?}: not a built-in ({}) and not a .toml file",
+                names.join(", ")
+            );
+        }
     };
-    let mut formation = formation.with_context(|| format!("built-in scenario {name}"))?;
+    let mut file = ScenarioFile::parse(&text, &origin)?;
     if let Some(n) = args.robots {
         if n < 3 {
             bail!("--robots {n}: a formation needs at least 3 robots");
         }
-        if n != formation.len() {
-            formation = Formation::regular_polygon(n, BUILTIN_SCALE)?;
+        if file.formation.builtin.is_none() {
+            bail!(
+                "--robots applies to built-in shapes only; {origin} gives its own vertices or distances"
+            );
+        }
+        file.formation.robots = Some(n);
+        // Space grows with the team so that the spawn clearance stays satisfiable.
+        if let formation_sim::scenario::SpawnSpec::Box { max, min, .. } = &mut file.spawn {
+            let grow = (n as f64 / 4.0).sqrt().max(1.0);
+            max[0] = min[0] + (max[0] - min[0]) * grow;
+            max[1] = min[1] + (max[1] - min[1]) * grow;
         }
     }
-    let mut s = Scenario::new(formation);
     if let Some(seed) = args.seed {
-        s.seed = seed;
+        file.seed = Some(seed);
     }
     if let Some(steps) = args.steps {
-        s.steps = steps;
+        file.steps = Some(steps);
     }
     if let Some(law) = args.law {
-        s.law = law;
+        file.law = Some(law);
     }
-    // Space grows with the team so that spawn clearance stays satisfiable.
-    let n = s.formation.len() as f64;
-    if n > 4.0 {
-        let side = 30.0 * (n / 4.0).sqrt();
-        s.spawn = formation_sim::scenario::SpawnSpec::Box {
-            min: [0.0, 0.0],
-            max: [side, side],
-            clearance: 1.0,
-        };
-    }
-    s.validate().with_context(|| format!("scenario {name}"))?;
-    Ok(s)
+    Ok(file.into_scenario(&origin)?)
+}
+
+/// A short name for log paths: the built-in name or the file stem.
+pub fn short_name(args: &ScenarioArgs) -> String {
+    std::path::Path::new(&args.scenario)
+        .file_stem()
+        .map_or_else(|| "run".to_owned(), |s| s.to_string_lossy().into_owned())
 }

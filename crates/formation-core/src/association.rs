@@ -63,6 +63,7 @@ impl EgoMotion {
 /// Association settings. SI units.
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct AssociationParams {
     /// Largest jump of a tracked neighbour between ticks, m.
     pub gate: f64,

@@ -8,7 +8,10 @@
 //!   and an angular broad-phase so that only beams that can hit are cast.
 //! - [`radio`]: lossy, delayed broadcast of what robots measured.
 //! - [`actor`]: one named OS thread per robot, lockstep over channels.
+//! - [`log`]: MCAP logging with Foxglove schemas, written on a logger thread.
+//! - [`log_reader`]: reading a log back (topics, counts, errors recomputed).
 //! - [`run`]: the runner, its [`run::Observer`] hook and the [`run::RunSummary`].
+//! - [`scenario_file`]: TOML scenario files, validated with errors naming file and field.
 //! - [`seeds`]: one run seed split per purpose and per robot.
 //!
 //! Ground truth lives in [`world`] and in what the runner hands to observers; robot
@@ -17,9 +20,12 @@
 
 pub mod actor;
 pub mod lidar;
+pub mod log;
+pub mod log_reader;
 pub mod radio;
 pub mod run;
 pub mod scenario;
+pub mod scenario_file;
 pub mod seeds;
 pub mod world;
 

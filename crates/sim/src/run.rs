@@ -98,6 +98,27 @@ pub trait Observer {
     fn on_event(&mut self, _event: &Event) {}
 }
 
+/// Two observers in one (e.g. a logger and a progress bar).
+impl<A: Observer, B: Observer> Observer for (A, B) {
+    fn on_tick(&mut self, record: &TickRecord<'_>) {
+        self.0.on_tick(record);
+        self.1.on_tick(record);
+    }
+    fn on_event(&mut self, event: &Event) {
+        self.0.on_event(event);
+        self.1.on_event(event);
+    }
+}
+
+impl<T: Observer + ?Sized> Observer for &mut T {
+    fn on_tick(&mut self, record: &TickRecord<'_>) {
+        (**self).on_tick(record);
+    }
+    fn on_event(&mut self, event: &Event) {
+        (**self).on_event(event);
+    }
+}
+
 /// An observer that ignores everything.
 pub struct NoObserver;
 impl Observer for NoObserver {}

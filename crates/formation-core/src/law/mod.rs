@@ -28,6 +28,7 @@ pub struct NeighbourView {
 /// Gains and limits shared by the laws. All fields SI.
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct LawParams {
     /// k_v of the `seed` law, 1/s.
     pub k_v: f64,

@@ -1,0 +1,215 @@
+//! `--plot`: an SVG of a run like the source report's figures: every tank's trajectory
+//! from spawn to final pose (hull heading and turret drawn), the target shape aligned on
+//! the final positions, and panels of max distance error and V over time. plotters' SVG
+//! backend writes text as SVG `<text>`, so no system fonts are needed.
+
+use std::path::Path;
+
+use anyhow::Context;
+use formation_core::Formation;
+use formation_sim::{Observer, TickRecord};
+use plotters::prelude::*;
+
+/// Collects what the plot needs, every tick.
+#[derive(Default)]
+pub struct PlotRecorder {
+    times: Vec<f64>,
+    max_error: Vec<f64>,
+    lyapunov: Vec<f64>,
+    tracks: Vec<Vec<(f64, f64)>>,
+    last_poses: Vec<(f64, f64, f64)>,
+    last_turrets: Vec<f64>,
+}
+
+impl Observer for PlotRecorder {
+    fn on_tick(&mut self, r: &TickRecord<'_>) {
+        self.times.push(r.time_ns as f64 * 1e-9);
+        self.max_error.push(r.errors.max_error);
+        self.lyapunov.push(r.errors.lyapunov);
+        if self.tracks.is_empty() {
+            self.tracks = vec![Vec::new(); r.poses.len()];
+        }
+        for (track, p) in self.tracks.iter_mut().zip(r.poses) {
+            track.push((p.x, p.y));
+        }
+        self.last_poses = r.poses.iter().map(|p| (p.x, p.y, p.heading)).collect();
+        self.last_turrets = r.turrets.to_vec();
+    }
+}
+
+const COLOURS: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+];
+
+/// Write the SVG.
+pub fn render(
+    path: &Path,
+    formation: &Formation,
+    rec: &PlotRecorder,
+    title: &str,
+) -> anyhow::Result<()> {
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating {}", parent.display()))?;
+    }
+    let root = SVGBackend::new(path, (1300, 800)).into_drawing_area();
+    draw(&root, formation, rec, title)
+        .map_err(|e| anyhow::anyhow!("drawing {}: {e}", path.display()))?;
+    root.present()
+        .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+    Ok(())
+}
+
+type DrawResult = Result<(), Box<dyn std::error::Error>>;
+
+fn draw(
+    root: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+    formation: &Formation,
+    rec: &PlotRecorder,
+    title: &str,
+) -> DrawResult {
+    root.fill(&WHITE)?;
+    let (left, right) = root.split_horizontally(800);
+    let (top, bottom) = right.split_vertically(400);
+
+    // Trajectories, with equal axis scales.
+    let all: Vec<(f64, f64)> = rec.tracks.iter().flatten().copied().collect();
+    let (mut x0, mut x1, mut y0, mut y1) = all.iter().fold(
+        (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ),
+        |b, p| (b.0.min(p.0), b.1.max(p.0), b.2.min(p.1), b.3.max(p.1)),
+    );
+    if !x0.is_finite() {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    }
+    let span = (x1 - x0).max(y1 - y0) + 6.0;
+    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let mut chart = ChartBuilder::on(&left)
+        .caption(title, ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(35)
+        .y_label_area_size(45)
+        .build_cartesian_2d(
+            cx - span / 2.0..cx + span / 2.0,
+            cy - span / 2.0..cy + span / 2.0,
+        )?;
+    chart
+        .configure_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .draw()?;
+
+    // Target shape, aligned (same labels, best rotation) on the final positions.
+    if rec.last_poses.len() == formation.len() {
+        let target = formation.target_positions();
+        let n = target.len() as f64;
+        let (px, py) = rec
+            .last_poses
+            .iter()
+            .fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
+        let (mut dot, mut cross) = (0.0, 0.0);
+        for (t, p) in target.iter().zip(&rec.last_poses) {
+            let (qx, qy) = (p.0 - px, p.1 - py);
+            dot += t.x * qx + t.y * qy;
+            cross += t.x * qy - t.y * qx;
+        }
+        let (s, c) = cross.atan2(dot).sin_cos();
+        let placed: Vec<(f64, f64)> = target
+            .iter()
+            .map(|t| (px + c * t.x - s * t.y, py + s * t.x + c * t.y))
+            .collect();
+        for &(i, j) in formation.edges() {
+            chart.draw_series(LineSeries::new(
+                [placed[i], placed[j]],
+                RGBColor(170, 170, 170).stroke_width(1),
+            ))?;
+        }
+        chart
+            .draw_series(
+                placed
+                    .iter()
+                    .map(|&p| Circle::new(p, 6, RGBColor(120, 120, 120).stroke_width(1))),
+            )?
+            .label("target shape (aligned)")
+            .legend(|(x, y)| Circle::new((x, y), 5, RGBColor(120, 120, 120)));
+    }
+    for (i, track) in rec.tracks.iter().enumerate() {
+        let colour = COLOURS[i % COLOURS.len()];
+        chart
+            .draw_series(LineSeries::new(
+                track.iter().copied(),
+                colour.stroke_width(2),
+            ))?
+            .label(format!("robot {i}"))
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 15, y)], colour.stroke_width(2)));
+        if let Some(&start) = track.first() {
+            chart.draw_series([Cross::new(start, 5, colour.stroke_width(2))])?;
+        }
+        if let Some(&(x, y, heading)) = rec.last_poses.get(i) {
+            let turret = heading + rec.last_turrets.get(i).copied().unwrap_or(0.0);
+            chart.draw_series([TriangleMarker::new((x, y), 6, colour.filled())])?;
+            chart.draw_series(LineSeries::new(
+                [(x, y), (x + 2.0 * heading.cos(), y + 2.0 * heading.sin())],
+                colour.stroke_width(3),
+            ))?;
+            chart.draw_series(LineSeries::new(
+                [(x, y), (x + 3.0 * turret.cos(), y + 3.0 * turret.sin())],
+                BLACK.stroke_width(1),
+            ))?;
+        }
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+
+    let t_end = rec.times.last().copied().unwrap_or(1.0).max(1e-9);
+    let e_max = rec
+        .max_error
+        .iter()
+        .copied()
+        .fold(0.0_f64, f64::max)
+        .max(1e-6)
+        * 1.05;
+    let mut errors = ChartBuilder::on(&top)
+        .caption("max distance error (m)", ("sans-serif", 16))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..t_end, 0.0..e_max)?;
+    errors.configure_mesh().x_desc("time (s)").draw()?;
+    errors.draw_series(LineSeries::new(
+        rec.times.iter().copied().zip(rec.max_error.iter().copied()),
+        RED.stroke_width(2),
+    ))?;
+
+    let floor = 1e-4;
+    let v_max = rec.lyapunov.iter().copied().fold(floor, f64::max) * 2.0;
+    let mut lyap = ChartBuilder::on(&bottom)
+        .caption("V = ½ Σ (d − d*)² (m², log)", ("sans-serif", 16))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..t_end, (floor..v_max).log_scale())?;
+    lyap.configure_mesh().x_desc("time (s)").draw()?;
+    lyap.draw_series(LineSeries::new(
+        rec.times
+            .iter()
+            .copied()
+            .zip(rec.lyapunov.iter().map(|v| v.max(floor))),
+        BLUE.stroke_width(2),
+    ))?;
+    Ok(())
+}

@@ -1,0 +1,632 @@
+//! MCAP logging with Foxglove's well-known schemas, written off the control loop.
+//!
+//! [`McapLogger`] is an [`Observer`]: on the sim thread it encodes each tick into
+//! protobuf/JSON messages (cheap) and hands them over a channel to a logger thread that
+//! compresses and writes them (the slow part). Every `flush_every_ticks` the logger ends
+//! the current chunk and flushes the file, so a killed process leaves every completed
+//! chunk recoverable. [`McapLogger::finish`] writes the summary; dropping the logger
+//! without calling it finishes the file too (on error paths), so what was logged is
+//! never lost. Message log and publish times are simulated time; nothing in the file
+//! depends on the wall clock, so the same seed gives a byte-identical file.
+//!
+//! Topics (frames: `world`, `robot_{i}/base_link`, `robot_{i}/turret`):
+//!
+//! | topic | schema | what |
+//! |---|---|---|
+//! | `/tf` | `foxglove.FrameTransforms` | world → robot_i/base_link → robot_i/turret, every tick |
+//! | `/robot_{i}/scan` | `foxglove.LaserScan` | robot i's own scan, in its sensor pose on base_link |
+//! | `/robot_{i}/detections` | `foxglove.SceneUpdate` | what robot i perceived: hull centres, named or not |
+//! | `/robot_{i}/command` | JSON | its desired velocity, drive command, identities |
+//! | `/scene` | `foxglove.SceneUpdate` | hulls, turrets, formation edges coloured by error |
+//! | `/metrics` | JSON | V, max/RMS distance error, shape error, contacts, clearance |
+//! | `/ground_truth` | JSON | poses of every robot (what `formation inspect` recomputes from) |
+//! | `/log` | `foxglove.Log` | events: converged, contact, robot failed |
+//!
+//! The file's metadata record `formation` holds the target distances, edges and scale.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::thread::JoinHandle;
+
+use crossbeam_channel::{Sender, unbounded};
+use foxglove::Encode;
+use foxglove::schemas::{
+    Color, CubePrimitive, FrameTransform, FrameTransforms, LaserScan, LinePrimitive, Log, Point3,
+    Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, TextPrimitive, Timestamp, Vector3,
+    line_primitive, log,
+};
+use serde_json::json;
+use thiserror::Error;
+
+use crate::Scenario;
+use crate::run::{Event, Observer, TickRecord};
+
+/// Why logging failed.
+#[derive(Debug, Error)]
+pub enum LogError {
+    /// The file could not be created or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// File.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// The MCAP writer failed.
+    #[error("{path}: MCAP: {source}")]
+    Mcap {
+        /// File.
+        path: PathBuf,
+        /// Cause.
+        source: mcap::McapError,
+    },
+    /// The logger thread ended unexpectedly.
+    #[error("{0}: the logger thread stopped")]
+    Thread(PathBuf),
+}
+
+/// Topic names, for users and for `inspect`.
+pub mod topics {
+    /// Frame transforms.
+    pub const TF: &str = "/tf";
+    /// Scene of hulls and edges.
+    pub const SCENE: &str = "/scene";
+    /// Metrics for plots.
+    pub const METRICS: &str = "/metrics";
+    /// Ground-truth poses.
+    pub const GROUND_TRUTH: &str = "/ground_truth";
+    /// Events.
+    pub const LOG: &str = "/log";
+    /// Robot i's scan.
+    pub fn scan(i: usize) -> String {
+        format!("/robot_{i}/scan")
+    }
+    /// Robot i's detections.
+    pub fn detections(i: usize) -> String {
+        format!("/robot_{i}/detections")
+    }
+    /// Robot i's command.
+    pub fn command(i: usize) -> String {
+        format!("/robot_{i}/command")
+    }
+}
+
+enum Record {
+    Message {
+        channel: u16,
+        time_ns: u64,
+        data: Vec<u8>,
+    },
+    Flush,
+}
+
+struct Channels {
+    tf: u16,
+    scene: u16,
+    metrics: u16,
+    ground_truth: u16,
+    log: u16,
+    scan: Vec<u16>,
+    detections: Vec<u16>,
+    command: Vec<u16>,
+}
+
+/// An observer that writes the run to an MCAP file.
+pub struct McapLogger {
+    path: PathBuf,
+    tx: Option<Sender<Record>>,
+    thread: Option<JoinHandle<Result<(), LogError>>>,
+    channels: Channels,
+    flush_every_ticks: u64,
+    scale: f64,
+    edges: Vec<(usize, usize)>,
+    targets: Vec<f64>,
+    hull: (f64, f64),
+    mount: (f64, f64),
+    dt_ns: u64,
+}
+
+const JSON_COMMAND_SCHEMA: &str = r#"{"type":"object","properties":{"forward":{"type":"number"},"lateral":{"type":"number"},"yaw_rate":{"type":"number"},"velocity_in_body":{"type":"array","items":{"type":"number"}},"identities":{"type":"array"}}}"#;
+const JSON_METRICS_SCHEMA: &str = r#"{"type":"object","properties":{"time_s":{"type":"number"},"lyapunov":{"type":"number"},"max_error":{"type":"number"},"max_error_rel":{"type":"number"},"rms_error":{"type":"number"},"shape_error":{"type":"number"},"contacts":{"type":"integer"},"clearance":{"type":"number"}}}"#;
+const JSON_TRUTH_SCHEMA: &str = r#"{"type":"object","properties":{"tick":{"type":"integer"},"poses":{"type":"array","items":{"type":"array","items":{"type":"number"}}},"turrets":{"type":"array","items":{"type":"number"}}}}"#;
+
+impl McapLogger {
+    /// Create `path` (its parent directories too) and start the logger thread.
+    pub fn create(path: impl AsRef<Path>, scenario: &Scenario) -> Result<Self, LogError> {
+        let path = path.as_ref().to_path_buf();
+        let io = |source| LogError::Io {
+            path: path.clone(),
+            source,
+        };
+        let mc = |source| LogError::Mcap {
+            path: path.clone(),
+            source,
+        };
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(io)?;
+        }
+        let file = File::create(&path).map_err(io)?;
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .profile("")
+            .chunk_size(Some(1 << 20))
+            .create(BufWriter::new(file))
+            .map_err(mc)?;
+        let n = scenario.formation.len();
+        let no_meta = BTreeMap::new();
+        let mut protobuf_channel =
+            |schema: Option<foxglove::Schema>, topic: &str| -> Result<u16, LogError> {
+                let schema = schema.ok_or_else(|| LogError::Thread(path.clone()))?;
+                let id = writer
+                    .add_schema(&schema.name, &schema.encoding, &schema.data)
+                    .map_err(mc)?;
+                writer
+                    .add_channel(id, topic, "protobuf", &no_meta)
+                    .map_err(mc)
+            };
+        let tf = protobuf_channel(FrameTransforms::get_schema(), topics::TF)?;
+        let scene = protobuf_channel(SceneUpdate::get_schema(), topics::SCENE)?;
+        let log = protobuf_channel(Log::get_schema(), topics::LOG)?;
+        let mut scan = Vec::with_capacity(n);
+        let mut detections = Vec::with_capacity(n);
+        for i in 0..n {
+            scan.push(protobuf_channel(LaserScan::get_schema(), &topics::scan(i))?);
+            detections.push(protobuf_channel(
+                SceneUpdate::get_schema(),
+                &topics::detections(i),
+            )?);
+        }
+        let mut json_channel = |name: &str, schema: &str, topic: &str| -> Result<u16, LogError> {
+            let id = writer
+                .add_schema(name, "jsonschema", schema.as_bytes())
+                .map_err(mc)?;
+            writer.add_channel(id, topic, "json", &no_meta).map_err(mc)
+        };
+        let metrics = json_channel("formation.Metrics", JSON_METRICS_SCHEMA, topics::METRICS)?;
+        let ground_truth = json_channel(
+            "formation.GroundTruth",
+            JSON_TRUTH_SCHEMA,
+            topics::GROUND_TRUTH,
+        )?;
+        let command = (0..n)
+            .map(|i| {
+                json_channel(
+                    "formation.Command",
+                    JSON_COMMAND_SCHEMA,
+                    &topics::command(i),
+                )
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let f = &scenario.formation;
+        let mut meta = BTreeMap::new();
+        meta.insert("name".to_owned(), f.name().to_owned());
+        meta.insert("robots".to_owned(), n.to_string());
+        meta.insert("scale".to_owned(), format!("{}", f.scale()));
+        meta.insert(
+            "target_distances".to_owned(),
+            json!(f.target_distances()).to_string(),
+        );
+        meta.insert("edges".to_owned(), json!(f.edges()).to_string());
+        meta.insert("law".to_owned(), scenario.law.name().to_owned());
+        meta.insert("seed".to_owned(), scenario.seed.to_string());
+        meta.insert("dt".to_owned(), format!("{}", scenario.dt));
+        meta.insert(
+            "max_error_rel_threshold".to_owned(),
+            format!("{}", scenario.convergence.max_error_rel),
+        );
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: "formation".to_owned(),
+                metadata: meta,
+            })
+            .map_err(mc)?;
+
+        let (tx, rx) = unbounded::<Record>();
+        let thread_path = path.clone();
+        let thread = std::thread::Builder::new()
+            .name("mcap-logger".to_owned())
+            .spawn(move || -> Result<(), LogError> {
+                let mc = |source| LogError::Mcap {
+                    path: thread_path.clone(),
+                    source,
+                };
+                let mut sequence = 0u32;
+                let mut result = Ok(());
+                for record in rx {
+                    let step = match record {
+                        Record::Message {
+                            channel,
+                            time_ns,
+                            data,
+                        } => {
+                            sequence = sequence.wrapping_add(1);
+                            let header = mcap::records::MessageHeader {
+                                channel_id: channel,
+                                sequence,
+                                log_time: time_ns,
+                                publish_time: time_ns,
+                            };
+                            writer.write_to_known_channel(&header, &data)
+                        }
+                        Record::Flush => writer.flush(),
+                    };
+                    if let Err(e) = step {
+                        result = Err(mc(e));
+                        break;
+                    }
+                }
+                // Finish even after an error: whatever chunks were complete stay readable.
+                let finished = writer.finish().map(|_| ()).map_err(mc);
+                result.and(finished)
+            })
+            .map_err(io)?;
+        let targets = f
+            .edges()
+            .iter()
+            .map(|&(i, j)| f.target_distance(i, j))
+            .collect();
+        Ok(Self {
+            path,
+            tx: Some(tx),
+            thread: Some(thread),
+            channels: Channels {
+                tf,
+                scene,
+                metrics,
+                ground_truth,
+                log,
+                scan,
+                detections,
+                command,
+            },
+            flush_every_ticks: 200,
+            scale: f.scale(),
+            edges: f.edges().to_vec(),
+            targets,
+            hull: (scenario.hull.length, scenario.hull.width),
+            mount: (scenario.lidar.mount_x, scenario.lidar.mount_y),
+            dt_ns: (scenario.dt * 1e9).round() as u64,
+        })
+    }
+
+    /// The file being written.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Write the summary section, close the file and join the logger thread.
+    pub fn finish(mut self) -> Result<PathBuf, LogError> {
+        self.close()?;
+        Ok(self.path.clone())
+    }
+
+    fn close(&mut self) -> Result<(), LogError> {
+        self.tx = None;
+        match self.thread.take() {
+            Some(handle) => handle
+                .join()
+                .map_err(|_| LogError::Thread(self.path.clone()))?,
+            None => Ok(()),
+        }
+    }
+
+    fn send(&self, channel: u16, time_ns: u64, data: Vec<u8>) {
+        if let Some(tx) = &self.tx {
+            // A send fails only when the logger thread died; its error surfaces at finish.
+            let _ = tx.send(Record::Message {
+                channel,
+                time_ns,
+                data,
+            });
+        }
+    }
+
+    fn send_protobuf(&self, channel: u16, time_ns: u64, message: &impl Encode) {
+        let mut buf = Vec::with_capacity(message.encoded_len().unwrap_or(256));
+        if message.encode(&mut buf).is_ok() {
+            self.send(channel, time_ns, buf);
+        }
+    }
+
+    fn send_json(&self, channel: u16, time_ns: u64, value: &serde_json::Value) {
+        self.send(channel, time_ns, value.to_string().into_bytes());
+    }
+}
+
+impl Drop for McapLogger {
+    fn drop(&mut self) {
+        let _ = self.close();
+    }
+}
+
+fn timestamp(ns: u64) -> Option<Timestamp> {
+    Some(Timestamp::new(
+        (ns / 1_000_000_000) as u32,
+        (ns % 1_000_000_000) as u32,
+    ))
+}
+
+fn yaw_quaternion(yaw: f64) -> Option<Quaternion> {
+    Some(Quaternion {
+        x: 0.0,
+        y: 0.0,
+        z: (yaw / 2.0).sin(),
+        w: (yaw / 2.0).cos(),
+    })
+}
+
+fn pose(x: f64, y: f64, yaw: f64) -> Option<Pose> {
+    Some(Pose {
+        position: Some(Vector3 { x, y, z: 0.0 }),
+        orientation: yaw_quaternion(yaw),
+    })
+}
+
+fn rgba(r: f64, g: f64, b: f64, a: f64) -> Option<Color> {
+    Some(Color { r, g, b, a })
+}
+
+/// Green at zero error, red at 10% of the scale or more.
+fn error_colour(error_rel: f64) -> Color {
+    let t = (error_rel.abs() / 0.1).clamp(0.0, 1.0);
+    Color {
+        r: t,
+        g: 1.0 - t,
+        b: 0.1,
+        a: 1.0,
+    }
+}
+
+impl Observer for McapLogger {
+    fn on_tick(&mut self, r: &TickRecord<'_>) {
+        let t = r.time_ns;
+        let ch = &self.channels;
+        let n = r.poses.len();
+        let mut transforms = Vec::with_capacity(2 * n);
+        for (i, p) in r.poses.iter().enumerate() {
+            transforms.push(FrameTransform {
+                timestamp: timestamp(t),
+                parent_frame_id: "world".to_owned(),
+                child_frame_id: format!("robot_{i}/base_link"),
+                translation: Some(Vector3 {
+                    x: p.x,
+                    y: p.y,
+                    z: 0.0,
+                }),
+                rotation: yaw_quaternion(p.heading),
+            });
+            transforms.push(FrameTransform {
+                timestamp: timestamp(t),
+                parent_frame_id: format!("robot_{i}/base_link"),
+                child_frame_id: format!("robot_{i}/turret"),
+                translation: Some(Vector3 {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.5,
+                }),
+                rotation: yaw_quaternion(r.turrets.get(i).copied().unwrap_or(0.0)),
+            });
+        }
+        self.send_protobuf(ch.tf, t, &FrameTransforms { transforms });
+
+        for (i, scan) in r.scans.iter().enumerate() {
+            let last =
+                scan.angle_min + scan.angle_increment * scan.ranges.len().saturating_sub(1) as f64;
+            let msg = LaserScan {
+                timestamp: timestamp(t),
+                frame_id: format!("robot_{i}/base_link"),
+                pose: pose(self.mount.0, self.mount.1, 0.0),
+                start_angle: scan.angle_min,
+                end_angle: last,
+                ranges: scan.ranges.clone(),
+                intensities: Vec::new(),
+            };
+            self.send_protobuf(ch.scan[i], t, &msg);
+        }
+
+        for (i, out) in r.outputs.iter().enumerate() {
+            let Some(out) = out else { continue };
+            let spheres = out
+                .detections
+                .iter()
+                .zip(&out.identities)
+                .map(|(d, id)| SpherePrimitive {
+                    pose: pose(d.centre_in_body.x, d.centre_in_body.y, 0.0),
+                    size: Some(Vector3 {
+                        x: 0.5,
+                        y: 0.5,
+                        z: 0.5,
+                    }),
+                    color: if id.is_some() {
+                        rgba(0.2, 0.5, 1.0, 0.9)
+                    } else {
+                        rgba(1.0, 0.6, 0.0, 0.9)
+                    },
+                })
+                .collect();
+            let texts = out
+                .detections
+                .iter()
+                .zip(&out.identities)
+                .map(|(d, id)| TextPrimitive {
+                    pose: pose(d.centre_in_body.x, d.centre_in_body.y, 1.0),
+                    billboard: true,
+                    font_size: 14.0,
+                    scale_invariant: true,
+                    color: rgba(1.0, 1.0, 1.0, 1.0),
+                    text: id.map_or_else(|| "?".to_owned(), |id| format!("{id}")),
+                })
+                .collect();
+            let entity = SceneEntity {
+                timestamp: timestamp(t),
+                frame_id: format!("robot_{i}/base_link"),
+                id: format!("robot_{i}/detections"),
+                spheres,
+                texts,
+                ..Default::default()
+            };
+            self.send_protobuf(
+                ch.detections[i],
+                t,
+                &SceneUpdate {
+                    deletions: vec![],
+                    entities: vec![entity],
+                },
+            );
+            let cmd = json!({
+                "forward": out.command.forward,
+                "lateral": out.command.lateral,
+                "yaw_rate": out.command.yaw_rate,
+                "velocity_in_body": out.velocity_in_body,
+                "identities": out.identities,
+            });
+            self.send_json(ch.command[i], t, &cmd);
+        }
+
+        // Scene: hulls and turrets per robot, formation edges in the world frame.
+        let mut entities = Vec::with_capacity(n + 1);
+        for i in 0..n {
+            entities.push(SceneEntity {
+                timestamp: timestamp(t),
+                frame_id: format!("robot_{i}/base_link"),
+                id: format!("robot_{i}/hull"),
+                cubes: vec![CubePrimitive {
+                    pose: pose(0.0, 0.0, 0.0),
+                    size: Some(Vector3 {
+                        x: self.hull.0,
+                        y: self.hull.1,
+                        z: 0.8,
+                    }),
+                    color: rgba(0.45, 0.5, 0.35, 1.0),
+                }],
+                texts: vec![TextPrimitive {
+                    pose: pose(0.0, 0.0, 1.5),
+                    billboard: true,
+                    font_size: 16.0,
+                    scale_invariant: true,
+                    color: rgba(1.0, 1.0, 1.0, 1.0),
+                    text: format!("{i}"),
+                }],
+                ..Default::default()
+            });
+            entities.push(SceneEntity {
+                timestamp: timestamp(t),
+                frame_id: format!("robot_{i}/turret"),
+                id: format!("robot_{i}/turret"),
+                cubes: vec![CubePrimitive {
+                    pose: pose(0.6, 0.0, 0.0),
+                    size: Some(Vector3 {
+                        x: 1.6,
+                        y: 0.2,
+                        z: 0.2,
+                    }),
+                    color: rgba(0.2, 0.2, 0.2, 1.0),
+                }],
+                ..Default::default()
+            });
+        }
+        let mut points = Vec::with_capacity(2 * self.edges.len());
+        let mut colors = Vec::with_capacity(2 * self.edges.len());
+        for (&(i, j), target) in self.edges.iter().zip(&self.targets) {
+            let (a, b) = (r.poses[i], r.poses[j]);
+            let d = (a.position() - b.position()).norm();
+            let c = error_colour((d - target) / self.scale);
+            points.push(Point3 {
+                x: a.x,
+                y: a.y,
+                z: 0.1,
+            });
+            points.push(Point3 {
+                x: b.x,
+                y: b.y,
+                z: 0.1,
+            });
+            colors.push(c);
+            colors.push(c);
+        }
+        entities.push(SceneEntity {
+            timestamp: timestamp(t),
+            frame_id: "world".to_owned(),
+            id: "formation/edges".to_owned(),
+            lines: vec![LinePrimitive {
+                r#type: line_primitive::Type::LineList as i32,
+                pose: pose(0.0, 0.0, 0.0),
+                thickness: 0.15,
+                scale_invariant: false,
+                points,
+                color: rgba(1.0, 1.0, 1.0, 1.0),
+                colors,
+                indices: vec![],
+            }],
+            ..Default::default()
+        });
+        self.send_protobuf(
+            ch.scene,
+            t,
+            &SceneUpdate {
+                deletions: vec![],
+                entities,
+            },
+        );
+
+        let metrics = json!({
+            "time_s": t as f64 * 1e-9,
+            "lyapunov": r.errors.lyapunov,
+            "max_error": r.errors.max_error,
+            "max_error_rel": r.errors.max_error_rel,
+            "rms_error": r.errors.rms_error,
+            "shape_error": r.shape_error,
+            "contacts": r.contacts,
+            "clearance": r.clearance,
+        });
+        self.send_json(ch.metrics, t, &metrics);
+        let truth = json!({
+            "tick": r.tick,
+            "poses": r.poses.iter().map(|p| [p.x, p.y, p.heading]).collect::<Vec<_>>(),
+            "turrets": r.turrets,
+        });
+        self.send_json(ch.ground_truth, t, &truth);
+
+        if r.tick % self.flush_every_ticks == self.flush_every_ticks - 1 {
+            if let Some(tx) = &self.tx {
+                let _ = tx.send(Record::Flush);
+            }
+        }
+    }
+
+    fn on_event(&mut self, event: &Event) {
+        let (tick, level, message) = match event {
+            Event::Converged { tick, since_tick } => (
+                *tick,
+                log::Level::Info,
+                format!("converged: criterion held since tick {since_tick}"),
+            ),
+            Event::Contact { tick, a, b } => (
+                *tick,
+                log::Level::Warning,
+                format!("contact between robot {a} and robot {b}"),
+            ),
+            Event::RobotFailed {
+                tick,
+                robot,
+                reason,
+            } => (
+                *tick,
+                log::Level::Error,
+                format!("robot {robot} failed: {reason}"),
+            ),
+        };
+        let time_ns = tick * self.dt_ns;
+        let msg = Log {
+            timestamp: timestamp(time_ns),
+            level: level as i32,
+            message,
+            name: "formation".to_owned(),
+            file: String::new(),
+            line: 0,
+        };
+        self.send_protobuf(self.channels.log, time_ns, &msg);
+    }
+}

@@ -1,0 +1,189 @@
+//! Scenario files (TOML). Unknown fields are errors; every value is validated and an
+//! error names the file, the field and the value. The reference for every field is
+//! `scenarios/README.md`; the built-in scenarios are files in `scenarios/` too.
+
+use formation_core::{
+    Formation,
+    association::AssociationParams,
+    law::{Law, LawParams},
+};
+use serde::Deserialize;
+use thiserror::Error;
+
+use crate::Scenario;
+use crate::scenario::{ConvergenceSpec, DriveSpec, HullSpec, LidarSpec, RadioSpec, SpawnSpec};
+
+/// Why a scenario file was rejected. The message names the origin (file path or
+/// built-in name) and the offending field.
+#[derive(Debug, Error)]
+#[error("{origin}: {message}")]
+pub struct ScenarioFileError {
+    /// File path or built-in name.
+    pub origin: String,
+    /// What is wrong, naming the field and value.
+    pub message: String,
+}
+
+/// The `[formation]` table: exactly one of `builtin`, `vertices`, `distances`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FormationSpec {
+    /// `defensive`, `offensive`, `offensive1`, `patrol`, or `polygon` (with `robots`).
+    pub builtin: Option<String>,
+    /// Unit-scale vertices `[[x, y], …]`.
+    pub vertices: Option<Vec<[f64; 2]>>,
+    /// Unit-scale distance matrix.
+    pub distances: Option<Vec<Vec<f64>>>,
+    /// For a built-in: replace it by a regular n-gon of the same side.
+    pub robots: Option<usize>,
+    /// S, metres per unit (default 8).
+    pub scale: Option<f64>,
+    /// Sensing/control graph `[[i, j], …]` (default: complete).
+    pub edges: Option<Vec<[usize; 2]>>,
+}
+
+/// A whole scenario file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// Formation.
+    pub formation: FormationSpec,
+    /// Control law name.
+    pub law: Option<Law>,
+    /// Gains.
+    #[serde(default)]
+    pub gains: LawParams,
+    /// Hulls.
+    #[serde(default)]
+    pub hull: HullSpec,
+    /// Drive.
+    #[serde(default)]
+    pub drive: DriveSpec,
+    /// Lidar.
+    #[serde(default)]
+    pub lidar: LidarSpec,
+    /// Radio.
+    #[serde(default)]
+    pub radio: RadioSpec,
+    /// Association.
+    #[serde(default)]
+    pub association: AssociationParams,
+    /// Spawn.
+    #[serde(default)]
+    pub spawn: SpawnSpec,
+    /// Convergence criterion.
+    #[serde(default)]
+    pub convergence: ConvergenceSpec,
+    /// Control period, s.
+    pub dt: Option<f64>,
+    /// Ticks.
+    pub steps: Option<u64>,
+    /// Seed.
+    pub seed: Option<u64>,
+    /// Robot answer timeout, ms.
+    pub robot_timeout_ms: Option<u64>,
+}
+
+/// Default scale of formations in files, m.
+pub const DEFAULT_SCALE: f64 = 8.0;
+
+impl ScenarioFile {
+    /// Parse TOML text; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, ScenarioFileError> {
+        toml::from_str(text).map_err(|e| ScenarioFileError {
+            origin: origin.to_owned(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Build and validate the scenario.
+    pub fn into_scenario(self, origin: &str) -> Result<Scenario, ScenarioFileError> {
+        let err = |message: String| ScenarioFileError {
+            origin: origin.to_owned(),
+            message,
+        };
+        let formation = self.formation.build().map_err(err)?;
+        let mut s = Scenario::new(formation);
+        s.law = self.law.unwrap_or(s.law);
+        s.gains = self.gains;
+        s.hull = self.hull;
+        s.drive = self.drive;
+        s.lidar = self.lidar;
+        s.radio = self.radio;
+        s.association = self.association;
+        s.spawn = self.spawn;
+        s.convergence = self.convergence;
+        s.dt = self.dt.unwrap_or(s.dt);
+        s.steps = self.steps.unwrap_or(s.steps);
+        s.seed = self.seed.unwrap_or(s.seed);
+        s.robot_timeout_ms = self.robot_timeout_ms.unwrap_or(s.robot_timeout_ms);
+        s.validate().map_err(|e| err(e.to_string()))?;
+        let rigidity = s.formation.rigidity();
+        if !rigidity.infinitesimally_rigid {
+            return Err(err(format!(
+                "formation is not infinitesimally rigid (rigidity matrix rank {} < 2n − 3 = {}): distances alone cannot hold this shape; add edges or move vertices off a line",
+                rigidity.rank, rigidity.required_rank
+            )));
+        }
+        Ok(s)
+    }
+}
+
+impl FormationSpec {
+    /// The formation this table describes.
+    pub fn build(&self) -> Result<Formation, String> {
+        let scale = self.scale.unwrap_or(DEFAULT_SCALE);
+        let given = [
+            self.builtin.is_some(),
+            self.vertices.is_some(),
+            self.distances.is_some(),
+        ];
+        if given.iter().filter(|g| **g).count() != 1 {
+            return Err(
+                "formation: give exactly one of `builtin`, `vertices`, `distances`".to_owned(),
+            );
+        }
+        let mut f = if let Some(name) = &self.builtin {
+            match (name.as_str(), self.robots) {
+                ("polygon", Some(n)) => Formation::regular_polygon(n, scale)
+                    .map_err(|e| format!("formation.robots: {e}"))?,
+                ("polygon", None) => {
+                    return Err("formation.builtin = \"polygon\" needs formation.robots".to_owned());
+                }
+                (_, robots) => {
+                    let f = Formation::builtin(name, scale)
+                        .ok_or_else(|| {
+                            format!(
+                                "formation.builtin = {name:?} is unknown; expected one of: {}, polygon",
+                                Formation::BUILTIN_NAMES.join(", ")
+                            )
+                        })?
+                        .map_err(|e| format!("formation.scale: {e}"))?;
+                    match robots {
+                        Some(n) if n != f.len() => Formation::regular_polygon(n, scale)
+                            .map_err(|e| format!("formation.robots: {e}"))?,
+                        _ => f,
+                    }
+                }
+            }
+        } else if let Some(v) = &self.vertices {
+            let v: Vec<_> = v
+                .iter()
+                .map(|p| formation_core::nalgebra::Vector2::new(p[0], p[1]))
+                .collect();
+            Formation::from_vertices("custom", &v, scale)
+                .map_err(|e| format!("formation.vertices: {e}"))?
+        } else {
+            let d = self.distances.as_deref().unwrap_or_default();
+            Formation::from_distances("custom", d, scale)
+                .map_err(|e| format!("formation.distances: {e}"))?
+        };
+        if let Some(edges) = &self.edges {
+            let e: Vec<(usize, usize)> = edges.iter().map(|e| (e[0], e[1])).collect();
+            f = f
+                .with_edges(&e)
+                .map_err(|e| format!("formation.edges: {e}"))?;
+        }
+        Ok(f)
+    }
+}
