@@ -1,0 +1,445 @@
+//! The real `formation` binary, end to end. One module per topic.
+
+use std::path::{Path, PathBuf};
+
+use assert_cmd::Command;
+
+fn formation() -> Command {
+    Command::cargo_bin("formation").expect("the formation binary is built with the tests")
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir =
+        std::env::temp_dir().join(format!("formation-cli-tests-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+fn run_to(dir: &Path, file: &str, extra: &[&str]) -> PathBuf {
+    run_steps(dir, file, 300, extra)
+}
+
+fn run_steps(dir: &Path, file: &str, steps: u64, extra: &[&str]) -> PathBuf {
+    let out = dir.join(file);
+    let mut cmd = formation();
+    cmd.args([
+        "run",
+        "defensive",
+        "--seed",
+        "3",
+        "--quiet",
+        "--steps",
+        &steps.to_string(),
+        "--out",
+    ])
+    .arg(&out)
+    .args(extra);
+    cmd.assert().success();
+    out
+}
+
+fn inspect_json(path: &Path) -> serde_json::Value {
+    let out = formation()
+        .arg("inspect")
+        .arg(path)
+        .arg("--json")
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("inspect --json prints JSON")
+}
+
+mod logs {
+    use super::*;
+
+    /// A run writes an MCAP file that `inspect` reads back with every topic, one message
+    /// per tick on each per-tick topic, and a time span of (steps − 1) · dt.
+    #[test]
+    fn run_writes_an_mcap_that_inspect_reads_back() {
+        let dir = temp_dir("logs");
+        let log = run_to(&dir, "run.mcap", &[]);
+        let report = inspect_json(&log);
+        assert!(
+            report["problems"].as_array().unwrap().is_empty(),
+            "{report}"
+        );
+        let topics = report["topics"].as_array().unwrap();
+        let count = |t: &str| {
+            topics
+                .iter()
+                .find(|x| x["topic"] == t)
+                .map(|x| x["messages"].as_u64().unwrap())
+        };
+        for t in ["/tf", "/scene", "/metrics", "/ground_truth"] {
+            assert_eq!(count(t), Some(300), "{t}");
+        }
+        for i in 0..4 {
+            assert_eq!(count(&format!("/robot_{i}/scan")), Some(300));
+            assert_eq!(count(&format!("/robot_{i}/detections")), Some(300));
+            assert_eq!(count(&format!("/robot_{i}/command")), Some(300));
+        }
+        let schema = |t: &str| {
+            topics
+                .iter()
+                .find(|x| x["topic"] == t)
+                .map(|x| x["schema"].as_str().unwrap().to_owned())
+        };
+        assert_eq!(schema("/tf").as_deref(), Some("foxglove.FrameTransforms"));
+        assert_eq!(
+            schema("/robot_0/scan").as_deref(),
+            Some("foxglove.LaserScan")
+        );
+        assert_eq!(schema("/scene").as_deref(), Some("foxglove.SceneUpdate"));
+        assert!((report["duration_s"].as_f64().unwrap() - 299.0 * 0.05).abs() < 1e-9);
+    }
+
+    /// The summary JSON has the documented fields, and its final errors agree with what
+    /// `inspect` recomputes from the logged ground truth.
+    #[test]
+    fn summary_json_agrees_with_inspect() {
+        let dir = temp_dir("summary");
+        let summary_path = dir.join("summary.json");
+        let log = run_to(
+            &dir,
+            "run.mcap",
+            &["--summary", summary_path.to_str().unwrap()],
+        );
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&summary_path).unwrap()).unwrap();
+        for field in [
+            "converged",
+            "converged_step",
+            "final_max_error",
+            "final_max_error_rel",
+            "final_rms_error",
+            "shape_error",
+            "lyapunov_initial",
+            "lyapunov_final",
+            "contacts",
+            "min_clearance",
+            "rays_cast",
+            "wall_s",
+            "seed",
+            "law",
+            "robots",
+            "steps",
+        ] {
+            assert!(
+                summary.get(field).is_some(),
+                "summary lacks {field}: {summary}"
+            );
+        }
+        let report = inspect_json(&log);
+        let fin = &report["final_errors"];
+        for (a, b) in [
+            ("final_max_error", "max_error"),
+            ("final_rms_error", "rms_error"),
+            ("shape_error", "shape_error"),
+            ("lyapunov_final", "lyapunov"),
+        ] {
+            let (x, y) = (summary[a].as_f64().unwrap(), fin[b].as_f64().unwrap());
+            assert!(
+                (x - y).abs() < 1e-9 * (1.0 + x.abs()),
+                "{a} = {x} but inspect says {b} = {y}"
+            );
+        }
+    }
+
+    /// Same seed ⇒ byte-identical MCAP files.
+    #[test]
+    fn same_seed_gives_byte_identical_logs() {
+        let dir = temp_dir("bytes");
+        let a = std::fs::read(run_to(&dir, "a.mcap", &[])).unwrap();
+        let b = std::fs::read(run_to(&dir, "b.mcap", &[])).unwrap();
+        assert!(
+            a == b,
+            "logs of the same seed differ ({} vs {} bytes)",
+            a.len(),
+            b.len()
+        );
+    }
+
+    /// A truncated log (a killed writer) is reported as such, and the complete chunks
+    /// before the cut are still read.
+    #[test]
+    fn truncated_log_reports_the_problem_and_what_is_readable() {
+        let dir = temp_dir("truncated");
+        let log = run_steps(&dir, "run.mcap", 1000, &[]);
+        let bytes = std::fs::read(&log).unwrap();
+        let cut = dir.join("cut.mcap");
+        std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+        let out = formation()
+            .arg("inspect")
+            .arg(&cut)
+            .arg("--json")
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2));
+        let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert!(
+            report["problems"].to_string().contains("truncated"),
+            "{report}"
+        );
+        assert!(report["messages"].as_u64().unwrap() > 1000, "{report}");
+        assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
+    }
+
+    /// `--plot` writes an SVG with the trajectories and both panels.
+    #[test]
+    fn plot_writes_an_svg() {
+        let dir = temp_dir("plot");
+        let svg = dir.join("run.svg");
+        run_to(&dir, "run.mcap", &["--plot", svg.to_str().unwrap()]);
+        let text = std::fs::read_to_string(&svg).unwrap();
+        assert!(text.starts_with("<svg") || text.contains("<svg"));
+        assert!(text.contains("robot 3") && text.contains("max distance error"));
+    }
+}
+
+mod bad_input {
+    use super::*;
+
+    /// Each bad input exits 2 with one message naming the problem, and never panics.
+    #[test]
+    fn bad_inputs_exit_2_with_a_message_naming_the_problem() {
+        let dir = temp_dir("bad");
+        let write = |name: &str, text: &str| {
+            let p = dir.join(name);
+            std::fs::write(&p, text).unwrap();
+            p.to_string_lossy().into_owned()
+        };
+        let base = "[formation]\nbuiltin = \"defensive\"\n";
+        let cases: Vec<(Vec<String>, &str)> = vec![
+            (vec!["run".into(), "nosuchshape".into()], "unknown scenario"),
+            (
+                vec![
+                    "run".into(),
+                    dir.join("missing.toml").to_string_lossy().into_owned(),
+                ],
+                "cannot read scenario file",
+            ),
+            (
+                vec![
+                    "run".into(),
+                    write("malformed.toml", "[formation\nbuiltin="),
+                ],
+                "TOML parse error",
+            ),
+            (
+                vec![
+                    "run".into(),
+                    write("unknown.toml", &format!("{base}colour = 3\n")),
+                ],
+                "unknown field `colour`",
+            ),
+            (
+                vec![
+                    "run".into(),
+                    write("type.toml", &format!("{base}steps = \"many\"\n")),
+                ],
+                "steps",
+            ),
+            (
+                vec![
+                    "run".into(),
+                    write("nan.toml", &format!("{base}[lidar]\nnoise_sigma = nan\n")),
+                ],
+                "lidar.noise_sigma",
+            ),
+            (
+                vec![
+                    "run".into(),
+                    write(
+                        "negative.toml",
+                        "[formation]\ndistances = [[0, -1, 1], [-1, 0, 1], [1, 1, 0]]\n",
+                    ),
+                ],
+                "distance [0][1] = -1",
+            ),
+            (
+                vec![
+                    "run".into(),
+                    write(
+                        "impossible.toml",
+                        "[formation]\ndistances = [[0, 1, 3], [1, 0, 1], [3, 1, 0]]\n",
+                    ),
+                ],
+                "not realizable in the plane",
+            ),
+            (
+                vec![
+                    "run".into(),
+                    write(
+                        "line.toml",
+                        "[formation]\nvertices = [[0, 0], [1, 0], [2, 0], [3, 0]]\n",
+                    ),
+                ],
+                "not infinitesimally rigid",
+            ),
+            (
+                vec![
+                    "run".into(),
+                    write("zero.toml", "[formation]\nvertices = []\n"),
+                ],
+                "at least 3 robots",
+            ),
+            (
+                vec![
+                    "run".into(),
+                    write("beams.toml", &format!("{base}[lidar]\nbeams = 0\n")),
+                ],
+                "lidar.beams",
+            ),
+            (
+                vec![
+                    "run".into(),
+                    write(
+                        "asym.toml",
+                        "[formation]\ndistances = [[0, 1, 1], [1, 0, 1], [1, 2, 0]]\n",
+                    ),
+                ],
+                "not symmetric",
+            ),
+            (
+                vec![
+                    "run".into(),
+                    write(
+                        "scale.toml",
+                        "[formation]\nbuiltin = \"defensive\"\nscale = -8\n",
+                    ),
+                ],
+                "scale = -8",
+            ),
+            (
+                vec![
+                    "run".into(),
+                    write("loss.toml", &format!("{base}[radio]\nloss = 1.5\n")),
+                ],
+                "radio.loss",
+            ),
+            (
+                vec![
+                    "run".into(),
+                    write(
+                        "edges.toml",
+                        "[formation]\nbuiltin = \"defensive\"\nedges = [[0, 1], [1, 7]]\n",
+                    ),
+                ],
+                "formation.edges",
+            ),
+            (
+                vec![
+                    "run".into(),
+                    "defensive".into(),
+                    "--law".into(),
+                    "magic".into(),
+                ],
+                "unknown law",
+            ),
+            (
+                vec![
+                    "run".into(),
+                    "defensive".into(),
+                    "--robots".into(),
+                    "0".into(),
+                ],
+                "at least 3 robots",
+            ),
+            (
+                vec!["inspect".into(), write("notmcap.mcap", "hello")],
+                "not an MCAP file",
+            ),
+        ];
+        for (args, needle) in &cases {
+            let out = formation().args(args).output().unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{args:?}: stderr {stderr}");
+            assert!(
+                stderr.contains(needle),
+                "{args:?}: expected {needle:?} in {stderr}"
+            );
+            assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+        }
+    }
+
+    /// A file-level error names the file.
+    #[test]
+    fn file_errors_name_the_file() {
+        let dir = temp_dir("named");
+        let p = dir.join("named.toml");
+        std::fs::write(
+            &p,
+            "[formation]\nbuiltin = \"defensive\"\n[drive]\nmax_speed = -1\n",
+        )
+        .unwrap();
+        let out = formation().arg("check").arg(&p).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2));
+        assert!(
+            stderr.contains("named.toml") && stderr.contains("drive.max_speed = -1"),
+            "{stderr}"
+        );
+    }
+}
+
+mod scenarios {
+    use super::*;
+
+    /// Every shipped scenario file is valid and rigid.
+    #[test]
+    fn every_shipped_scenario_checks() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios");
+        let mut n = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                formation().arg("check").arg(&path).assert().success();
+                n += 1;
+            }
+        }
+        assert!(n >= 4);
+    }
+}
+
+mod interrupt {
+    use super::*;
+
+    /// Ctrl-C (SIGINT) ends a long run at the next tick with exit code 1, and the log is
+    /// finished: `inspect` finds no problem in it.
+    #[test]
+    fn ctrl_c_finishes_the_log() {
+        let dir = temp_dir("sigint");
+        let out = dir.join("long.mcap");
+        let bin = assert_cmd::cargo::cargo_bin("formation");
+        let mut child = std::process::Command::new(bin)
+            .args([
+                "run",
+                "defensive",
+                "--steps",
+                "10000000",
+                "--quiet",
+                "--out",
+            ])
+            .arg(&out)
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(1500));
+        let killed = std::process::Command::new("kill")
+            .args(["-INT", &child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(killed.success());
+        let status = child.wait().unwrap();
+        assert_eq!(status.code(), Some(1));
+        let report = inspect_json(&out);
+        assert!(
+            report["problems"].as_array().unwrap().is_empty(),
+            "{report}"
+        );
+        assert!(report["messages"].as_u64().unwrap() > 0);
+    }
+}
