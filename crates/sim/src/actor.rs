@@ -61,15 +61,10 @@ impl Team {
         Ok(Team { members })
     }
 
-    /// Send every live robot its input for `tick`, then collect every answer (in id
-    /// order). A robot that dies or does not answer within `timeout` is marked failed,
-    /// reported once in the second return value, and gets no more inputs.
-    pub fn exchange(
-        &mut self,
-        tick: u64,
-        inputs: Vec<RobotInput>,
-        timeout: Duration,
-    ) -> (Vec<Option<RobotOutput>>, Vec<(usize, RobotFailure)>) {
+    /// Send every live robot its input for `tick` (in id order). Returns the robots found
+    /// dead while sending. Work done between [`Team::send`] and [`Team::collect`] overlaps
+    /// with the robots' own.
+    pub fn send(&mut self, tick: u64, inputs: Vec<RobotInput>) -> Vec<(usize, RobotFailure)> {
         let mut newly_failed = Vec::new();
         for (id, (m, input)) in self.members.iter_mut().zip(inputs).enumerate() {
             if m.failed.is_some() {
@@ -82,6 +77,18 @@ impl Team {
                 }
             }
         }
+        newly_failed
+    }
+
+    /// Collect every live robot's answer to `tick` (in id order). A robot that dies or
+    /// does not answer within `timeout` is marked failed, reported once, and gets no more
+    /// inputs.
+    pub fn collect(
+        &mut self,
+        tick: u64,
+        timeout: Duration,
+    ) -> (Vec<Option<RobotOutput>>, Vec<(usize, RobotFailure)>) {
+        let mut newly_failed = Vec::new();
         let mut outputs = Vec::with_capacity(self.members.len());
         for (id, m) in self.members.iter_mut().enumerate() {
             if m.failed.is_some() {

@@ -128,7 +128,8 @@ impl Observer for NoObserver {}
 pub struct Timing {
     /// Wall time of the whole run, s.
     pub wall_s: f64,
-    /// Mean time to send every robot its input and collect every answer, µs.
+    /// Mean time from sending every robot its input to having every answer, µs (the
+    /// runner computes the tick's metrics meanwhile).
     pub actor_round_trip_us: f64,
     /// Time spent casting lidar rays, s.
     pub lidar_s: f64,
@@ -375,7 +376,15 @@ pub fn run_with(
             })
             .collect();
         let exchange_started = Instant::now();
-        let (outputs, newly_failed) = team.exchange(tick, inputs, timeout);
+        let mut newly_failed = team.send(tick, inputs);
+        // Ground-truth metrics while the robots think.
+        let positions: Vec<Vector2<f64>> = poses.iter().map(Pose2D::position).collect();
+        let errors = metrics::distance_errors(f, &positions);
+        let shape_error =
+            (n <= PER_TICK_SHAPE_ERROR_MAX_ROBOTS).then(|| metrics::shape_error(f, &positions));
+        let clearance = world.min_clearance();
+        let (outputs, late_failures) = team.collect(tick, timeout);
+        newly_failed.extend(late_failures);
         round_trip_total += exchange_started.elapsed();
         for (robot, why) in newly_failed {
             let reason = match why {
@@ -397,14 +406,9 @@ pub fn run_with(
             }
         }
 
-        let positions: Vec<Vector2<f64>> = poses.iter().map(Pose2D::position).collect();
-        let errors = metrics::distance_errors(f, &positions);
         if tick == 0 {
             lyapunov_initial = errors.lyapunov;
         }
-        let shape_error =
-            (n <= PER_TICK_SHAPE_ERROR_MAX_ROBOTS).then(|| metrics::shape_error(f, &positions));
-        let clearance = world.min_clearance();
         min_clearance = min_clearance.min(clearance);
         let turrets: Vec<f64> = (0..n).map(|i| world.turret(i)).collect();
         observer.on_tick(&TickRecord {
