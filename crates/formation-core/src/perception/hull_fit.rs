@@ -30,10 +30,22 @@ pub struct HullFit {
 /// (range × angle increment), m.
 pub fn fit(points: &[Vector2<f64>], length: f64, width: f64, beam_spacing: f64) -> HullFit {
     let pi = std::f64::consts::PI;
-    let mut best = place(points, 0.0, length, width, beam_spacing);
+    let line_of_sight = {
+        let m = points.iter().sum::<Vector2<f64>>();
+        m / m.norm().max(1e-12)
+    };
+    let mut fitter = Fitter {
+        points,
+        length,
+        width,
+        beam_spacing,
+        line_of_sight,
+        projected: Vec::with_capacity(points.len()),
+    };
+    let mut best = fitter.place(0.0);
     let mut step = pi / 36.0;
     for k in 1..36 {
-        let candidate = place(points, k as f64 * step, length, width, beam_spacing);
+        let candidate = fitter.place(k as f64 * step);
         if candidate.cost < best.cost {
             best = candidate;
         }
@@ -42,13 +54,7 @@ pub fn fit(points: &[Vector2<f64>], length: f64, width: f64, beam_spacing: f64) 
         let centre = best.yaw;
         step /= 4.0;
         for k in (-4..=4).filter(|&k| k != 0) {
-            let candidate = place(
-                points,
-                (centre + k as f64 * step).rem_euclid(pi),
-                length,
-                width,
-                beam_spacing,
-            );
+            let candidate = fitter.place((centre + k as f64 * step).rem_euclid(pi));
             if candidate.cost < best.cost {
                 best = candidate;
             }
@@ -57,68 +63,83 @@ pub fn fit(points: &[Vector2<f64>], length: f64, width: f64, beam_spacing: f64) 
     best
 }
 
-fn place(points: &[Vector2<f64>], yaw: f64, length: f64, width: f64, beam_spacing: f64) -> HullFit {
-    let (s, c) = yaw.sin_cos();
-    let e1 = Vector2::new(c, s);
-    let e2 = Vector2::new(-s, c);
-    let (mut min1, mut max1, mut min2, mut max2) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
-    for p in points {
-        let (a, b) = (p.dot(&e1), p.dot(&e2));
-        min1 = min1.min(a);
-        max1 = max1.max(a);
-        min2 = min2.min(b);
-        max2 = max2.max(b);
-    }
-    // The sensor sits at coordinate 0 on both axes: along an axis whose span of returns
-    // contains 0 the face is seen broadside and centred on its returns; otherwise the
-    // near corner anchors it.
-    let centre_on = |min: f64, max: f64, size: f64| {
-        if 0.0 < min {
-            min + 0.5 * size
-        } else if 0.0 > max {
-            max - 0.5 * size
-        } else {
-            0.5 * (min + max)
+/// One fit's fixed inputs and scratch space (this is the robot's hottest loop).
+struct Fitter<'a> {
+    points: &'a [Vector2<f64>],
+    length: f64,
+    width: f64,
+    beam_spacing: f64,
+    /// Unit vector from the sensor towards the returns' centroid.
+    line_of_sight: Vector2<f64>,
+    /// The returns' coordinates along the candidate axes.
+    projected: Vec<(f64, f64)>,
+}
+
+impl Fitter<'_> {
+    fn place(&mut self, yaw: f64) -> HullFit {
+        let (s, c) = yaw.sin_cos();
+        let e1 = Vector2::new(c, s);
+        let e2 = Vector2::new(-s, c);
+        self.projected.clear();
+        let (mut min1, mut max1, mut min2, mut max2) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
+        for p in self.points {
+            let (a, b) = (p.dot(&e1), p.dot(&e2));
+            self.projected.push((a, b));
+            min1 = min1.min(a);
+            max1 = max1.max(a);
+            min2 = min2.min(b);
+            max2 = max2.max(b);
         }
-    };
-    let c1 = centre_on(min1, max1, length);
-    let c2 = centre_on(min2, max2, width);
-    // Free space: the face running along axis a is visible whole (a convex hull does not
-    // hide its own facing faces), so its returns should span its size, short by at most
-    // the beam spacing on that face at each end, which grows at grazing incidence.
-    let line_of_sight = {
-        let m = points.iter().sum::<Vector2<f64>>();
-        m / m.norm().max(1e-12)
-    };
-    let deficit = |span: f64, size: f64, normal: Vector2<f64>| {
-        let spacing = beam_spacing / line_of_sight.dot(&normal).abs().max(0.05);
-        let d = (size - span - 2.0 * spacing).max(0.0);
-        d * d
-    };
-    let free = deficit(max1 - min1, length, e2) + deficit(max2 - min2, width, e1);
-    let (ha, hb) = (0.5 * length, 0.5 * width);
-    let cost = points
-        .iter()
-        .map(|p| {
-            let dx = (p.dot(&e1) - c1).abs() - ha;
-            let dy = (p.dot(&e2) - c2).abs() - hb;
-            let d = if dx > 0.0 || dy > 0.0 {
-                dx.max(0.0).hypot(dy.max(0.0))
+        // The sensor sits at coordinate 0 on both axes: along an axis whose span of
+        // returns contains 0 the face is seen broadside and centred on its returns;
+        // otherwise the near corner anchors it.
+        let centre_on = |min: f64, max: f64, size: f64| {
+            if 0.0 < min {
+                min + 0.5 * size
+            } else if 0.0 > max {
+                max - 0.5 * size
             } else {
-                dx.max(dy)
-            };
+                0.5 * (min + max)
+            }
+        };
+        let c1 = centre_on(min1, max1, self.length);
+        let c2 = centre_on(min2, max2, self.width);
+        // Free space: the face running along axis a is visible whole (a convex hull does
+        // not hide its own facing faces), so its returns should span its size, short by
+        // at most the beam spacing on that face at each end, which grows at grazing
+        // incidence.
+        let deficit = |span: f64, size: f64, normal: Vector2<f64>| {
+            let spacing = self.beam_spacing / self.line_of_sight.dot(&normal).abs().max(0.05);
+            let d = (size - span - 2.0 * spacing).max(0.0);
             d * d
-        })
-        .sum::<f64>()
-        + points.len() as f64 * free;
-    HullFit {
-        centre: c1 * e1 + c2 * e2,
-        yaw,
-        cost,
+        };
+        let free = deficit(max1 - min1, self.length, e2) + deficit(max2 - min2, self.width, e1);
+        let (ha, hb) = (0.5 * self.length, 0.5 * self.width);
+        let boundary: f64 = self
+            .projected
+            .iter()
+            .map(|&(a, b)| {
+                let dx = (a - c1).abs() - ha;
+                let dy = (b - c2).abs() - hb;
+                if dx > 0.0 || dy > 0.0 {
+                    // Squared distance outside the rectangle: no square root needed.
+                    let (ox, oy) = (dx.max(0.0), dy.max(0.0));
+                    ox * ox + oy * oy
+                } else {
+                    let inside = dx.max(dy);
+                    inside * inside
+                }
+            })
+            .sum();
+        HullFit {
+            centre: c1 * e1 + c2 * e2,
+            yaw,
+            cost: boundary + self.points.len() as f64 * free,
+        }
     }
 }
