@@ -112,7 +112,8 @@ mod determinism {
 mod isolation {
     use super::*;
 
-    /// API-level check: a robot's controller receives exactly these four fields. The
+    /// API-level check: a robot's controller receives exactly these five fields (the last
+    /// is its own turret encoder). The
     /// exhaustive destructuring stops compiling if anyone adds a field (a pose, say), so
     /// that change cannot slip in unreviewed. `RobotInput` lives in `formation-core`,
     /// which does not depend on the simulator, so none of its fields can be the sim's
@@ -124,7 +125,9 @@ mod isolation {
             scan,
             inbox,
             odometry,
+            turret_in_body,
         } = RobotInput::default();
+        let _: f64 = turret_in_body;
         let _: (
             u64,
             formation_core::perception::LidarScan,

@@ -11,6 +11,7 @@
 //! - [`law`]: control laws (`seed`, `squared`), collision repulsion, and the tracked-drive
 //!   helper that turns a body-frame velocity into (forward speed, yaw rate).
 //! - [`metrics`]: Lyapunov function, distance errors, label-free shape error.
+//! - [`orientation`]: turret control from relative measurements (defensive, consensus).
 //! - [`perception`]: lidar scan → segments → hull detections in the body frame.
 //! - [`association`]: detections → neighbour identities (radio range lists + tracking).
 //! - [`assignment`]: optimal assignment (Hungarian algorithm) shared by the above.
@@ -45,6 +46,7 @@ mod error;
 pub mod formation;
 pub mod law;
 pub mod metrics;
+pub mod orientation;
 pub mod perception;
 pub mod rigidity;
 pub mod robot;

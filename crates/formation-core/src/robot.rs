@@ -10,6 +10,7 @@ use crate::{
     Formation, FormationError, RobotId,
     association::{AssociationParams, Associator, EgoMotion, PeerReport},
     law::{DriveCommand, DriveLimits, Law, LawParams, NeighbourView},
+    orientation::{self, TurretMode, TurretParams},
     perception::{Detection, LidarScan, PerceptionParams, detect},
 };
 
@@ -44,6 +45,8 @@ pub struct RobotConfig {
     pub perception: PerceptionParams,
     /// Association settings.
     pub association: AssociationParams,
+    /// Turret control.
+    pub turret: TurretParams,
 }
 
 impl RobotConfig {
@@ -58,6 +61,7 @@ impl RobotConfig {
         }
         self.law_params.validate()?;
         self.perception.validate()?;
+        self.turret.validate()?;
         match &self.drive {
             DriveMode::Tracked(limits) => limits.validate(),
             DriveMode::Holonomic { max_speed } => {
@@ -78,6 +82,8 @@ pub struct RobotInput {
     pub inbox: Vec<PeerReport>,
     /// Its own motion over the last tick from wheel odometry, in its previous body frame.
     pub odometry: EgoMotion,
+    /// Its own turret angle relative to its hull (turret encoder), rad.
+    pub turret_in_body: f64,
 }
 
 /// What a robot decides each tick.
@@ -85,6 +91,8 @@ pub struct RobotInput {
 pub struct RobotOutput {
     /// Drive command (body frame).
     pub command: DriveCommand,
+    /// Turret slew rate, rad/s (counter-clockwise positive).
+    pub turret_rate: f64,
     /// Desired body-frame velocity before the drive model, m/s.
     pub velocity_in_body: [f64; 2],
     /// Hulls detected in the scan.
@@ -125,6 +133,41 @@ impl Robot {
     /// Its configuration.
     pub fn config(&self) -> &RobotConfig {
         &self.config
+    }
+}
+
+impl Robot {
+    /// Turret rate for this tick from the named neighbours and the latest reports.
+    fn turret_rate(&self, neighbours: &[NeighbourView], turret_in_body: f64) -> f64 {
+        let p = &self.config.turret;
+        match p.mode {
+            TurretMode::Hold => 0.0,
+            TurretMode::Defensive => {
+                let seen: Vec<_> = neighbours.iter().map(|n| n.position_in_body).collect();
+                orientation::defensive_target(&seen).map_or(0.0, |target| {
+                    orientation::track(target, turret_in_body, p.gain, p.max_rate)
+                })
+            }
+            TurretMode::Offensive => {
+                // For each named neighbour that named me back: (θ_j − θ_i, τ_j).
+                let me = self.config.id;
+                let coupled: Vec<(f64, f64)> = neighbours
+                    .iter()
+                    .filter_map(|n| {
+                        let report = self.latest.get(n.id)?.as_ref()?;
+                        let k = report.identities.iter().position(|id| *id == Some(me))?;
+                        let bearing_ji = *report.bearings.get(k)?;
+                        let bearing_ij = n.position_in_body.y.atan2(n.position_in_body.x);
+                        Some((
+                            orientation::relative_heading(bearing_ij, bearing_ji),
+                            report.turret_in_body,
+                        ))
+                    })
+                    .collect();
+                orientation::consensus_rate(turret_in_body, &coupled, p.gain)
+                    .clamp(-p.max_rate, p.max_rate)
+            }
+        }
     }
 }
 
@@ -192,16 +235,19 @@ impl Controller for Robot {
                 }
             }
         };
+        // Feed the hull's own turn forward so the turret holds its world direction.
+        let turret_rate = self.turret_rate(&neighbours, input.turret_in_body) - command.yaw_rate;
         let broadcast = PeerReport {
             from: self.config.id,
             sender_tick: input.tick,
             ranges: detections.iter().map(Detection::range).collect(),
             bearings: detections.iter().map(Detection::bearing).collect(),
             identities: identities.clone(),
-            turret_in_body: 0.0,
+            turret_in_body: input.turret_in_body,
         };
         RobotOutput {
             command,
+            turret_rate,
             velocity_in_body: [v.x, v.y],
             detections,
             identities,

@@ -14,6 +14,7 @@ use formation_core::{
     law::{DriveCommand, Law},
     metrics::{self, DistanceErrors},
     nalgebra::{Rotation2, Vector2},
+    orientation::TurretMode,
     perception::LidarScan,
     robot::{Controller, DriveMode, Robot, RobotConfig, RobotInput, RobotOutput},
 };
@@ -58,6 +59,8 @@ pub struct TickRecord<'a> {
     pub contacts: u64,
     /// Smallest hull gap now, m.
     pub clearance: f64,
+    /// Worst turret error now, rad (None when turrets are held).
+    pub turret_error: Option<f64>,
 }
 
 /// Something notable that happened.
@@ -180,6 +183,10 @@ pub struct RunSummary {
     pub lyapunov_final: f64,
     /// Smallest hull gap over the run, m.
     pub min_clearance: f64,
+    /// Worst turret error at the last tick, degrees (None when turrets are held): the
+    /// largest angle between a turret and its goal, outward from the true centroid in
+    /// `defensive` mode, the turrets' circular mean in `offensive` mode.
+    pub final_turret_error_deg: Option<f64>,
     /// Hull contacts started.
     pub contacts: u64,
     /// Lidar ray casts performed.
@@ -239,6 +246,7 @@ pub fn robot_config(scenario: &Scenario, id: usize) -> RobotConfig {
                 max_speed: d.max_speed,
                 max_yaw_rate: d.max_yaw_rate,
                 heading_gain: d.heading_gain,
+                turn_speed: d.turn_speed,
             }),
             DriveKind::Holonomic => DriveMode::Holonomic {
                 max_speed: d.max_speed,
@@ -246,6 +254,11 @@ pub fn robot_config(scenario: &Scenario, id: usize) -> RobotConfig {
         },
         perception: scenario.perception(),
         association: scenario.association.clone(),
+        turret: formation_core::orientation::TurretParams {
+            mode: scenario.turret.mode,
+            gain: scenario.turret.gain,
+            max_rate: scenario.drive.max_turret_rate,
+        },
     }
 }
 
@@ -347,6 +360,7 @@ pub fn run_with(
     let mut steps_run = 0u64;
     let mut interrupted = false;
     let mut final_poses = poses0.clone();
+    let mut last_turret_error = None;
 
     for tick in 0..scenario.steps {
         if stop.load(Ordering::Relaxed) {
@@ -368,11 +382,13 @@ pub fn run_with(
             .iter()
             .zip(inboxes)
             .zip(&odometry)
-            .map(|((scan, inbox), odo)| RobotInput {
+            .enumerate()
+            .map(|(i, ((scan, inbox), odo))| RobotInput {
                 tick,
                 scan: scan.clone(),
                 inbox,
                 odometry: *odo,
+                turret_in_body: world.turret(i),
             })
             .collect();
         let exchange_started = Instant::now();
@@ -411,6 +427,8 @@ pub fn run_with(
         }
         min_clearance = min_clearance.min(clearance);
         let turrets: Vec<f64> = (0..n).map(|i| world.turret(i)).collect();
+        let turret_error = turret_error(scenario.turret.mode, &poses, &turrets);
+        last_turret_error = turret_error;
         observer.on_tick(&TickRecord {
             tick,
             time_ns: tick * dt_ns,
@@ -422,6 +440,7 @@ pub fn run_with(
             shape_error,
             contacts: world.contacts(),
             clearance,
+            turret_error,
         });
 
         // Convergence: the criterion must hold for `hold_ticks` consecutive ticks.
@@ -443,7 +462,11 @@ pub fn run_with(
             .iter()
             .map(|o| o.as_ref().map_or(DriveCommand::STOP, |o| o.command))
             .collect();
-        world.step(&commands, &vec![0.0; n]);
+        let turret_rates: Vec<f64> = outputs
+            .iter()
+            .map(|o| o.as_ref().map_or(0.0, |o| o.turret_rate))
+            .collect();
+        world.step(&commands, &turret_rates);
         if world.contacts() > contacts_seen {
             for (a, b) in world.touching_pairs() {
                 observer.on_event(&Event::Contact { tick, a, b });
@@ -498,6 +521,7 @@ pub fn run_with(
         lyapunov_initial,
         lyapunov_final: last_errors.lyapunov,
         min_clearance,
+        final_turret_error_deg: last_turret_error.map(f64::to_degrees),
         contacts: world.contacts(),
         rays_cast,
         beams,
@@ -507,6 +531,35 @@ pub fn run_with(
         interrupted,
         timing,
     })
+}
+
+/// Worst turret error, rad, from ground truth (None in `hold` mode).
+pub fn turret_error(mode: TurretMode, poses: &[Pose2D], turrets: &[f64]) -> Option<f64> {
+    let n = poses.len() as f64;
+    let world_turret = |i: usize| poses[i].heading + turrets.get(i).copied().unwrap_or(0.0);
+    match mode {
+        TurretMode::Hold => None,
+        TurretMode::Defensive => {
+            let (cx, cy) = poses
+                .iter()
+                .fold((0.0, 0.0), |a, p| (a.0 + p.x / n, a.1 + p.y / n));
+            (0..poses.len())
+                .map(|i| {
+                    let goal = (poses[i].y - cy).atan2(poses[i].x - cx);
+                    crate::world::wrap_angle(world_turret(i) - goal).abs()
+                })
+                .reduce(f64::max)
+        }
+        TurretMode::Offensive => {
+            let (s, c) = (0..poses.len()).fold((0.0, 0.0), |a, i| {
+                (a.0 + world_turret(i).sin(), a.1 + world_turret(i).cos())
+            });
+            let mean = s.atan2(c);
+            (0..poses.len())
+                .map(|i| crate::world::wrap_angle(world_turret(i) - mean).abs())
+                .reduce(f64::max)
+        }
+    }
 }
 
 /// Whether `law` is one the crate's robots run (all of [`Law::ALL`]).

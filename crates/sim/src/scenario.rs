@@ -52,6 +52,8 @@ pub struct DriveSpec {
     pub max_yaw_rate: f64,
     /// Yaw rate per radian of heading error, 1/s.
     pub heading_gain: f64,
+    /// Below this commanded speed the yaw rate shrinks in proportion, m/s.
+    pub turn_speed: f64,
     /// Turret slew rate limit, rad/s.
     pub max_turret_rate: f64,
 }
@@ -65,6 +67,7 @@ impl Default for DriveSpec {
             max_accel: 2.0,
             max_yaw_rate: d.max_yaw_rate,
             heading_gain: d.heading_gain,
+            turn_speed: d.turn_speed,
             max_turret_rate: 1.0,
         }
     }
@@ -154,6 +157,26 @@ impl Default for SpawnSpec {
     }
 }
 
+/// Turret control of every robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TurretSpec {
+    /// `hold`, `defensive` (face away from the locally estimated centre) or `offensive`
+    /// (agree on one direction by consensus).
+    pub mode: formation_core::orientation::TurretMode,
+    /// Gain, 1/s.
+    pub gain: f64,
+}
+
+impl Default for TurretSpec {
+    fn default() -> Self {
+        Self {
+            mode: formation_core::orientation::TurretMode::Hold,
+            gain: 1.0,
+        }
+    }
+}
+
 /// When a run counts as converged.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -195,6 +218,8 @@ pub struct Scenario {
     pub gains: LawParams,
     /// Association.
     pub association: AssociationParams,
+    /// Turrets.
+    pub turret: TurretSpec,
     /// Spawn.
     pub spawn: SpawnSpec,
     /// Convergence criterion.
@@ -221,6 +246,7 @@ impl Scenario {
             law: Law::Squared,
             gains: LawParams::default(),
             association: AssociationParams::default(),
+            turret: TurretSpec::default(),
             spawn: SpawnSpec::default(),
             convergence: ConvergenceSpec::default(),
             dt: 0.05,
@@ -315,6 +341,7 @@ impl Scenario {
             "convergence.wrong_shape_rel",
             self.convergence.wrong_shape_rel,
         )?;
+        positive("turret.gain", self.turret.gain)?;
         self.gains.validate()?;
         match &self.spawn {
             SpawnSpec::Box {

@@ -11,7 +11,9 @@ use serde::Deserialize;
 use thiserror::Error;
 
 use crate::Scenario;
-use crate::scenario::{ConvergenceSpec, DriveSpec, HullSpec, LidarSpec, RadioSpec, SpawnSpec};
+use crate::scenario::{
+    ConvergenceSpec, DriveSpec, HullSpec, LidarSpec, RadioSpec, SpawnSpec, TurretSpec,
+};
 
 /// Why a scenario file was rejected. The message names the origin (file path or
 /// built-in name) and the offending field.
@@ -68,6 +70,9 @@ pub struct ScenarioFile {
     /// Association.
     #[serde(default)]
     pub association: AssociationParams,
+    /// Turrets.
+    #[serde(default)]
+    pub turret: TurretSpec,
     /// Spawn.
     #[serde(default)]
     pub spawn: SpawnSpec,
@@ -111,6 +116,7 @@ impl ScenarioFile {
         s.lidar = self.lidar;
         s.radio = self.radio;
         s.association = self.association;
+        s.turret = self.turret;
         s.spawn = self.spawn;
         s.convergence = self.convergence;
         s.dt = self.dt.unwrap_or(s.dt);

@@ -49,6 +49,9 @@ pub struct DriveLimits {
     pub max_yaw_rate: f64,
     /// Yaw rate per radian of heading error, 1/s.
     pub heading_gain: f64,
+    /// Below this commanded speed the yaw rate shrinks in proportion, m/s, so that a
+    /// noise-level command does not spin the hull back and forth.
+    pub turn_speed: f64,
 }
 
 impl Default for DriveLimits {
@@ -57,6 +60,7 @@ impl Default for DriveLimits {
             max_speed: 2.0,
             max_yaw_rate: 1.0,
             heading_gain: 2.0,
+            turn_speed: 0.3,
         }
     }
 }
@@ -66,7 +70,8 @@ impl DriveLimits {
     pub fn validate(&self) -> Result<(), FormationError> {
         super::positive("drive.max_speed", self.max_speed)?;
         super::positive("drive.max_yaw_rate", self.max_yaw_rate)?;
-        super::positive("drive.heading_gain", self.heading_gain)
+        super::positive("drive.heading_gain", self.heading_gain)?;
+        super::non_negative("drive.turn_speed", self.turn_speed)
     }
 
     /// Tracked-vehicle command for a desired body-frame velocity (m/s).
@@ -76,6 +81,11 @@ impl DriveLimits {
             return DriveCommand::STOP;
         }
         let bearing = v_in_body.y.atan2(v_in_body.x);
+        let turn_scale = if self.turn_speed > 0.0 {
+            (speed / self.turn_speed).min(1.0)
+        } else {
+            1.0
+        };
         // Turn toward the nearer of the hull's two axis directions: reversing is cheaper
         // than a half turn.
         let heading_error = if bearing > std::f64::consts::FRAC_PI_2 {
@@ -88,7 +98,7 @@ impl DriveLimits {
         DriveCommand {
             forward: (speed * bearing.cos()).clamp(-self.max_speed, self.max_speed),
             lateral: 0.0,
-            yaw_rate: (self.heading_gain * heading_error)
+            yaw_rate: (self.heading_gain * heading_error * turn_scale)
                 .clamp(-self.max_yaw_rate, self.max_yaw_rate),
         }
     }
