@@ -364,3 +364,55 @@ mod lidar {
         assert_eq!(stats.rays_cast, 0);
     }
 }
+
+mod turrets {
+    use super::*;
+    use formation_core::orientation::TurretMode;
+
+    fn with_turrets(formation: Formation, mode: TurretMode, seed: u64) -> Scenario {
+        let mut s = Scenario::new(formation);
+        s.turret.mode = mode;
+        s.seed = seed;
+        s
+    }
+
+    /// Defensive: every turret ends within 3° of pointing straight out from the true
+    /// formation centre, though each robot only estimated that centre from its lidar.
+    #[test]
+    fn defensive_turrets_face_outward_within_3_degrees() {
+        for seed in [0, 1, 2] {
+            let r = run(
+                &with_turrets(
+                    Formation::defensive(8.0).unwrap(),
+                    TurretMode::Defensive,
+                    seed,
+                ),
+                &mut NoObserver,
+            )
+            .unwrap();
+            assert!(r.converged, "seed {seed}");
+            let e = r.final_turret_error_deg.unwrap();
+            assert!(e < 3.0, "seed {seed}: turret error {e}°");
+        }
+    }
+
+    /// Offensive: turrets agree on one world direction within 3°, with no compass: the
+    /// relative headings come from shared bearings.
+    #[test]
+    fn offensive_turrets_agree_within_3_degrees() {
+        for seed in [0, 1, 2] {
+            let r = run(
+                &with_turrets(
+                    Formation::offensive(8.0).unwrap(),
+                    TurretMode::Offensive,
+                    seed,
+                ),
+                &mut NoObserver,
+            )
+            .unwrap();
+            assert!(r.converged, "seed {seed}");
+            let e = r.final_turret_error_deg.unwrap();
+            assert!(e < 3.0, "seed {seed}: turret spread {e}°");
+        }
+    }
+}
