@@ -8,7 +8,11 @@ use formation_sim::{Scenario, run::NoObserver, scenario::SpawnSpec};
 const SIZES: [(usize, u64); 3] = [(4, 4000), (16, 1000), (64, 250)];
 
 /// Run the benchmark and print a table.
-pub fn bench(repeat: usize) -> anyhow::Result<()> {
+/// With `pin`, every run's threads share one core (as `formation run` does by default).
+pub fn bench(repeat: usize, pin: bool) -> anyhow::Result<()> {
+    if pin {
+        formation_sim::actor::pin_current_thread(0);
+    }
     println!(
         "robots  ticks  wall_s(med)  robot_steps/s  us/robot_step  rays/s      round_trip_us  lidar_s"
     );
@@ -50,7 +54,7 @@ pub fn bench(repeat: usize) -> anyhow::Result<()> {
     }
     if let [_, sixteen, sixty_four] = per_step[..] {
         println!(
-            "cost per robot-step, 64 vs 16 robots: {:.2}× (1.00 = linear scaling)",
+            "cost per robot-step, 64 vs 16 robots: {:.2}× (1.00: total cost linear in robots; 4.00: per-robot cost linear)",
             sixty_four / sixteen
         );
     }

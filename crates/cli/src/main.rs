@@ -26,6 +26,11 @@ use formation_sim::{Observer, RunSummary, TickRecord, log::McapLogger, run::run_
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Let the OS spread a run's robot threads over all cores. By default each run's
+    /// threads share one core (sweeps: one core per job), which makes the lockstep
+    /// exchange a context switch instead of a cross-core wake-up, 2-3x faster on a VM.
+    #[arg(long, global = true)]
+    no_pin: bool,
 }
 
 /// Options shared by every command that builds a scenario.
@@ -130,6 +135,7 @@ fn main() -> ExitCode {
 }
 
 fn dispatch(cli: Cli) -> Result<(), Failure> {
+    let pin = !cli.no_pin;
     match cli.command {
         Command::Run {
             scenario,
@@ -154,6 +160,10 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             let progress = Progress::new(!quiet && std::io::stderr().is_terminal(), s.steps);
             let mut recorder = plot::PlotRecorder::default();
             let mut observers = (logger, (progress, &mut recorder));
+            // After the logger thread started, so that it alone may use another core.
+            if pin {
+                formation_sim::actor::pin_current_thread(0);
+            }
             let result = run_with(&s, &mut observers, &stop, None);
             let (logger, (progress, _)) = observers;
             progress.finish();
@@ -227,7 +237,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                     "--seeds must be at least 1"
                 )));
             }
-            let report = sweep::sweep(&s, seeds, jobs).map_err(Failure::Run)?;
+            let report = sweep::sweep(&s, seeds, jobs, pin).map_err(Failure::Run)?;
             if json {
                 println!(
                     "{}",
@@ -268,7 +278,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             }
             Ok(())
         }
-        Command::Bench { repeat } => bench::bench(repeat.max(1)).map_err(Failure::Run),
+        Command::Bench { repeat } => bench::bench(repeat.max(1), pin).map_err(Failure::Run),
     }
 }
 

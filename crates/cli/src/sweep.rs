@@ -43,8 +43,14 @@ pub struct SweepReport {
     pub wall_s: f64,
 }
 
-/// Run seeds `base..base + n` of `scenario` on `jobs` threads.
-pub fn sweep(scenario: &Scenario, n: u64, jobs: Option<usize>) -> anyhow::Result<SweepReport> {
+/// Run seeds `base..base + n` of `scenario` on `jobs` threads; with `pin`, worker `k` and
+/// the robot threads of its runs share core `k`.
+pub fn sweep(
+    scenario: &Scenario,
+    n: u64,
+    jobs: Option<usize>,
+    pin: bool,
+) -> anyhow::Result<SweepReport> {
     let started = std::time::Instant::now();
     let jobs = jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |p| p.get()))
@@ -54,8 +60,12 @@ pub fn sweep(scenario: &Scenario, n: u64, jobs: Option<usize>) -> anyhow::Result
     let results: Mutex<Vec<RunSummary>> = Mutex::new(Vec::with_capacity(n as usize));
     let errors: Mutex<Vec<String>> = Mutex::new(Vec::new());
     std::thread::scope(|scope| {
-        for _ in 0..jobs {
-            scope.spawn(|| {
+        for worker in 0..jobs {
+            let (next, results, errors) = (&next, &results, &errors);
+            scope.spawn(move || {
+                if pin {
+                    formation_sim::actor::pin_current_thread(worker);
+                }
                 loop {
                     let k = next.fetch_add(1, Ordering::Relaxed);
                     if k >= n {

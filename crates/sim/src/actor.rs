@@ -145,3 +145,19 @@ impl Team {
         panics
     }
 }
+
+/// Pin the calling thread to core `slot` (modulo the cores available) so that the robot
+/// threads a run spawns from it, which inherit the affinity, share that core with it.
+///
+/// Why: a lockstep tick wakes every robot thread and waits for each answer. Across cores
+/// each wake-up is an inter-processor interrupt, which on a virtual machine costs tens
+/// of microseconds; on one core it is a context switch. On the 2-core VM this project is
+/// developed on, a 4-robot 4000-tick run took 1.13 s spread over both cores and 0.48 s
+/// on one. Sweeps pin each worker to its own core. Returns whether pinning succeeded
+/// (it is a no-op where the OS does not support it).
+pub fn pin_current_thread(slot: usize) -> bool {
+    match core_affinity::get_core_ids() {
+        Some(ids) if !ids.is_empty() => core_affinity::set_for_current(ids[slot % ids.len()]),
+        _ => false,
+    }
+}

@@ -42,26 +42,79 @@ pub fn fit(points: &[Vector2<f64>], length: f64, width: f64, beam_spacing: f64) 
         line_of_sight,
         projected: Vec::with_capacity(points.len()),
     };
-    let mut best = fitter.place(0.0);
-    let mut step = pi / 36.0;
-    for k in 1..36 {
-        let candidate = fitter.place(k as f64 * step);
-        if candidate.cost < best.cost {
+    // Candidate axes are reached by rotating a unit vector step by step (no sin/cos per
+    // candidate), and a candidate stops being scored once its partial cost exceeds the
+    // best so far: the result is the same as scoring every candidate in full.
+    let x_axis = Vector2::new(1.0, 0.0);
+    let unscored = |yaw, axis| Candidate {
+        centre: points.iter().sum::<Vector2<f64>>() / points.len().max(1) as f64,
+        yaw,
+        axis,
+        cost: f64::INFINITY,
+    };
+    // Unbounded, so only non-finite input (which no scan produces) scores None.
+    let mut best = fitter
+        .place(0.0, x_axis, f64::INFINITY)
+        .unwrap_or(unscored(0.0, x_axis));
+    let mut step = pi / COARSE as f64;
+    let coarse = rotation(step);
+    let mut axis = x_axis;
+    for k in 1..COARSE {
+        axis = rotate(coarse, axis);
+        if let Some(candidate) = fitter.place(k as f64 * step, axis, best.cost) {
             best = candidate;
         }
     }
-    for _ in 0..2 {
-        let centre = best.yaw;
+    for _ in 0..REFINEMENTS {
+        let (centre, centre_axis) = (best.yaw, best.axis);
         step /= 4.0;
-        for k in (-4..=4).filter(|&k| k != 0) {
-            let candidate = fitter.place((centre + k as f64 * step).rem_euclid(pi));
-            if candidate.cost < best.cost {
-                best = candidate;
+        let fine = rotation(step);
+        let (mut up, mut down) = (centre_axis, centre_axis);
+        for k in 1..=4 {
+            up = rotate(fine, up);
+            down = rotate((fine.0, -fine.1), down);
+            let kf = k as f64 * step;
+            for (yaw, axis) in [(centre + kf, up), (centre - kf, down)] {
+                if let Some(candidate) = fitter.place(yaw, axis, best.cost) {
+                    best = candidate;
+                }
             }
         }
     }
-    best
+    HullFit {
+        centre: best.centre,
+        yaw: best.yaw.rem_euclid(pi),
+        cost: best.cost,
+    }
 }
+
+/// (cos, sin) of an angle.
+fn rotation(angle: f64) -> (f64, f64) {
+    let (s, c) = angle.sin_cos();
+    (c, s)
+}
+
+/// `v` rotated by the rotation `(cos, sin)`.
+fn rotate((c, s): (f64, f64), v: Vector2<f64>) -> Vector2<f64> {
+    Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y)
+}
+
+/// A scored candidate: [`HullFit`] plus the unit axis it was placed along.
+#[derive(Clone, Copy)]
+struct Candidate {
+    centre: Vector2<f64>,
+    yaw: f64,
+    axis: Vector2<f64>,
+    cost: f64,
+}
+
+/// Candidate orientations of the coarse search over [0, π). (18 coarse candidates with
+/// one more refinement is 30% faster but misses the basin of hulls seen end-on at short
+/// range: p99 centre error 0.36 m instead of 0.31 m at 3–8 m, worst 0.66 m; measured
+/// with `cargo run --release -p formation-tests --example perception_accuracy`.)
+const COARSE: usize = 36;
+/// Refinements after it, each ±4 steps of a quarter of the previous step.
+const REFINEMENTS: usize = 2;
 
 /// One fit's fixed inputs and scratch space (this is the robot's hottest loop).
 struct Fitter<'a> {
@@ -76,10 +129,10 @@ struct Fitter<'a> {
 }
 
 impl Fitter<'_> {
-    fn place(&mut self, yaw: f64) -> HullFit {
-        let (s, c) = yaw.sin_cos();
-        let e1 = Vector2::new(c, s);
-        let e2 = Vector2::new(-s, c);
+    /// Place the rectangle with its length along `e1` (the unit vector at `yaw`) and score
+    /// it; None as soon as its cost reaches `bound`.
+    fn place(&mut self, yaw: f64, e1: Vector2<f64>, bound: f64) -> Option<Candidate> {
+        let e2 = Vector2::new(-e1.y, e1.x);
         self.projected.clear();
         let (mut min1, mut max1, mut min2, mut max2) = (
             f64::INFINITY,
@@ -120,26 +173,30 @@ impl Fitter<'_> {
         };
         let free = deficit(max1 - min1, self.length, e2) + deficit(max2 - min2, self.width, e1);
         let (ha, hb) = (0.5 * self.length, 0.5 * self.width);
-        let boundary: f64 = self
-            .projected
-            .iter()
-            .map(|&(a, b)| {
-                let dx = (a - c1).abs() - ha;
-                let dy = (b - c2).abs() - hb;
-                if dx > 0.0 || dy > 0.0 {
-                    // Squared distance outside the rectangle: no square root needed.
-                    let (ox, oy) = (dx.max(0.0), dy.max(0.0));
-                    ox * ox + oy * oy
-                } else {
-                    let inside = dx.max(dy);
-                    inside * inside
-                }
-            })
-            .sum();
-        HullFit {
+        let mut cost = self.points.len() as f64 * free;
+        if cost >= bound {
+            return None;
+        }
+        for &(a, b) in &self.projected {
+            let dx = (a - c1).abs() - ha;
+            let dy = (b - c2).abs() - hb;
+            cost += if dx > 0.0 || dy > 0.0 {
+                // Squared distance outside the rectangle: no square root needed.
+                let (ox, oy) = (dx.max(0.0), dy.max(0.0));
+                ox * ox + oy * oy
+            } else {
+                let inside = dx.max(dy);
+                inside * inside
+            };
+            if cost >= bound {
+                return None;
+            }
+        }
+        Some(Candidate {
             centre: c1 * e1 + c2 * e2,
             yaw,
-            cost: boundary + self.points.len() as f64 * free,
-        }
+            axis: e1,
+            cost,
+        })
     }
 }
