@@ -73,6 +73,9 @@ pub struct AssociationParams {
     pub ambiguity_margin: f64,
     /// Ticks a track survives without a detection.
     pub max_coast_ticks: u32,
+    /// A hull whose centre is this close to the line of sight between two robots may
+    /// hide one from the other, m (about half the hull diagonal).
+    pub occlusion_radius: f64,
 }
 
 impl Default for AssociationParams {
@@ -82,6 +85,7 @@ impl Default for AssociationParams {
             range_tolerance: 0.6,
             ambiguity_margin: 0.3,
             max_coast_ticks: 20,
+            occlusion_radius: 1.5,
         }
     }
 }
@@ -176,27 +180,21 @@ impl Associator {
         if free_detections.is_empty() || free_peers.is_empty() {
             return identities;
         }
-        // Signatures once per detection, peer lists sorted once per peer, so that each
-        // lookup is a binary search: this match dominates the tick in large teams.
-        let sorted: Vec<Vec<f64>> = free_peers
-            .iter()
-            .map(|r| {
-                let mut v: Vec<f64> = r.ranges.iter().copied().filter(|x| x.is_finite()).collect();
-                v.sort_by(f64::total_cmp);
-                v
-            })
-            .collect();
+        // Signatures once per detection, peer views prepared once per peer (ranges sorted
+        // for a binary search of the shared edge, which rejects most pairs before the
+        // costlier geometric check): this match dominates the tick in large teams.
+        let views: Vec<PeerView> = free_peers.iter().map(|r| PeerView::of(r)).collect();
         let tolerance = self.params.range_tolerance;
         let signatures: Vec<Signature> = free_detections
             .iter()
-            .map(|&k| Signature::of(detections, k))
+            .map(|&k| Signature::of(detections, k, self.params.occlusion_radius))
             .collect();
         let costs: Vec<f64> = signatures
             .iter()
             .flat_map(|sig| {
-                sorted
+                views
                     .iter()
-                    .map(move |ranges| sig.disagreement(ranges, tolerance))
+                    .map(move |view| sig.disagreement(view, tolerance))
             })
             .collect();
         let cols = free_peers.len();
@@ -232,54 +230,137 @@ impl Associator {
 /// radio match O(detections × peers) per tick in large teams.
 const SIGNATURE_LEN: usize = 8;
 
-/// What peer j should have measured if my detection k is j: the shared edge |p_k| and
-/// the distances from p_k to my nearest other detections.
+/// A peer's report as points: what it saw, in its own body frame.
+struct PeerView {
+    /// Its finite ranges, ascending.
+    sorted_ranges: Vec<f64>,
+    /// Its detections' centres in its body frame (empty when it radioed no bearings).
+    points: Vec<Vector2<f64>>,
+}
+
+impl PeerView {
+    fn of(report: &PeerReport) -> Self {
+        let mut sorted_ranges: Vec<f64> = report
+            .ranges
+            .iter()
+            .copied()
+            .filter(|x| x.is_finite())
+            .collect();
+        sorted_ranges.sort_by(f64::total_cmp);
+        let points = if report.bearings.len() == report.ranges.len() {
+            report
+                .ranges
+                .iter()
+                .zip(&report.bearings)
+                .filter(|(r, b)| r.is_finite() && b.is_finite())
+                .map(|(r, b)| *r * Vector2::new(b.cos(), b.sin()))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        Self {
+            sorted_ranges,
+            points,
+        }
+    }
+}
+
+/// What peer j should have measured if my detection k is j: the shared edge |p_k|, me
+/// at −p_k from it, and my nearest other detections at p_m − p_k that j can see (not
+/// hidden behind me or another of them), all in my frame; j's frame differs by a
+/// rotation the match finds.
 struct Signature {
     edge: f64,
-    others: Vec<f64>,
+    me_from_k: Vector2<f64>,
+    others: Vec<Vector2<f64>>,
 }
 
 impl Signature {
-    fn of(detections: &[Detection], k: usize) -> Self {
+    fn of(detections: &[Detection], k: usize, occlusion_radius: f64) -> Self {
         let p_k = detections[k].centre_in_body;
-        let mut others: Vec<f64> = detections
+        let mut others: Vec<Vector2<f64>> = detections
             .iter()
             .enumerate()
             .filter(|&(m, _)| m != k)
-            .map(|(_, d)| (d.centre_in_body - p_k).norm())
+            .map(|(_, d)| d.centre_in_body - p_k)
             .collect();
-        others.sort_by(f64::total_cmp);
+        others.sort_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()));
+        // Seen from p_k, a point is hidden by any nearer hull close to its line of sight.
+        let blockers: Vec<Vector2<f64>> = others.iter().copied().chain([-p_k]).collect();
+        others.retain(|u| {
+            let (len, dir) = (u.norm(), u / u.norm().max(1e-12));
+            !blockers.iter().any(|w| {
+                let along = w.dot(&dir);
+                along > 0.0 && along < len && (w - along * dir).norm() < occlusion_radius
+            })
+        });
         others.truncate(SIGNATURE_LEN);
         Self {
             edge: p_k.norm(),
+            me_from_k: -p_k,
             others,
         }
     }
 
-    /// How badly a peer's radioed ranges (sorted ascending) disagree with this
-    /// signature, m. The shared edge must appear in the peer's list (full weight); the
-    /// other distances should too (half weight, each capped at twice the tolerance so
-    /// that one occluded robot does not veto the match).
-    fn disagreement(&self, sorted_peer_ranges: &[f64], tolerance: f64) -> f64 {
-        let nearest = |x: f64| {
-            let i = sorted_peer_ranges.partition_point(|&r| r < x);
-            let above = sorted_peer_ranges.get(i).map_or(f64::INFINITY, |r| r - x);
-            let below = i
-                .checked_sub(1)
-                .and_then(|j| sorted_peer_ranges.get(j))
-                .map_or(f64::INFINITY, |r| x - r);
-            above.min(below)
-        };
-        let others: f64 = self
-            .others
-            .iter()
-            .map(|&x| nearest(x).min(2.0 * tolerance))
-            .sum();
-        let mean_other = if self.others.is_empty() {
-            0.0
-        } else {
-            others / self.others.len() as f64
-        };
-        nearest(self.edge) + 0.5 * mean_other
+    /// How badly a peer's report disagrees with this signature, m. The shared edge must
+    /// appear among the peer's ranges. Then, for each of the peer's detections that
+    /// could be me (range within tolerance of the edge), the rotation that turns it onto
+    /// `me_from_k` is applied to the peer's other detections, and each of my other
+    /// detections the peer can see is scored by its distance to the nearest of them,
+    /// capped at the tolerance. The best candidate's edge error plus mean score is the
+    /// disagreement. Bearings make this a match of point patterns up to rotation,
+    /// which accidental range coincidences in random spawns do not fool; what remains
+    /// ambiguous is a pattern congruent from several robots, as in the exact square.
+    /// A peer that radioed no bearings is matched on its ranges alone.
+    fn disagreement(&self, peer: &PeerView, tolerance: f64) -> f64 {
+        let edge_error = nearest_sorted(&peer.sorted_ranges, self.edge);
+        if edge_error > tolerance || self.others.is_empty() {
+            return edge_error;
+        }
+        if peer.points.is_empty() {
+            let others: f64 = self
+                .others
+                .iter()
+                .map(|u| nearest_sorted(&peer.sorted_ranges, u.norm()).min(tolerance))
+                .sum();
+            return edge_error + others / self.others.len() as f64;
+        }
+        let me_dir = self.me_from_k / self.edge.max(1e-12);
+        let mut best = f64::INFINITY;
+        for (a, r_a) in peer.points.iter().enumerate() {
+            let candidate_edge_error = (r_a.norm() - self.edge).abs();
+            if candidate_edge_error > tolerance {
+                continue;
+            }
+            let dir = r_a / r_a.norm().max(1e-12);
+            // Rotation taking the peer's frame to mine: dir ↦ me_dir.
+            let (c, s) = (dir.dot(&me_dir), dir.perp(&me_dir));
+            let rotated = |r: &Vector2<f64>| Vector2::new(c * r.x - s * r.y, s * r.x + c * r.y);
+            let others: f64 = self
+                .others
+                .iter()
+                .map(|u| {
+                    peer.points
+                        .iter()
+                        .enumerate()
+                        .filter(|&(b, _)| b != a)
+                        .map(|(_, r)| (rotated(r) - u).norm())
+                        .fold(tolerance, f64::min)
+                })
+                .sum();
+            best = best.min(candidate_edge_error + others / self.others.len() as f64);
+        }
+        best
     }
+}
+
+/// Distance from `x` to the nearest value of an ascending list (∞ when empty).
+fn nearest_sorted(sorted: &[f64], x: f64) -> f64 {
+    let i = sorted.partition_point(|&r| r < x);
+    let above = sorted.get(i).map_or(f64::INFINITY, |r| r - x);
+    let below = i
+        .checked_sub(1)
+        .and_then(|j| sorted.get(j))
+        .map_or(f64::INFINITY, |r| x - r);
+    above.min(below)
 }

@@ -215,17 +215,13 @@ impl Controller for Robot {
                 position_in_body: d.centre_in_body,
             })
             .collect();
-        let gain = self.config.law_params.repulsion_gain
-            * match self.config.law {
-                Law::Seed => self.config.law_params.k_v,
-                Law::Squared => self.config.law_params.k_squared,
-            };
         let p = &self.config.law_params;
-        if self.config.law == Law::Squared {
+        let gain = p.repulsion_gain * self.config.law.gain(p);
+        if self.config.law.filters_collisions() {
             v = crate::law::collision_filter(v, &unnamed, p.safe_distance, p.repulsion_distance);
         }
         v += crate::law::repulsion(&unnamed, p.repulsion_distance, gain);
-        let command = if neighbours.is_empty() && unnamed.is_empty() {
+        let mut command = if neighbours.is_empty() && unnamed.is_empty() {
             DriveCommand::STOP
         } else {
             match &self.config.drive {
@@ -235,6 +231,10 @@ impl Controller for Robot {
                 }
             }
         };
+        if self.config.law.filters_collisions() {
+            let seen: Vec<_> = detections.iter().map(|d| d.centre_in_body).collect();
+            command = crate::law::braking_barrier(command, &seen, p.safe_distance, p.barrier_decel);
+        }
         // Feed the hull's own turn forward so the turret holds its world direction.
         let turret_rate = self.turret_rate(&neighbours, input.turret_in_body) - command.yaw_rate;
         let broadcast = PeerReport {

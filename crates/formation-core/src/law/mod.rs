@@ -5,6 +5,7 @@
 //! with no neighbours in view stops. [`drive`] turns the velocity into what a tracked
 //! vehicle can do.
 
+pub mod aligned;
 pub mod drive;
 pub mod seed;
 pub mod squared;
@@ -35,15 +36,21 @@ pub struct LawParams {
     /// k of the `squared` law, 1/s; the law divides it by S² so that the response to a
     /// relative error is the same at every formation scale.
     pub k_squared: f64,
-    /// Speed limit of the `squared` law, m/s (the `seed` law has none, as in the source).
+    /// k of the `aligned` law, 1/s: speed per metre from the robot's fitted slot.
+    pub k_aligned: f64,
+    /// Speed limit of the `squared` and `aligned` laws, m/s (the `seed` law has none, as in the source).
     pub max_speed: f64,
     /// Collision threshold δ between hull centres, m: repulsion acts when d < δ.
     pub repulsion_distance: f64,
     /// Repulsion gain relative to the law's own gain (the source uses 0.5).
     pub repulsion_gain: f64,
     /// Centre distance at which the `squared` law's collision filter has removed every
-    /// approaching velocity component, m (hull diagonal plus a margin).
+    /// approaching velocity component, m (hull diagonal plus a margin); also the
+    /// distance the braking barrier ([`braking_barrier`]) keeps.
     pub safe_distance: f64,
+    /// Deceleration the braking barrier assumes each robot can always brake at, m/s²
+    /// (at most the drive's; lower leaves room for turning lag and estimate noise).
+    pub barrier_decel: f64,
 }
 
 impl Default for LawParams {
@@ -51,10 +58,12 @@ impl Default for LawParams {
         Self {
             k_v: 0.2,
             k_squared: 0.2,
+            k_aligned: 0.3,
             max_speed: 2.0,
             repulsion_distance: 4.0,
             repulsion_gain: 0.5,
             safe_distance: 3.2,
+            barrier_decel: 1.0,
         }
     }
 }
@@ -64,10 +73,12 @@ impl LawParams {
     pub fn validate(&self) -> Result<(), FormationError> {
         positive("law.k_v", self.k_v)?;
         positive("law.k_squared", self.k_squared)?;
+        positive("law.k_aligned", self.k_aligned)?;
         positive("law.max_speed", self.max_speed)?;
         non_negative("law.repulsion_distance", self.repulsion_distance)?;
         non_negative("law.repulsion_gain", self.repulsion_gain)?;
         non_negative("law.safe_distance", self.safe_distance)?;
+        positive("law.barrier_decel", self.barrier_decel)?;
         if self.safe_distance >= self.repulsion_distance && self.repulsion_distance > 0.0 {
             return Err(FormationError::BadParameter {
                 field: "law.safe_distance",
@@ -112,23 +123,41 @@ pub enum Law {
     Seed,
     /// Gradient of ¼ Σ (d² − d*²)², scale-normalized and speed-limited (see [`squared`]).
     Squared,
+    /// Drive to one's own vertex of the shape fitted to what one sees (see [`aligned`]).
+    Aligned,
 }
 
 impl Law {
     /// Every law, for `--law` parsing and documentation.
-    pub const ALL: [Law; 2] = [Law::Seed, Law::Squared];
+    pub const ALL: [Law; 3] = [Law::Seed, Law::Squared, Law::Aligned];
 
     /// The name used on the command line and in logs.
     pub fn name(self) -> &'static str {
         match self {
             Law::Seed => "seed",
             Law::Squared => "squared",
+            Law::Aligned => "aligned",
         }
     }
 
     /// Parse a name produced by [`Law::name`].
     pub fn from_name(name: &str) -> Option<Law> {
         Law::ALL.into_iter().find(|l| l.name() == name)
+    }
+
+    /// The law's own gain, 1/s (the repulsion gain is relative to it).
+    pub fn gain(self, params: &LawParams) -> f64 {
+        match self {
+            Law::Seed => params.k_v,
+            Law::Squared => params.k_squared,
+            Law::Aligned => params.k_aligned,
+        }
+    }
+
+    /// Whether the law filters out closing velocity near neighbours (all but the
+    /// source's, which only repels).
+    pub fn filters_collisions(self) -> bool {
+        self != Law::Seed
     }
 
     /// Body-frame velocity command of robot `me`, m/s. Zero when nothing is in view.
@@ -142,6 +171,7 @@ impl Law {
         match self {
             Law::Seed => seed::velocity(formation, me, neighbours, params),
             Law::Squared => squared::velocity(formation, me, neighbours, params),
+            Law::Aligned => aligned::velocity(formation, me, neighbours, params),
         }
     }
 }
@@ -192,6 +222,45 @@ pub fn collision_filter(
         }
     }
     out
+}
+
+/// The last safety layer, on the command a drive will actually execute: its
+/// translational velocity `(forward, lateral)` is scaled down until its closing speed
+/// on every hull seen (centres in the body frame, named or not) is at most
+/// `√(decel · (d − safe))`, and 0 at `safe` or closer. The yaw rate is kept, so a
+/// blocked tank can still turn away.
+///
+/// Why that bound: a robot closing at c can stop within c² / (2·decel); with c² ≤
+/// decel · h it stops within h/2 of the gap h = d − safe, and so does the other robot of
+/// the pair, which applies the same rule — together they stop before the gap closes,
+/// whatever the other does within the rule, as in the braking-distance barrier
+/// certificates of Wang, Ames & Egerstedt (2017), split reciprocally between the two
+/// ends. Scaling (rather than projecting) keeps a tracked command tracked: its only
+/// translational control is the forward speed.
+pub fn braking_barrier(
+    command: DriveCommand,
+    seen: &[Vector2<f64>],
+    safe: f64,
+    decel: f64,
+) -> DriveCommand {
+    let v = Vector2::new(command.forward, command.lateral);
+    let scale = seen
+        .iter()
+        .filter_map(|p| {
+            let d = p.norm();
+            if d <= 0.0 {
+                return None;
+            }
+            let closing = v.dot(p) / d;
+            let limit = (decel * (d - safe).max(0.0)).sqrt();
+            (closing > limit).then(|| limit / closing)
+        })
+        .fold(1.0, f64::min);
+    DriveCommand {
+        forward: command.forward * scale,
+        lateral: command.lateral * scale,
+        yaw_rate: command.yaw_rate,
+    }
 }
 
 /// Scale `v` down to at most `max_norm` (keeps direction; zero stays zero).

@@ -1,0 +1,95 @@
+//! The aligned-slot law: each robot fits the commanded shape to what it sees and drives
+//! to its own vertex of that fit.
+//!
+//! A robot that sees its labelled neighbours knows the team's configuration in its own
+//! body frame (itself at the origin). It finds the rotation and translation that best
+//! align the formation's vertices to those positions (2-D Procrustes: centroids, then
+//! θ = atan2(Σ q′×p′, Σ q′·p′)), and its goal is where that fit puts its own vertex:
+//! `v_i = k (R q_i + t − p_i)`, saturated at `max_speed`, then the same collision filter
+//! and repulsion as the `squared` law.
+//!
+//! Why it converges where the gradient laws stall: with every robot seeing the same
+//! configuration, the team's velocity is `−½∇f` for f(p) = min over R, t of
+//! Σ ‖R q_j + t − p_j‖², the squared distance from the configuration to the set of all
+//! placed copies of the shape. The gradient of a squared distance to a set vanishes only
+//! on the set, so the flow has no wrong-shape equilibrium (only a measure-zero set where
+//! the best rotation is not unique). The gradient laws' potentials (DESIGN.md fact 1) do
+//! have wrong-shape minima. Mirror images are not targets: the fit is a proper rotation,
+//! so every robot aims at the same copy. Each robot computes its fit from its own
+//! measurements only, so it needs no clock, compass or shared frame: noise makes the
+//! robots' fits differ by the noise, not by a drift.
+//!
+//! A robot that sees fewer than two labelled neighbours has no shape to fit; it then
+//! follows the `squared` law on the edges it has.
+
+use nalgebra::Vector2;
+
+use super::{LawParams, NeighbourView, collision_filter, repulsion, saturate};
+use crate::{Formation, RobotId};
+
+/// Body-frame velocity of the aligned-slot law, m/s.
+pub fn velocity(
+    formation: &Formation,
+    me: RobotId,
+    neighbours: &[NeighbourView],
+    params: &LawParams,
+) -> Vector2<f64> {
+    let nominal = match slot(formation, me, neighbours) {
+        Some(goal) => saturate(params.k_aligned * goal, params.max_speed),
+        None => return super::squared::velocity(formation, me, neighbours, params),
+    };
+    let filtered = collision_filter(
+        nominal,
+        neighbours,
+        params.safe_distance,
+        params.repulsion_distance,
+    );
+    let avoid = repulsion(
+        neighbours,
+        params.repulsion_distance,
+        params.repulsion_gain * params.k_aligned,
+    );
+    saturate(filtered + avoid, params.max_speed)
+}
+
+/// Robot `me`'s vertex of the formation best aligned to what it sees of its graph
+/// neighbours, in its body frame; None with fewer than two distinct labelled ones.
+pub fn slot(
+    formation: &Formation,
+    me: RobotId,
+    neighbours: &[NeighbourView],
+) -> Option<Vector2<f64>> {
+    let targets = formation.target_positions();
+    let mut seen = vec![false; targets.len()];
+    // (vertex of the shape, where it is seen), me first at my own origin.
+    let mut pairs: Vec<(Vector2<f64>, Vector2<f64>)> = Vec::with_capacity(neighbours.len() + 1);
+    pairs.push((*targets.get(me)?, Vector2::zeros()));
+    seen[me] = true;
+    for n in neighbours {
+        if n.id < targets.len() && !seen[n.id] && formation.is_edge(me, n.id) {
+            seen[n.id] = true;
+            pairs.push((targets[n.id], n.position_in_body));
+        }
+    }
+    if pairs.len() < 3 {
+        return None;
+    }
+    let count = pairs.len() as f64;
+    let q_mean = pairs.iter().map(|(q, _)| q).sum::<Vector2<f64>>() / count;
+    let p_mean = pairs.iter().map(|(_, p)| p).sum::<Vector2<f64>>() / count;
+    let (mut dot, mut cross) = (0.0, 0.0);
+    for (q, p) in &pairs {
+        let (q, p) = (q - q_mean, p - p_mean);
+        dot += q.dot(&p);
+        cross += q.perp(&p);
+    }
+    let norm = dot.hypot(cross);
+    // A configuration collapsed to a point has no best rotation; any will do.
+    let (c, s) = if norm > 1e-12 {
+        (dot / norm, cross / norm)
+    } else {
+        (1.0, 0.0)
+    };
+    let q = targets[me] - q_mean;
+    Some(Vector2::new(c * q.x - s * q.y, s * q.x + c * q.y) + p_mean)
+}
