@@ -44,7 +44,7 @@ struct ScenarioArgs {
     /// Ticks to run (dt = 0.05 s by default).
     #[arg(long)]
     steps: Option<u64>,
-    /// Control law: seed (the source report's) or squared.
+    /// Control law: aligned (default), squared, or seed (the source report's).
     #[arg(long, value_parser = parse_law)]
     law: Option<Law>,
     /// Robots: replaces the built-in shape by a regular n-gon of the same side.

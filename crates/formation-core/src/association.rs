@@ -99,6 +99,9 @@ pub struct Track {
     pub position_in_body: Vector2<f64>,
     /// Ticks since it was last detected.
     pub missed: u32,
+    /// Consecutive ticks its detection's range was missing from the named peer's own
+    /// radioed ranges.
+    pub conflicts: u32,
 }
 
 /// Per-robot association state.
@@ -165,6 +168,29 @@ impl Associator {
                 t.missed += 1;
             }
         }
+        // A name the named peer contradicts is dropped: if peer j does not report the
+        // range at which I see "j" for `max_coast_ticks` ticks running, the track has
+        // the wrong name (two neighbours crossed, or an early radio match was wrong),
+        // and tracking alone would keep it forever. The detection is then free for the
+        // radio match below.
+        let contradiction = 2.0 * self.params.range_tolerance;
+        for (k, m) in matched.iter().enumerate() {
+            let Some(t) = *m else { continue };
+            let track = &mut self.tracks[t];
+            let Some(report) = reports.iter().find(|r| r.from == track.id) else {
+                continue;
+            };
+            let range = detections[k].centre_in_body.norm();
+            let agrees = report
+                .ranges
+                .iter()
+                .any(|r| (r - range).abs() <= contradiction);
+            track.conflicts = if agrees { 0 } else { track.conflicts + 1 };
+            if track.conflicts > self.params.max_coast_ticks {
+                identities[k] = None;
+                track.missed = u32::MAX;
+            }
+        }
         let max_coast = self.params.max_coast_ticks;
         self.tracks.retain(|t| t.missed <= max_coast);
 
@@ -219,6 +245,7 @@ impl Associator {
                 id,
                 position_in_body: detections[k].centre_in_body,
                 missed: 0,
+                conflicts: 0,
             });
         }
         identities

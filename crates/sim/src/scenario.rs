@@ -243,7 +243,7 @@ impl Scenario {
             drive: DriveSpec::default(),
             lidar: LidarSpec::default(),
             radio: RadioSpec::default(),
-            law: Law::Squared,
+            law: Law::Aligned,
             gains: LawParams::default(),
             association: AssociationParams::default(),
             turret: TurretSpec::default(),
