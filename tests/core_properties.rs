@@ -99,7 +99,7 @@ mod equivariance {
             headings in prop::collection::vec(-3.2..3.2f64, 4),
             angle in -3.2..3.2f64,
             shift in point(),
-            law_index in 0usize..2,
+            law_index in 0usize..Law::ALL.len(),
         ) {
             prop_assume!(min_pair_distance(&p) > 0.5);
             let law = Law::ALL[law_index];
@@ -169,6 +169,113 @@ mod target {
                 law.velocity(&f, 0, &[], &LawParams::default()),
                 Vector2::zeros()
             );
+        }
+    }
+}
+
+mod aligned_law {
+    use super::*;
+
+    /// Noise-free point robots that all see all, integrated with dt = 0.05 s.
+    fn integrate(law: Law, f: &Formation, p0: &[Vector2<f64>], steps: usize) -> Vec<Vector2<f64>> {
+        let params = LawParams {
+            repulsion_distance: 0.0,
+            safe_distance: 0.0,
+            ..LawParams::default()
+        };
+        let headings = vec![0.0; p0.len()];
+        let mut p = p0.to_vec();
+        for _ in 0..steps {
+            let v = world_velocities(law, f, &p, &headings, &params);
+            for (pi, vi) in p.iter_mut().zip(&v) {
+                *pi += 0.05 * vi;
+            }
+        }
+        p
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(128))]
+
+        /// The aligned law has no wrong-shape equilibrium: from any start in general
+        /// position, every built-in shape is reached (label-free shape error below 0.1%
+        /// of S after 150 s), where the gradient laws can stall (see the next test).
+        #[test]
+        fn aligned_law_reaches_the_shape_from_any_start(
+            p0 in prop::collection::vec(point(), 4),
+            shape in 0usize..3,
+        ) {
+            prop_assume!(min_pair_distance(&p0) > 0.5 && min_triangle_area(&p0) > 0.5);
+            let f = [Formation::defensive(8.0), Formation::offensive(8.0), Formation::offensive1(8.0)][shape].clone().unwrap();
+            let p = integrate(Law::Aligned, &f, &p0, 3000);
+            let e = metrics::shape_error(&f, &p);
+            prop_assert!(e < 1e-3 * f.scale(), "shape error {e} m");
+            prop_assert!(metrics::distance_errors(&f, &p).max_error_rel < 1e-3);
+        }
+    }
+
+    /// The start DESIGN.md fact 1 describes: a square whose robots sit on a rectangle's
+    /// corners with the diagonals' labels crossed. The seed law stays on the wrong
+    /// shape; the aligned law leaves it.
+    #[test]
+    fn aligned_law_escapes_a_start_where_the_seed_law_stalls() {
+        let f = Formation::defensive(8.0).unwrap();
+        // Target order 0,1,2,3 around the square; here 0 and 1 are swapped on a wide
+        // rectangle, which the seed law's flow keeps (found by the sim's seed sweep).
+        let p0 = [
+            Vector2::new(12.0, 0.0),
+            Vector2::new(0.0, 0.0),
+            Vector2::new(12.0, 5.0),
+            Vector2::new(0.0, 5.0),
+        ];
+        let seed = integrate(Law::Seed, &f, &p0, 3000);
+        let aligned = integrate(Law::Aligned, &f, &p0, 3000);
+        assert!(metrics::shape_error(&f, &aligned) < 1e-3 * f.scale());
+        assert!(
+            metrics::distance_errors(&f, &seed).max_error_rel > 0.05,
+            "the seed law was expected to stall on this start"
+        );
+    }
+}
+
+mod barrier {
+    use super::*;
+    use formation_core::law::{DriveCommand, braking_barrier};
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(1024))]
+
+        /// After the braking barrier the command's closing speed on every hull seen is
+        /// at most √(decel · (d − safe)) (zero inside `safe`), the yaw rate is untouched,
+        /// and a command that already satisfied every bound is left as it was.
+        #[test]
+        fn barrier_bounds_closing_speed_on_every_hull(
+            forward in -2.0..2.0f64,
+            lateral in -2.0..2.0f64,
+            yaw_rate in -1.0..1.0f64,
+            seen in prop::collection::vec((-12.0..12.0f64, -12.0..12.0f64), 0..6),
+            decel in 0.2..3.0f64,
+        ) {
+            let safe = 3.2;
+            let seen: Vec<Vector2<f64>> = seen.into_iter().map(|(x, y)| Vector2::new(x, y)).collect();
+            let cmd = DriveCommand { forward, lateral, yaw_rate };
+            let out = braking_barrier(cmd, &seen, safe, decel);
+            prop_assert_eq!(out.yaw_rate, yaw_rate);
+            let v = Vector2::new(out.forward, out.lateral);
+            let v_in = Vector2::new(forward, lateral);
+            let mut all_fine = true;
+            for p in &seen {
+                let d = p.norm();
+                if d <= 0.0 { continue; }
+                let limit = (decel * (d - safe).max(0.0)).sqrt();
+                prop_assert!(v.dot(p) / d <= limit + 1e-12, "closing {} > {limit}", v.dot(p) / d);
+                all_fine &= v_in.dot(p) / d <= limit;
+            }
+            if all_fine {
+                prop_assert_eq!(out, cmd);
+            }
+            // Only scaled down, never turned or sped up.
+            prop_assert!(v.norm() <= v_in.norm() + 1e-12 && v.dot(&v_in) >= -1e-12);
         }
     }
 }
@@ -529,5 +636,59 @@ mod association {
         for (d, id) in detections.iter().zip(&ids) {
             assert_eq!(*id, Some(truth(&p, &yaw, 0, d.centre_in_body)));
         }
+    }
+
+    /// A wrong name is not kept forever. Two neighbours swap places between two ticks
+    /// (a stand-in for any tracking mistake), so that tracking hands each one the
+    /// other's name; what they
+    /// radio contradicts the names, which are dropped and corrected within
+    /// `max_coast_ticks` + 2 ticks.
+    #[test]
+    fn names_the_named_peer_contradicts_are_corrected() {
+        let before = [
+            Vector2::new(0.0, 0.0),
+            Vector2::new(12.0, 1.0),
+            Vector2::new(8.0, 9.0),
+            Vector2::new(-7.0, 5.0),
+        ];
+        let mut after = before;
+        after.swap(1, 2);
+        let yaw = [0.2, 0.0, 0.0, 3.0];
+        let params = AssociationParams::default();
+        let mut assoc = Associator::new(0, 4, params.clone());
+        let named = |p: &[Vector2<f64>],
+                     ids: &[Option<usize>],
+                     d: &[formation_core::perception::Detection]| {
+            d.iter()
+                .zip(ids)
+                .map(|(d, id)| id.map(|id| id == truth(p, &yaw, 0, d.centre_in_body)))
+                .collect::<Vec<_>>()
+        };
+        let d0 = detect(&scan_of(&before, &yaw, 0), &PerceptionParams::default());
+        let r0: Vec<_> = (1..4).map(|j| report(&before, &yaw, j)).collect();
+        let ids = assoc.update(&d0, EgoMotion::default(), &r0);
+        assert!(
+            named(&before, &ids, &d0).iter().all(|x| *x == Some(true)),
+            "{ids:?}"
+        );
+        let d1 = detect(&scan_of(&after, &yaw, 0), &PerceptionParams::default());
+        let r1: Vec<_> = (1..4).map(|j| report(&after, &yaw, j)).collect();
+        let ids = assoc.update(&d1, EgoMotion::default(), &r1);
+        let wrong = named(&after, &ids, &d1)
+            .iter()
+            .filter(|x| **x == Some(false))
+            .count();
+        assert_eq!(
+            wrong, 2,
+            "tracking was expected to swap the two names: {ids:?}"
+        );
+        let mut ids = ids;
+        for _ in 0..params.max_coast_ticks + 2 {
+            ids = assoc.update(&d1, EgoMotion::default(), &r1);
+        }
+        assert!(
+            named(&after, &ids, &d1).iter().all(|x| *x == Some(true)),
+            "{ids:?}"
+        );
     }
 }

@@ -83,6 +83,133 @@ mod convergence {
     }
 }
 
+mod safety {
+    use super::*;
+    use formation_sim::scenario::SpawnSpec;
+
+    /// The hull gap every `aligned` run must keep, m. The braking barrier holds hull
+    /// centres `safe_distance` = 3.2 m apart up to perception error (≤ 0.3 m at close
+    /// range), which leaves at least 3.2 − 0.3 − 2.77 (hull diagonal) ≈ 0.13 m; sweeps
+    /// of 1000 seeds per shape measured ≥ 0.49 m.
+    const SAFE_GAP_M: f64 = 0.1;
+
+    fn scenario(formation: Formation, seed: u64) -> Scenario {
+        let mut s = Scenario::new(formation);
+        s.law = Law::Aligned;
+        s.seed = seed;
+        s
+    }
+
+    fn assert_safe_and_converged(s: &Scenario, what: &str) {
+        let r = run(s, &mut NoObserver).expect("a valid scenario runs");
+        assert!(r.converged, "{what}: {r:?}");
+        assert!(r.shape_error_rel < 0.02, "{what}: {r:?}");
+        assert_eq!(r.contacts, 0, "{what}");
+        assert!(
+            r.min_clearance > SAFE_GAP_M,
+            "{what}: clearance {}",
+            r.min_clearance
+        );
+    }
+
+    /// Seeds on which earlier versions failed (occluded lines at spawn, range
+    /// coincidences, a name kept wrong by tracking, contacts when two tanks closed head
+    /// on faster than the old filter could brake): all converge, contact-free.
+    #[test]
+    fn aligned_law_converges_contact_free_on_starts_that_once_failed() {
+        for seed in [18, 19, 26, 42, 43, 167] {
+            assert_safe_and_converged(
+                &scenario(Formation::defensive(8.0).unwrap(), seed),
+                &format!("defensive seed {seed}"),
+            );
+        }
+        for seed in [30, 50, 61, 119] {
+            assert_safe_and_converged(
+                &scenario(Formation::offensive1(8.0).unwrap(), seed),
+                &format!("offensive1 seed {seed}"),
+            );
+        }
+    }
+
+    /// Adversarial spawn: all four tanks within 5 m of each other (hulls 0.6 m apart),
+    /// facing each other or away, for every built-in shape.
+    #[test]
+    fn clustered_spawn_spreads_out_without_contacts() {
+        let corners = [[0.0, 0.0], [3.4, 0.0], [3.4, 3.4], [0.0, 3.4]];
+        use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+        let (q, h) = (FRAC_PI_4, 3.0 * FRAC_PI_4);
+        let heading_sets = [
+            [q, h, -h, -q],
+            [0.0, FRAC_PI_2, PI, -FRAC_PI_2],
+            [-h, -q, q, h],
+        ];
+        for (name, f) in [
+            ("defensive", Formation::defensive(8.0)),
+            ("offensive", Formation::offensive(8.0)),
+            ("offensive1", Formation::offensive1(8.0)),
+        ] {
+            for headings in heading_sets {
+                let poses: Vec<[f64; 3]> = corners
+                    .iter()
+                    .zip(headings)
+                    .map(|(c, h)| [10.0 + c[0], 10.0 + c[1], h])
+                    .collect();
+                for a in &poses {
+                    for b in &poses {
+                        assert!(
+                            (a[0] - b[0]).hypot(a[1] - b[1]) < 5.0,
+                            "the premise: within 5 m"
+                        );
+                    }
+                }
+                let mut s = scenario(f.clone().unwrap(), 3);
+                s.spawn = SpawnSpec::Poses(poses);
+                assert_safe_and_converged(&s, &format!("{name} clustered, headings {headings:?}"));
+            }
+        }
+    }
+
+    /// Two tanks that must swap sides: every robot starts on its target but for the
+    /// two ends of the longest edge of each shape, which start on each other's vertex,
+    /// facing each other.
+    #[test]
+    fn tanks_that_must_swap_sides_pass_without_contacts() {
+        for (name, f) in [
+            ("defensive", Formation::defensive(8.0).unwrap()),
+            ("offensive", Formation::offensive(8.0).unwrap()),
+            ("offensive1", Formation::offensive1(8.0).unwrap()),
+        ] {
+            let n = f.len();
+            let (a, b) = (0..n)
+                .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+                .max_by(|&(i, j), &(k, l)| {
+                    f.target_distance(i, j).total_cmp(&f.target_distance(k, l))
+                })
+                .unwrap();
+            let mut targets = f.target_positions();
+            targets.swap(a, b);
+            let facing = |from: usize, to: usize| {
+                (targets[to].y - targets[from].y).atan2(targets[to].x - targets[from].x)
+            };
+            let poses: Vec<[f64; 3]> = (0..n)
+                .map(|i| {
+                    let heading = if i == a {
+                        facing(a, b)
+                    } else if i == b {
+                        facing(b, a)
+                    } else {
+                        0.0
+                    };
+                    [15.0 + targets[i].x, 15.0 + targets[i].y, heading]
+                })
+                .collect();
+            let mut s = scenario(f, 5);
+            s.spawn = SpawnSpec::Poses(poses);
+            assert_safe_and_converged(&s, &format!("{name}: robots {a} and {b} swap"));
+        }
+    }
+}
+
 mod determinism {
     use super::*;
 

@@ -168,24 +168,23 @@ impl Associator {
                 t.missed += 1;
             }
         }
-        // A name the named peer contradicts is dropped: if peer j does not report the
-        // range at which I see "j" for `max_coast_ticks` ticks running, the track has
-        // the wrong name (two neighbours crossed, or an early radio match was wrong),
-        // and tracking alone would keep it forever. The detection is then free for the
-        // radio match below.
-        let contradiction = 2.0 * self.params.range_tolerance;
+        // A name the named peer contradicts is dropped: if what peer j radios it sees
+        // does not fit where I see "j" (the same geometric match as below, with twice
+        // the tolerance, see `Signature::contradicted_by`) for `max_coast_ticks` ticks
+        // running, the track
+        // has the wrong name (two neighbours crossed close by, or a merged segment), and
+        // tracking alone would keep it forever. The detection is then free for the radio
+        // match below.
+        let tolerance = self.params.range_tolerance;
         for (k, m) in matched.iter().enumerate() {
             let Some(t) = *m else { continue };
             let track = &mut self.tracks[t];
             let Some(report) = reports.iter().find(|r| r.from == track.id) else {
                 continue;
             };
-            let range = detections[k].centre_in_body.norm();
-            let agrees = report
-                .ranges
-                .iter()
-                .any(|r| (r - range).abs() <= contradiction);
-            track.conflicts = if agrees { 0 } else { track.conflicts + 1 };
+            let signature = Signature::of(detections, k, self.params.occlusion_radius);
+            let contradicted = signature.contradicted_by(&PeerView::of(report), tolerance);
+            track.conflicts = if contradicted { track.conflicts + 1 } else { 0 };
             if track.conflicts > self.params.max_coast_ticks {
                 identities[k] = None;
                 track.missed = u32::MAX;
@@ -210,7 +209,6 @@ impl Associator {
         // for a binary search of the shared edge, which rejects most pairs before the
         // costlier geometric check): this match dominates the tick in large teams.
         let views: Vec<PeerView> = free_peers.iter().map(|r| PeerView::of(r)).collect();
-        let tolerance = self.params.range_tolerance;
         let signatures: Vec<Signature> = free_detections
             .iter()
             .map(|&k| Signature::of(detections, k, self.params.occlusion_radius))
@@ -340,20 +338,59 @@ impl Signature {
     /// ambiguous is a pattern congruent from several robots, as in the exact square.
     /// A peer that radioed no bearings is matched on its ranges alone.
     fn disagreement(&self, peer: &PeerView, tolerance: f64) -> f64 {
+        self.best_match(peer, tolerance).cost
+    }
+
+    /// Whether the peer's report rules out that my detection k is that peer: the shared
+    /// edge is missing from its ranges (by twice the tolerance), or, in the best
+    /// placement, most of my other detections it should see are where it sees nothing.
+    fn contradicted_by(&self, peer: &PeerView, tolerance: f64) -> bool {
+        if nearest_sorted(&peer.sorted_ranges, self.edge) > 2.0 * tolerance {
+            return true;
+        }
+        let m = self.best_match(peer, 2.0 * tolerance);
+        2 * m.unmatched > self.others.len()
+    }
+
+    /// The best placement of the peer's view on this signature (see
+    /// [`Signature::disagreement`]).
+    fn best_match(&self, peer: &PeerView, tolerance: f64) -> Match {
         let edge_error = nearest_sorted(&peer.sorted_ranges, self.edge);
         if edge_error > tolerance || self.others.is_empty() {
-            return edge_error;
+            return Match {
+                cost: edge_error,
+                unmatched: 0,
+            };
         }
+        // Scores of my other detections under one placement: (mean capped score, count
+        // of those with nothing within the tolerance).
+        let score = |distances: &mut dyn Iterator<Item = f64>| {
+            let (mut sum, mut unmatched) = (0.0, 0);
+            for d in distances {
+                if d >= tolerance {
+                    unmatched += 1;
+                }
+                sum += d.min(tolerance);
+            }
+            (sum / self.others.len() as f64, unmatched)
+        };
         if peer.points.is_empty() {
-            let others: f64 = self
-                .others
-                .iter()
-                .map(|u| nearest_sorted(&peer.sorted_ranges, u.norm()).min(tolerance))
-                .sum();
-            return edge_error + others / self.others.len() as f64;
+            let (mean, unmatched) = score(
+                &mut self
+                    .others
+                    .iter()
+                    .map(|u| nearest_sorted(&peer.sorted_ranges, u.norm())),
+            );
+            return Match {
+                cost: edge_error + mean,
+                unmatched,
+            };
         }
         let me_dir = self.me_from_k / self.edge.max(1e-12);
-        let mut best = f64::INFINITY;
+        let mut best = Match {
+            cost: f64::INFINITY,
+            unmatched: self.others.len(),
+        };
         for (a, r_a) in peer.points.iter().enumerate() {
             let candidate_edge_error = (r_a.norm() - self.edge).abs();
             if candidate_edge_error > tolerance {
@@ -363,22 +400,29 @@ impl Signature {
             // Rotation taking the peer's frame to mine: dir ↦ me_dir.
             let (c, s) = (dir.dot(&me_dir), dir.perp(&me_dir));
             let rotated = |r: &Vector2<f64>| Vector2::new(c * r.x - s * r.y, s * r.x + c * r.y);
-            let others: f64 = self
-                .others
-                .iter()
-                .map(|u| {
-                    peer.points
-                        .iter()
-                        .enumerate()
-                        .filter(|&(b, _)| b != a)
-                        .map(|(_, r)| (rotated(r) - u).norm())
-                        .fold(tolerance, f64::min)
-                })
-                .sum();
-            best = best.min(candidate_edge_error + others / self.others.len() as f64);
+            let (mean, unmatched) = score(&mut self.others.iter().map(|u| {
+                peer.points
+                    .iter()
+                    .enumerate()
+                    .filter(|&(b, _)| b != a)
+                    .map(|(_, r)| (rotated(r) - u).norm())
+                    .fold(f64::INFINITY, f64::min)
+            }));
+            let cost = candidate_edge_error + mean;
+            if cost < best.cost {
+                best = Match { cost, unmatched };
+            }
         }
         best
     }
+}
+
+/// How well a peer's view fits a signature under its best placement.
+struct Match {
+    /// Edge error plus mean capped score, m.
+    cost: f64,
+    /// My other detections with nothing of the peer's within the tolerance.
+    unmatched: usize,
 }
 
 /// Distance from `x` to the nearest value of an ascending list (∞ when empty).

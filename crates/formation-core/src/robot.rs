@@ -103,6 +103,18 @@ pub struct RobotOutput {
     pub broadcast: PeerReport,
 }
 
+/// Forward creep of a robot that sees hulls but can name none of them, m/s (body frame).
+///
+/// Names come from the radio only when the team's configuration looks different from
+/// different robots (DESIGN.md fact 5). A team that starts in a symmetric pattern (four
+/// tanks on the corners of a square, headings symmetric too) looks the same from every
+/// robot: nobody can name anyone, every law commands nothing, and nothing ever changes.
+/// Each robot knows its own id, so creeping at an id-dependent speed breaks the symmetry
+/// within seconds; the braking barrier still applies.
+pub fn symmetry_breaking_velocity(id: RobotId) -> nalgebra::Vector2<f64> {
+    nalgebra::Vector2::new(0.05 * (1 + id % 8) as f64, 0.0)
+}
+
 /// A robot's controller: anything that turns inputs into outputs, one tick at a time.
 pub trait Controller: Send {
     /// One control tick.
@@ -201,10 +213,13 @@ impl Controller for Robot {
             })
             .collect();
         let f = &self.config.formation;
-        let mut v =
+        let mut v = if neighbours.is_empty() && !detections.is_empty() {
+            symmetry_breaking_velocity(self.config.id)
+        } else {
             self.config
                 .law
-                .velocity(f, self.config.id, &neighbours, &self.config.law_params);
+                .velocity(f, self.config.id, &neighbours, &self.config.law_params)
+        };
         // Unnamed detections still repel: collision avoidance must not wait for identity.
         let unnamed: Vec<NeighbourView> = detections
             .iter()
