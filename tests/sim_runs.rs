@@ -210,6 +210,121 @@ mod safety {
     }
 }
 
+mod shared_edges {
+    use super::*;
+    use formation_core::{nalgebra::Vector2, robot::EdgeEstimate};
+    use formation_sim::scenario::{DriveKind, SpawnSpec};
+
+    /// The formation's heading (unwrapped, rad) and centroid (m) over time.
+    #[derive(Default)]
+    struct Drift {
+        start: Vec<Vector2<f64>>,
+        heading: Vec<f64>,
+        centroid: Vec<Vector2<f64>>,
+    }
+
+    impl Observer for Drift {
+        fn on_tick(&mut self, r: &TickRecord<'_>) {
+            let p: Vec<Vector2<f64>> = r.poses.iter().map(|q| q.position()).collect();
+            let c = p.iter().sum::<Vector2<f64>>() / p.len() as f64;
+            if self.start.is_empty() {
+                let c0 = c;
+                self.start = p.iter().map(|x| x - c0).collect();
+            }
+            // Best rotation of the start shape onto the current one (2-D Procrustes).
+            let (dot, cross) = self
+                .start
+                .iter()
+                .zip(&p)
+                .fold((0.0, 0.0), |(d, x), (q, pi)| {
+                    let v = pi - c;
+                    (d + q.dot(&v), x + q.perp(&v))
+                });
+            let angle = cross.atan2(dot);
+            let unwrapped = match self.heading.last() {
+                None => angle,
+                Some(&last) => last + formation_sim::world::wrap_angle(angle - last),
+            };
+            self.heading.push(unwrapped);
+            self.centroid.push(c);
+        }
+    }
+
+    /// Source-law square of point robots (holonomic drive, as in the source), started on
+    /// its target, with a 5 cm bias on robot 0's lidar and the default noise.
+    fn biased_square(edges: EdgeEstimate) -> Drift {
+        let f = Formation::defensive(8.0).unwrap();
+        let mut s = Scenario::new(f.clone());
+        s.law = Law::Seed;
+        s.edge_estimate = edges;
+        s.drive.kind = DriveKind::Holonomic;
+        s.lidar.bias_per_robot = vec![0.05];
+        s.spawn = SpawnSpec::Poses(
+            f.target_positions()
+                .iter()
+                .map(|p| [15.0 + p.x, 15.0 + p.y, 0.0])
+                .collect(),
+        );
+        s.steps = 4000;
+        let mut drift = Drift::default();
+        run(&s, &mut drift).unwrap();
+        drift
+    }
+
+    /// Ticks before the drift is measured: the exact square is symmetric, so the robots
+    /// first creep apart to name each other (≈ 0.2 m in 2.5 s), then settle.
+    const SETTLED: usize = 200;
+
+    /// DESIGN.md fact 3, measured: with its own (biased) ranges the square settles into
+    /// a steady rigid drift (more than 0.5 m over the run, the second half as far as the
+    /// first within 25%; its heading turns too, far more slowly: the circle it runs on is
+    /// large); sharing edge lengths over the radio holds its centroid within 0.2 m and
+    /// its heading within 2° from tick 200 to 4000 (190 s).
+    #[test]
+    fn a_biased_lidar_makes_the_square_drift_unless_edges_are_shared() {
+        let own = biased_square(EdgeEstimate::Own);
+        let (c0, c_mid, c_end) = (own.centroid[0], own.centroid[2000], own.centroid[3999]);
+        let turned = (own.heading[3999] - own.heading[0]).to_degrees();
+        println!(
+            "own edges: centroid moved {:.3} m in 200 s ({:.2} mm/s), heading turned {turned:.3}° ({:.5}°/s)",
+            (c_end - c0).norm(),
+            (c_end - c_mid).norm() * 10.0,
+            turned / 200.0
+        );
+        // Steady after settling: compare the two halves of the last 190 s.
+        let c10 = own.centroid[SETTLED];
+        let (first, second) = ((c_mid - c10).norm(), (c_end - c_mid).norm());
+        assert!(
+            (c_end - c0).norm() > 0.5,
+            "own edges: the square was expected to drift"
+        );
+        assert!(
+            (second / first - 1.0).abs() < 0.25,
+            "not steady: {first} m then {second} m"
+        );
+
+        let shared = biased_square(EdgeEstimate::Shared);
+        let worst_heading = shared.heading[SETTLED..]
+            .iter()
+            .map(|h| (h - shared.heading[SETTLED]).abs())
+            .fold(0.0, f64::max);
+        let worst_centroid = shared.centroid[SETTLED..]
+            .iter()
+            .map(|c| (c - shared.centroid[SETTLED]).norm())
+            .fold(0.0, f64::max);
+        println!(
+            "shared edges: heading within {:.2}°, centroid within {worst_centroid:.3} m",
+            worst_heading.to_degrees()
+        );
+        assert!(
+            worst_heading.to_degrees() < 2.0,
+            "heading moved {}°",
+            worst_heading.to_degrees()
+        );
+        assert!(worst_centroid < 0.2, "centroid moved {worst_centroid} m");
+    }
+}
+
 mod determinism {
     use super::*;
 

@@ -28,6 +28,23 @@ pub enum DriveMode {
     },
 }
 
+/// Which length a robot acts on for the edge to a named neighbour.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "snake_case"))]
+pub enum EdgeEstimate {
+    /// Its own lidar's: with noise or bias the two ends of an edge disagree, and a
+    /// rigid formation whose robots disagree on edge lengths drifts in a steady
+    /// rotation (DESIGN.md fact 3).
+    #[default]
+    Own,
+    /// The mean of its own range and the range the neighbour radioed for the same edge
+    /// (the neighbour's detection it named as me), so that both ends act on the same
+    /// length; its own bearing is kept. Falls back to its own range while the
+    /// neighbour has not named it.
+    Shared,
+}
+
 /// Everything a robot is configured with before it starts.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotConfig {
@@ -47,6 +64,8 @@ pub struct RobotConfig {
     pub association: AssociationParams,
     /// Turret control.
     pub turret: TurretParams,
+    /// Own or shared edge lengths.
+    pub edge_estimate: EdgeEstimate,
 }
 
 impl RobotConfig {
@@ -149,6 +168,32 @@ impl Robot {
 }
 
 impl Robot {
+    /// Where robot `id`, seen at `seen_in_body`, is taken to be: as seen, or (shared
+    /// edges) at the mean of my range and the range `id` radioed for me, on my bearing.
+    fn edge(&self, id: RobotId, seen_in_body: nalgebra::Vector2<f64>) -> nalgebra::Vector2<f64> {
+        if self.config.edge_estimate == EdgeEstimate::Own {
+            return seen_in_body;
+        }
+        let me = self.config.id;
+        let theirs = self
+            .latest
+            .get(id)
+            .and_then(Option::as_ref)
+            .and_then(|report| {
+                let k = report.identities.iter().position(|x| *x == Some(me))?;
+                report
+                    .ranges
+                    .get(k)
+                    .copied()
+                    .filter(|r| r.is_finite() && *r > 0.0)
+            });
+        let mine = seen_in_body.norm();
+        match theirs {
+            Some(theirs) if mine > 0.0 => seen_in_body * (0.5 * (mine + theirs) / mine),
+            _ => seen_in_body,
+        }
+    }
+
     /// Turret rate for this tick from the named neighbours and the latest reports.
     fn turret_rate(&self, neighbours: &[NeighbourView], turret_in_body: f64) -> f64 {
         let p = &self.config.turret;
@@ -208,7 +253,7 @@ impl Controller for Robot {
             .filter_map(|(d, id)| {
                 id.map(|id| NeighbourView {
                     id,
-                    position_in_body: d.centre_in_body,
+                    position_in_body: self.edge(id, d.centre_in_body),
                 })
             })
             .collect();

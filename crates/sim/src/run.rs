@@ -259,6 +259,7 @@ pub fn robot_config(scenario: &Scenario, id: usize) -> RobotConfig {
             gain: scenario.turret.gain,
             max_rate: scenario.drive.max_turret_rate,
         },
+        edge_estimate: scenario.edge_estimate,
     }
 }
 
@@ -337,7 +338,13 @@ pub fn run_with(
     let poses0 = spawn_poses(scenario)?;
     let mut world = World::new(&poses0, &scenario.hull, &scenario.drive, scenario.dt);
     let mut lidars: Vec<Lidar> = (0..n)
-        .map(|i| Lidar::new(&scenario.lidar, stream(scenario.seed, Purpose::Lidar(i))))
+        .map(|i| {
+            let spec = crate::scenario::LidarSpec {
+                bias: scenario.lidar.bias_of(i),
+                ..scenario.lidar.clone()
+            };
+            Lidar::new(&spec, stream(scenario.seed, Purpose::Lidar(i)))
+        })
         .collect();
     let mut radio = Radio::new(&scenario.radio, stream(scenario.seed, Purpose::Radio));
     let mut team = Team::spawn(controllers)?;

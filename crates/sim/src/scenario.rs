@@ -5,6 +5,7 @@ use formation_core::{
     association::AssociationParams,
     law::{DriveLimits, Law, LawParams},
     perception::{Mount, PerceptionParams},
+    robot::EdgeEstimate,
 };
 use serde::{Deserialize, Serialize};
 
@@ -89,6 +90,9 @@ pub struct LidarSpec {
     pub dropout: f64,
     /// Constant added to every return, m (for mismatch studies).
     pub bias: f64,
+    /// Per-robot bias overriding `bias`: entry i is robot i's, m (robots past the end
+    /// use `bias`). E.g. `[0.05]` biases robot 0 alone.
+    pub bias_per_robot: Vec<f64>,
     /// Sensor origin in the body frame, m.
     pub mount_x: f64,
     /// Sensor origin in the body frame, m.
@@ -104,9 +108,17 @@ impl Default for LidarSpec {
             noise_sigma: 0.02,
             dropout: 0.01,
             bias: 0.0,
+            bias_per_robot: Vec::new(),
             mount_x: 0.0,
             mount_y: 0.0,
         }
+    }
+}
+
+impl LidarSpec {
+    /// Robot `robot`'s range bias, m.
+    pub fn bias_of(&self, robot: usize) -> f64 {
+        self.bias_per_robot.get(robot).copied().unwrap_or(self.bias)
     }
 }
 
@@ -214,6 +226,8 @@ pub struct Scenario {
     pub radio: RadioSpec,
     /// Control law.
     pub law: Law,
+    /// Own or shared edge lengths.
+    pub edge_estimate: EdgeEstimate,
     /// Gains.
     pub gains: LawParams,
     /// Association.
@@ -244,6 +258,7 @@ impl Scenario {
             lidar: LidarSpec::default(),
             radio: RadioSpec::default(),
             law: Law::Aligned,
+            edge_estimate: EdgeEstimate::Own,
             gains: LawParams::default(),
             association: AssociationParams::default(),
             turret: TurretSpec::default(),
@@ -317,6 +332,20 @@ impl Scenario {
                 field: "lidar.bias",
                 value: self.lidar.bias,
                 reason: "must be finite",
+            });
+        }
+        if let Some(bad) = self.lidar.bias_per_robot.iter().find(|b| !b.is_finite()) {
+            return Err(BadParameter {
+                field: "lidar.bias_per_robot",
+                value: *bad,
+                reason: "must be finite",
+            });
+        }
+        if self.lidar.bias_per_robot.len() > self.formation.len() {
+            return Err(BadParameter {
+                field: "lidar.bias_per_robot",
+                value: self.lidar.bias_per_robot.len() as f64,
+                reason: "has more entries than the formation has robots",
             });
         }
         probability("radio.loss", self.radio.loss)?;

@@ -6,6 +6,7 @@ use formation_core::{
     Formation,
     association::AssociationParams,
     law::{Law, LawParams},
+    robot::EdgeEstimate,
 };
 use serde::Deserialize;
 use thiserror::Error;
@@ -52,6 +53,8 @@ pub struct ScenarioFile {
     pub formation: FormationSpec,
     /// Control law name.
     pub law: Option<Law>,
+    /// `own` or `shared` edge lengths.
+    pub edge_estimate: Option<EdgeEstimate>,
     /// Gains.
     #[serde(default)]
     pub gains: LawParams,
@@ -110,6 +113,7 @@ impl ScenarioFile {
         let formation = self.formation.build().map_err(err)?;
         let mut s = Scenario::new(formation);
         s.law = self.law.unwrap_or(s.law);
+        s.edge_estimate = self.edge_estimate.unwrap_or(s.edge_estimate);
         s.gains = self.gains;
         s.hull = self.hull;
         s.drive = self.drive;
