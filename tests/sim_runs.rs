@@ -253,7 +253,7 @@ mod shared_edges {
     /// Source-law square of point robots (holonomic drive, as in the source), started on
     /// its target, with a 5 cm bias on robot 0's lidar and the default noise.
     fn biased_square(edges: EdgeEstimate) -> Drift {
-        let f = Formation::defensive(8.0).unwrap();
+        let f = Formation::defensive(8.0).expect("the built-in square is valid");
         let mut s = Scenario::new(f.clone());
         s.law = Law::Seed;
         s.edge_estimate = edges;
@@ -267,7 +267,7 @@ mod shared_edges {
         );
         s.steps = 4000;
         let mut drift = Drift::default();
-        run(&s, &mut drift).unwrap();
+        run(&s, &mut drift).expect("a valid scenario runs");
         drift
     }
 
