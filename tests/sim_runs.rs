@@ -325,6 +325,83 @@ mod shared_edges {
     }
 }
 
+mod patrol {
+    use super::*;
+    use formation_core::{metrics, nalgebra::Vector2};
+
+    /// Per tick: the label-free shape error and the formation's heading (best rotation
+    /// of the labelled target onto the poses, unwrapped).
+    struct Patrol {
+        target: Vec<Vector2<f64>>,
+        formation: Formation,
+        shape_error: Vec<f64>,
+        heading: Vec<f64>,
+    }
+
+    impl Observer for Patrol {
+        fn on_tick(&mut self, r: &TickRecord<'_>) {
+            let p: Vec<Vector2<f64>> = r.poses.iter().map(|q| q.position()).collect();
+            let c = p.iter().sum::<Vector2<f64>>() / p.len() as f64;
+            let (dot, cross) = self
+                .target
+                .iter()
+                .zip(&p)
+                .fold((0.0, 0.0), |(d, x), (q, pi)| {
+                    let v = pi - c;
+                    (d + q.dot(&v), x + q.perp(&v))
+                });
+            let angle = cross.atan2(dot);
+            let unwrapped = match self.heading.last() {
+                None => angle,
+                Some(&last) => last + formation_sim::world::wrap_angle(angle - last),
+            };
+            self.heading.push(unwrapped);
+            self.shape_error
+                .push(metrics::shape_error(&self.formation, &p));
+        }
+    }
+
+    /// The built-in patrol (tracked tanks, noise, radio loss, no clock or compass):
+    /// once formed (after 60 s), the shape error stays below 2% of S at every tick while
+    /// the formation turns at the commanded rate within 5%.
+    #[test]
+    fn patrol_turns_at_the_commanded_rate_and_keeps_its_shape() {
+        for (seed, rate) in [(0, 0.1), (1, -0.05), (2, 0.1)] {
+            let f = Formation::patrol(8.0).expect("the built-in patrol is valid");
+            let mut s = Scenario::new(f.clone());
+            s.patrol_rate = rate;
+            s.seed = seed;
+            let mut obs = Patrol {
+                target: f.target_positions(),
+                formation: f.clone(),
+                shape_error: vec![],
+                heading: vec![],
+            };
+            let r = run(&s, &mut obs).expect("a valid scenario runs");
+            assert_eq!(r.contacts, 0, "seed {seed}");
+            const FORMED: usize = 1200;
+            let worst = obs.shape_error[FORMED..]
+                .iter()
+                .copied()
+                .fold(0.0, f64::max);
+            let turned = obs.heading[3999] - obs.heading[FORMED];
+            let measured = turned / ((3999 - FORMED) as f64 * s.dt);
+            println!(
+                "seed {seed}: commanded {rate} rad/s, measured {measured:.5} rad/s, worst shape error {:.2}% of S",
+                100.0 * worst / f.scale()
+            );
+            assert!(
+                worst < 0.02 * f.scale(),
+                "seed {seed}: shape error {worst} m"
+            );
+            assert!(
+                (measured / rate - 1.0).abs() < 0.05,
+                "seed {seed}: rate {measured} for {rate}"
+            );
+        }
+    }
+}
+
 mod determinism {
     use super::*;
 

@@ -66,6 +66,9 @@ pub struct RobotConfig {
     pub turret: TurretParams,
     /// Own or shared edge lengths.
     pub edge_estimate: EdgeEstimate,
+    /// Patrol: turn the formation about its centroid at this rate, rad/s
+    /// (counter-clockwise positive; 0 holds it still). See [`crate::law::patrol_velocity`].
+    pub patrol_rate: f64,
 }
 
 impl RobotConfig {
@@ -79,6 +82,13 @@ impl RobotConfig {
             });
         }
         self.law_params.validate()?;
+        if !self.patrol_rate.is_finite() {
+            return Err(FormationError::BadParameter {
+                field: "patrol_rate",
+                value: self.patrol_rate,
+                reason: "must be finite",
+            });
+        }
         self.perception.validate()?;
         self.turret.validate()?;
         match &self.drive {
@@ -265,6 +275,7 @@ impl Controller for Robot {
                 .law
                 .velocity(f, self.config.id, &neighbours, &self.config.law_params)
         };
+        v += crate::law::patrol_velocity(&neighbours, self.config.patrol_rate);
         // Unnamed detections still repel: collision avoidance must not wait for identity.
         let unnamed: Vec<NeighbourView> = detections
             .iter()
@@ -285,7 +296,16 @@ impl Controller for Robot {
             DriveCommand::STOP
         } else {
             match &self.config.drive {
-                DriveMode::Tracked(limits) => limits.tracked(v),
+                DriveMode::Tracked(limits) => {
+                    let mut c = limits.tracked(v);
+                    // Patrolling, the commanded direction turns at the patrol rate: feed it
+                    // forward so the hull does not lag it (a lag is a radial error).
+                    if !neighbours.is_empty() {
+                        c.yaw_rate = (c.yaw_rate + self.config.patrol_rate)
+                            .clamp(-limits.max_yaw_rate, limits.max_yaw_rate);
+                    }
+                    c
+                }
                 DriveMode::Holonomic { max_speed } => {
                     DriveCommand::holonomic(crate::law::saturate(v, *max_speed))
                 }

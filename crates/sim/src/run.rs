@@ -260,6 +260,7 @@ pub fn robot_config(scenario: &Scenario, id: usize) -> RobotConfig {
             max_rate: scenario.drive.max_turret_rate,
         },
         edge_estimate: scenario.edge_estimate,
+        patrol_rate: scenario.patrol_rate,
     }
 }
 

@@ -228,6 +228,8 @@ pub struct Scenario {
     pub law: Law,
     /// Own or shared edge lengths.
     pub edge_estimate: EdgeEstimate,
+    /// Patrol: the formation turns about its centroid at this rate, rad/s (0: holds).
+    pub patrol_rate: f64,
     /// Gains.
     pub gains: LawParams,
     /// Association.
@@ -259,6 +261,7 @@ impl Scenario {
             radio: RadioSpec::default(),
             law: Law::Aligned,
             edge_estimate: EdgeEstimate::Own,
+            patrol_rate: 0.0,
             gains: LawParams::default(),
             association: AssociationParams::default(),
             turret: TurretSpec::default(),
@@ -346,6 +349,13 @@ impl Scenario {
                 field: "lidar.bias_per_robot",
                 value: self.lidar.bias_per_robot.len() as f64,
                 reason: "has more entries than the formation has robots",
+            });
+        }
+        if !self.patrol_rate.is_finite() {
+            return Err(BadParameter {
+                field: "patrol_rate",
+                value: self.patrol_rate,
+                reason: "must be finite",
             });
         }
         probability("radio.loss", self.radio.loss)?;

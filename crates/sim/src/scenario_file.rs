@@ -55,6 +55,8 @@ pub struct ScenarioFile {
     pub law: Option<Law>,
     /// `own` or `shared` edge lengths.
     pub edge_estimate: Option<EdgeEstimate>,
+    /// Patrol rate, rad/s.
+    pub patrol_rate: Option<f64>,
     /// Gains.
     #[serde(default)]
     pub gains: LawParams,
@@ -114,6 +116,7 @@ impl ScenarioFile {
         let mut s = Scenario::new(formation);
         s.law = self.law.unwrap_or(s.law);
         s.edge_estimate = self.edge_estimate.unwrap_or(s.edge_estimate);
+        s.patrol_rate = self.patrol_rate.unwrap_or(s.patrol_rate);
         s.gains = self.gains;
         s.hull = self.hull;
         s.drive = self.drive;

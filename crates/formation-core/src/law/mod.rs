@@ -263,6 +263,28 @@ pub fn braking_barrier(
     }
 }
 
+/// Patrol without a clock or compass: the velocity, in the body frame, that turns robot
+/// i about the team's centroid at `omega` rad/s (counter-clockwise positive), where the
+/// centroid is the one i estimates from what it sees (itself at the origin and its
+/// named neighbours). A rigid rotation keeps every distance, so the formation laws
+/// (which are rotation-invariant) do not oppose it; they only correct the shape. Every
+/// robot's frame is right-handed, so "counter-clockwise" means the same to all of them
+/// without a shared heading; the source's `r·ω·(cos ωt, sin ωt)` needs a shared clock
+/// and compass instead ([`seed::patrol_term`]). Tanks end up on concentric circles,
+/// each at its own radius, all at `omega`.
+pub fn patrol_velocity(neighbours: &[NeighbourView], omega: f64) -> Vector2<f64> {
+    if neighbours.is_empty() || omega == 0.0 {
+        return Vector2::zeros();
+    }
+    let centre = neighbours
+        .iter()
+        .map(|n| n.position_in_body)
+        .sum::<Vector2<f64>>()
+        / (neighbours.len() + 1) as f64;
+    // ω × (p_i − c) with p_i = 0.
+    omega * Vector2::new(centre.y, -centre.x)
+}
+
 /// Scale `v` down to at most `max_norm` (keeps direction; zero stays zero).
 pub fn saturate(v: Vector2<f64>, max_norm: f64) -> Vector2<f64> {
     let n = v.norm();
