@@ -402,6 +402,56 @@ mod patrol {
     }
 }
 
+mod switching {
+    use super::*;
+    use formation_sim::{run::Event, scenario_file::ScenarioFile};
+
+    #[derive(Default)]
+    struct Phases {
+        shape_error: Vec<f64>,
+        formation: Vec<String>,
+        orders: Vec<u64>,
+    }
+
+    impl Observer for Phases {
+        fn on_tick(&mut self, r: &TickRecord<'_>) {
+            self.shape_error.push(r.shape_error.unwrap_or(f64::NAN));
+            self.formation.push(r.formation.name().to_owned());
+        }
+        fn on_event(&mut self, e: &Event) {
+            if let Event::OrderSent { tick, .. } = e {
+                self.orders.push(*tick);
+            }
+        }
+    }
+
+    /// The shipped `switching` scenario (defensive, patrol at 120 s, offensive at 240 s):
+    /// the orders arrive on time, each phase ends in its own shape (label-free shape
+    /// error below 2% of S just before the next order and at the end), and no hulls
+    /// touch or come closer than the safe gap.
+    #[test]
+    fn scheduled_orders_switch_shapes_without_contacts() {
+        let text = include_str!("../scenarios/switching.toml");
+        let s = ScenarioFile::parse(text, "switching.toml")
+            .and_then(|f| f.into_scenario("switching.toml"))
+            .expect("the shipped scenario is valid");
+        let mut phases = Phases::default();
+        let r = run(&s, &mut phases).expect("a valid scenario runs");
+        assert_eq!(phases.orders, vec![2400, 4800]);
+        for (tick, name) in [(2399, "defensive"), (4799, "patrol"), (7199, "offensive")] {
+            assert_eq!(phases.formation[tick], name);
+            let e = phases.shape_error[tick];
+            assert!(
+                e < 0.02 * s.formation.scale(),
+                "{name} at tick {tick}: shape error {e} m"
+            );
+        }
+        assert!(r.converged, "{r:?}");
+        assert_eq!(r.contacts, 0);
+        assert!(r.min_clearance > 0.1, "clearance {}", r.min_clearance);
+    }
+}
+
 mod determinism {
     use super::*;
 
@@ -431,22 +481,25 @@ mod determinism {
 mod isolation {
     use super::*;
 
-    /// API-level check: a robot's controller receives exactly these five fields (the last
-    /// is its own turret encoder). The
-    /// exhaustive destructuring stops compiling if anyone adds a field (a pose, say), so
+    /// API-level check: a robot's controller receives exactly these six fields: its tick
+    /// counter, scan, radio inbox, odometry, its own turret encoder and the operator's
+    /// orders (a formation to hold, a patrol rate, a turret mode: commands, not
+    /// measurements of the world). The exhaustive destructuring stops compiling if anyone adds a field (a pose, say), so
     /// that change cannot slip in unreviewed. `RobotInput` lives in `formation-core`,
     /// which does not depend on the simulator, so none of its fields can be the sim's
     /// ground truth; robot threads capture only their controller and channel ends.
     #[test]
-    fn robot_threads_receive_only_scan_inbox_odometry_and_tick() {
+    fn robot_threads_receive_only_their_own_measurements_and_orders() {
         let RobotInput {
             tick,
             scan,
             inbox,
             odometry,
             turret_in_body,
+            orders,
         } = RobotInput::default();
         let _: f64 = turret_in_body;
+        let _: Vec<formation_core::robot::Order> = orders;
         let _: (
             u64,
             formation_core::perception::LidarScan,

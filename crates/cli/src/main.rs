@@ -36,7 +36,7 @@ struct Cli {
 /// Options shared by every command that builds a scenario.
 #[derive(clap::Args, Clone)]
 struct ScenarioArgs {
-    /// Built-in scenario (defensive, offensive, offensive1, patrol) or a TOML file.
+    /// Built-in scenario (defensive, offensive, offensive1, patrol, switching) or a TOML file.
     scenario: String,
     /// Run seed (spawn, lidar noise, radio loss all derive from it).
     #[arg(long)]

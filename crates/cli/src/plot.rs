@@ -19,6 +19,8 @@ pub struct PlotRecorder {
     tracks: Vec<Vec<(f64, f64)>>,
     last_poses: Vec<(f64, f64, f64)>,
     last_turrets: Vec<f64>,
+    /// The formation commanded at the last tick (scheduled orders change it).
+    pub last_formation: Option<Formation>,
 }
 
 impl Observer for PlotRecorder {
@@ -34,6 +36,9 @@ impl Observer for PlotRecorder {
         }
         self.last_poses = r.poses.iter().map(|p| (p.x, p.y, p.heading)).collect();
         self.last_turrets = r.turrets.to_vec();
+        if self.last_formation.as_ref() != Some(r.formation) {
+            self.last_formation = Some(r.formation.clone());
+        }
     }
 }
 
@@ -48,7 +53,8 @@ const COLOURS: [RGBColor; 8] = [
     RGBColor(127, 127, 127),
 ];
 
-/// Write the SVG.
+/// Write the SVG; the target drawn is the formation commanded last (`formation` if the
+/// recorder saw no tick).
 pub fn render(
     path: &Path,
     formation: &Formation,
@@ -60,6 +66,7 @@ pub fn render(
             .with_context(|| format!("creating {}", parent.display()))?;
     }
     let root = SVGBackend::new(path, (1300, 800)).into_drawing_area();
+    let formation = rec.last_formation.as_ref().unwrap_or(formation);
     draw(&root, formation, rec, title)
         .map_err(|e| anyhow::anyhow!("drawing {}: {e}", path.display()))?;
     root.present()

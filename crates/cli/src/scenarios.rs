@@ -7,7 +7,7 @@ use formation_sim::{Scenario, scenario_file::ScenarioFile};
 use crate::ScenarioArgs;
 
 /// Built-in scenarios: the files of `scenarios/`, so that a user copies one and edits it.
-pub const BUILTINS: [(&str, &str); 4] = [
+pub const BUILTINS: [(&str, &str); 5] = [
     (
         "defensive",
         include_str!("../../../scenarios/defensive.toml"),
@@ -21,6 +21,10 @@ pub const BUILTINS: [(&str, &str); 4] = [
         include_str!("../../../scenarios/offensive1.toml"),
     ),
     ("patrol", include_str!("../../../scenarios/patrol.toml")),
+    (
+        "switching",
+        include_str!("../../../scenarios/switching.toml"),
+    ),
 ];
 
 /// The scenario a user asked for, validated.

@@ -100,6 +100,19 @@ impl RobotConfig {
     }
 }
 
+/// A command from the operator, received over the radio: hold another formation (robot
+/// i takes vertex i of it), patrol at another rate, point the turrets another way.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Order {
+    /// The formation to hold from now on; an order for a team of another size is
+    /// ignored (it cannot be followed).
+    pub formation: Formation,
+    /// Patrol rate, rad/s (0: hold still).
+    pub patrol_rate: f64,
+    /// Turret mode.
+    pub turret: TurretMode,
+}
+
 /// What a robot receives each tick.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct RobotInput {
@@ -113,6 +126,8 @@ pub struct RobotInput {
     pub odometry: EgoMotion,
     /// Its own turret angle relative to its hull (turret encoder), rad.
     pub turret_in_body: f64,
+    /// Operator orders received since the last tick, oldest first.
+    pub orders: Vec<Order>,
 }
 
 /// What a robot decides each tick.
@@ -240,6 +255,13 @@ impl Robot {
 
 impl Controller for Robot {
     fn step(&mut self, input: RobotInput) -> RobotOutput {
+        for order in input.orders {
+            if order.formation.len() == self.config.formation.len() {
+                self.config.formation = order.formation;
+                self.config.patrol_rate = order.patrol_rate;
+                self.config.turret.mode = order.turret;
+            }
+        }
         for report in input.inbox {
             // Keep the freshest report per peer; late deliveries do not overwrite.
             let from = report.from;

@@ -100,6 +100,7 @@ enum Record {
         data: Vec<u8>,
     },
     Flush,
+    Metadata(mcap::records::Metadata),
 }
 
 struct Channels {
@@ -120,9 +121,9 @@ pub struct McapLogger {
     thread: Option<JoinHandle<Result<(), LogError>>>,
     channels: Channels,
     flush_every_ticks: u64,
-    scale: f64,
-    edges: Vec<(usize, usize)>,
-    targets: Vec<f64>,
+    /// The run's constant metadata (law, seed, dt, threshold), repeated with each
+    /// formation record.
+    run_metadata: BTreeMap<String, String>,
     hull: (f64, f64),
     mount: (f64, f64),
     dt_ns: u64,
@@ -199,23 +200,15 @@ impl McapLogger {
                 )
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let f = &scenario.formation;
-        let mut meta = BTreeMap::new();
-        meta.insert("name".to_owned(), f.name().to_owned());
-        meta.insert("robots".to_owned(), n.to_string());
-        meta.insert("scale".to_owned(), format!("{}", f.scale()));
-        meta.insert(
-            "target_distances".to_owned(),
-            json!(f.target_distances()).to_string(),
-        );
-        meta.insert("edges".to_owned(), json!(f.edges()).to_string());
-        meta.insert("law".to_owned(), scenario.law.name().to_owned());
-        meta.insert("seed".to_owned(), scenario.seed.to_string());
-        meta.insert("dt".to_owned(), format!("{}", scenario.dt));
-        meta.insert(
+        let mut run_metadata = BTreeMap::new();
+        run_metadata.insert("law".to_owned(), scenario.law.name().to_owned());
+        run_metadata.insert("seed".to_owned(), scenario.seed.to_string());
+        run_metadata.insert("dt".to_owned(), format!("{}", scenario.dt));
+        run_metadata.insert(
             "max_error_rel_threshold".to_owned(),
             format!("{}", scenario.convergence.max_error_rel),
         );
+        let meta = formation_metadata(&scenario.formation, &run_metadata);
         writer
             .write_metadata(&mcap::records::Metadata {
                 name: "formation".to_owned(),
@@ -251,6 +244,7 @@ impl McapLogger {
                             writer.write_to_known_channel(&header, &data)
                         }
                         Record::Flush => writer.flush(),
+                        Record::Metadata(m) => writer.write_metadata(&m),
                     };
                     if let Err(e) = step {
                         result = Err(mc(e));
@@ -262,11 +256,6 @@ impl McapLogger {
                 result.and(finished)
             })
             .map_err(io)?;
-        let targets = f
-            .edges()
-            .iter()
-            .map(|&(i, j)| f.target_distance(i, j))
-            .collect();
         Ok(Self {
             path,
             tx: Some(tx),
@@ -282,9 +271,7 @@ impl McapLogger {
                 command,
             },
             flush_every_ticks: 200,
-            scale: f.scale(),
-            edges: f.edges().to_vec(),
-            targets,
+            run_metadata,
             hull: (scenario.hull.length, scenario.hull.width),
             mount: (scenario.lidar.mount_x, scenario.lidar.mount_y),
             dt_ns: (scenario.dt * 1e9).round() as u64,
@@ -527,12 +514,14 @@ impl Observer for McapLogger {
                 ..Default::default()
             });
         }
-        let mut points = Vec::with_capacity(2 * self.edges.len());
-        let mut colors = Vec::with_capacity(2 * self.edges.len());
-        for (&(i, j), target) in self.edges.iter().zip(&self.targets) {
+        let f = r.formation;
+        let mut points = Vec::with_capacity(2 * f.edges().len());
+        let mut colors = Vec::with_capacity(2 * f.edges().len());
+        for &(i, j) in f.edges() {
+            let target = f.target_distance(i, j);
             let (a, b) = (r.poses[i], r.poses[j]);
             let d = (a.position() - b.position()).norm();
-            let c = error_colour((d - target) / self.scale);
+            let c = error_colour((d - target) / f.scale());
             points.push(Point3 {
                 x: a.x,
                 y: a.y,
@@ -608,6 +597,26 @@ impl Observer for McapLogger {
                 log::Level::Warning,
                 format!("contact between robot {a} and robot {b}"),
             ),
+            Event::OrderSent { tick, order } => {
+                // Later `formation` records supersede earlier ones: `inspect` recomputes
+                // the final errors against the formation commanded last.
+                if let Some(tx) = &self.tx {
+                    let _ = tx.send(Record::Metadata(mcap::records::Metadata {
+                        name: "formation".to_owned(),
+                        metadata: formation_metadata(&order.formation, &self.run_metadata),
+                    }));
+                }
+                (
+                    *tick,
+                    log::Level::Info,
+                    format!(
+                        "order: hold {} (patrol {} rad/s, turrets {:?})",
+                        order.formation.name(),
+                        order.patrol_rate,
+                        order.turret
+                    ),
+                )
+            }
             Event::RobotFailed {
                 tick,
                 robot,
@@ -629,4 +638,22 @@ impl Observer for McapLogger {
         };
         self.send_protobuf(self.channels.log, time_ns, &msg);
     }
+}
+
+/// The `formation` metadata record: target distances, edges and scale of `f`, plus the
+/// run's constant entries.
+fn formation_metadata(
+    f: &formation_core::Formation,
+    run: &BTreeMap<String, String>,
+) -> BTreeMap<String, String> {
+    let mut meta = run.clone();
+    meta.insert("name".to_owned(), f.name().to_owned());
+    meta.insert("robots".to_owned(), f.len().to_string());
+    meta.insert("scale".to_owned(), format!("{}", f.scale()));
+    meta.insert(
+        "target_distances".to_owned(),
+        json!(f.target_distances()).to_string(),
+    );
+    meta.insert("edges".to_owned(), json!(f.edges()).to_string());
+    meta
 }

@@ -49,6 +49,8 @@ pub struct TickRecord<'a> {
     pub turrets: &'a [f64],
     /// Each robot's scan.
     pub scans: &'a [LidarScan],
+    /// The formation commanded now (changes when a scheduled order is sent).
+    pub formation: &'a formation_core::Formation,
     /// Each robot's output (None: failed robot).
     pub outputs: &'a [Option<RobotOutput>],
     /// Distance errors of the poses.
@@ -81,6 +83,13 @@ pub enum Event {
         a: usize,
         /// Second robot.
         b: usize,
+    },
+    /// A scheduled order was sent to every robot.
+    OrderSent {
+        /// Tick.
+        tick: u64,
+        /// The order.
+        order: formation_core::robot::Order,
     },
     /// A robot stopped answering.
     RobotFailed {
@@ -324,8 +333,10 @@ pub fn run_with(
 ) -> Result<RunSummary, RunError> {
     let started = Instant::now();
     scenario.validate()?;
-    let f = &scenario.formation;
-    let n = f.len();
+    // The formation commanded now: scheduled orders replace it during the run.
+    let mut formation = scenario.formation.clone();
+    let mut next_order = 0;
+    let n = formation.len();
     let controllers = match controllers {
         Some(c) => c,
         None => {
@@ -361,8 +372,10 @@ pub fn run_with(
     let mut window_start: Option<u64> = None;
     let mut converged_step: Option<u64> = None;
     let mut lyapunov_initial = f64::NAN;
-    let mut last_errors =
-        metrics::distance_errors(f, &poses0.iter().map(Pose2D::position).collect::<Vec<_>>());
+    let mut last_errors = metrics::distance_errors(
+        &formation,
+        &poses0.iter().map(Pose2D::position).collect::<Vec<_>>(),
+    );
     let mut min_clearance = f64::INFINITY;
     let mut contacts_seen = 0u64;
     let mut steps_run = 0u64;
@@ -386,6 +399,23 @@ pub fn run_with(
         }
         timing.lidar_s += lidar_started.elapsed().as_secs_f64();
         let inboxes = radio.deliver(tick, n);
+        let mut orders = Vec::new();
+        while let Some(due) = scenario
+            .schedule
+            .get(next_order)
+            .filter(|o| o.at_s <= tick as f64 * scenario.dt + 1e-9)
+        {
+            formation = due.order.formation.clone();
+            // A new target: convergence is judged afresh.
+            window_start = None;
+            converged_step = None;
+            observer.on_event(&Event::OrderSent {
+                tick,
+                order: due.order.clone(),
+            });
+            orders.push(due.order.clone());
+            next_order += 1;
+        }
         let inputs: Vec<RobotInput> = scans
             .iter()
             .zip(inboxes)
@@ -397,15 +427,16 @@ pub fn run_with(
                 inbox,
                 odometry: *odo,
                 turret_in_body: world.turret(i),
+                orders: orders.clone(),
             })
             .collect();
         let exchange_started = Instant::now();
         let mut newly_failed = team.send(tick, inputs);
         // Ground-truth metrics while the robots think.
         let positions: Vec<Vector2<f64>> = poses.iter().map(Pose2D::position).collect();
-        let errors = metrics::distance_errors(f, &positions);
-        let shape_error =
-            (n <= PER_TICK_SHAPE_ERROR_MAX_ROBOTS).then(|| metrics::shape_error(f, &positions));
+        let errors = metrics::distance_errors(&formation, &positions);
+        let shape_error = (n <= PER_TICK_SHAPE_ERROR_MAX_ROBOTS)
+            .then(|| metrics::shape_error(&formation, &positions));
         let clearance = world.min_clearance();
         let (outputs, late_failures) = team.collect(tick, timeout);
         newly_failed.extend(late_failures);
@@ -443,6 +474,7 @@ pub fn run_with(
             poses: &poses,
             turrets: &turrets,
             scans: &scans,
+            formation: &formation,
             outputs: &outputs,
             errors,
             shape_error,
@@ -501,8 +533,8 @@ pub fn run_with(
         }
     }
     let final_positions: Vec<Vector2<f64>> = final_poses.iter().map(Pose2D::position).collect();
-    let shape = metrics::shape_error(f, &final_positions);
-    let s = f.scale();
+    let shape = metrics::shape_error(&formation, &final_positions);
+    let s = formation.scale();
     let converged = converged_step.is_some();
     let (radio_sent, radio_lost) = radio.counts();
     timing.wall_s = started.elapsed().as_secs_f64();
@@ -513,7 +545,7 @@ pub fn run_with(
         dt: scenario.dt,
         seed: scenario.seed,
         law: scenario.law.name().to_owned(),
-        formation: f.name().to_owned(),
+        formation: formation.name().to_owned(),
         scale: s,
         converged,
         converged_step,

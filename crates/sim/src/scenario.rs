@@ -5,7 +5,7 @@ use formation_core::{
     association::AssociationParams,
     law::{DriveLimits, Law, LawParams},
     perception::{Mount, PerceptionParams},
-    robot::EdgeEstimate,
+    robot::{EdgeEstimate, Order},
 };
 use serde::{Deserialize, Serialize};
 
@@ -211,6 +211,16 @@ impl Default for ConvergenceSpec {
     }
 }
 
+/// An operator order the runner radios to every robot once simulated time reaches
+/// `at_s` (delivered reliably: the operator's link is not the peers' lossy radio).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScheduledOrder {
+    /// When, s of simulated time.
+    pub at_s: f64,
+    /// What.
+    pub order: Order,
+}
+
 /// A complete run description.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
@@ -230,6 +240,8 @@ pub struct Scenario {
     pub edge_estimate: EdgeEstimate,
     /// Patrol: the formation turns about its centroid at this rate, rad/s (0: holds).
     pub patrol_rate: f64,
+    /// Orders to send during the run, in time order.
+    pub schedule: Vec<ScheduledOrder>,
     /// Gains.
     pub gains: LawParams,
     /// Association.
@@ -262,6 +274,7 @@ impl Scenario {
             law: Law::Aligned,
             edge_estimate: EdgeEstimate::Own,
             patrol_rate: 0.0,
+            schedule: Vec::new(),
             gains: LawParams::default(),
             association: AssociationParams::default(),
             turret: TurretSpec::default(),
@@ -350,6 +363,35 @@ impl Scenario {
                 value: self.lidar.bias_per_robot.len() as f64,
                 reason: "has more entries than the formation has robots",
             });
+        }
+        for (k, o) in self.schedule.iter().enumerate() {
+            let bad = |field: &'static str, value: f64, reason: &'static str| {
+                Err(BadParameter {
+                    field,
+                    value,
+                    reason,
+                })
+            };
+            if !(o.at_s.is_finite() && o.at_s >= 0.0) {
+                return bad("schedule.at_s", o.at_s, "must be a finite time >= 0");
+            }
+            if self.schedule[..k].iter().any(|p| p.at_s > o.at_s) {
+                return bad("schedule.at_s", o.at_s, "orders must be in time order");
+            }
+            if o.order.formation.len() != self.formation.len() {
+                return bad(
+                    "schedule.formation",
+                    o.order.formation.len() as f64,
+                    "must have as many robots as the team",
+                );
+            }
+            if !o.order.patrol_rate.is_finite() {
+                return bad(
+                    "schedule.patrol_rate",
+                    o.order.patrol_rate,
+                    "must be finite",
+                );
+            }
         }
         if !self.patrol_rate.is_finite() {
             return Err(BadParameter {

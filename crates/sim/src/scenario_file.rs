@@ -45,6 +45,22 @@ pub struct FormationSpec {
     pub edges: Option<Vec<[usize; 2]>>,
 }
 
+/// One `[[schedule]]` entry: at `at_s`, switch every robot to a built-in formation
+/// (at the scenario's scale), a patrol rate and a turret mode.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduleSpec {
+    /// When, s of simulated time.
+    pub at_s: f64,
+    /// Built-in formation name.
+    pub formation: String,
+    /// Patrol rate, rad/s (default 0).
+    #[serde(default)]
+    pub patrol_rate: f64,
+    /// Turret mode (default: the scenario's).
+    pub turret: Option<formation_core::orientation::TurretMode>,
+}
+
 /// A whole scenario file.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -57,6 +73,9 @@ pub struct ScenarioFile {
     pub edge_estimate: Option<EdgeEstimate>,
     /// Patrol rate, rad/s.
     pub patrol_rate: Option<f64>,
+    /// Orders during the run.
+    #[serde(default)]
+    pub schedule: Vec<ScheduleSpec>,
     /// Gains.
     #[serde(default)]
     pub gains: LawParams,
@@ -117,6 +136,25 @@ impl ScenarioFile {
         s.law = self.law.unwrap_or(s.law);
         s.edge_estimate = self.edge_estimate.unwrap_or(s.edge_estimate);
         s.patrol_rate = self.patrol_rate.unwrap_or(s.patrol_rate);
+        for (k, spec) in self.schedule.iter().enumerate() {
+            let formation = Formation::builtin(&spec.formation, s.formation.scale())
+                .ok_or_else(|| {
+                    err(format!(
+                        "schedule[{k}].formation: unknown built-in {:?}; expected one of: {}",
+                        spec.formation,
+                        Formation::BUILTIN_NAMES.join(", ")
+                    ))
+                })?
+                .map_err(|e| err(format!("schedule[{k}].formation: {e}")))?;
+            s.schedule.push(crate::scenario::ScheduledOrder {
+                at_s: spec.at_s,
+                order: formation_core::robot::Order {
+                    formation,
+                    patrol_rate: spec.patrol_rate,
+                    turret: spec.turret.unwrap_or(self.turret.mode),
+                },
+            });
+        }
         s.gains = self.gains;
         s.hull = self.hull;
         s.drive = self.drive;
