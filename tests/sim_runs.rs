@@ -214,38 +214,19 @@ mod shared_edges {
     use super::*;
     use formation_core::{nalgebra::Vector2, robot::EdgeEstimate};
     use formation_sim::scenario::{DriveKind, SpawnSpec};
+    use formation_tests::HeadingTracker;
 
     /// The formation's heading (unwrapped, rad) and centroid (m) over time.
     #[derive(Default)]
     struct Drift {
-        start: Vec<Vector2<f64>>,
-        heading: Vec<f64>,
+        heading: HeadingTracker,
         centroid: Vec<Vector2<f64>>,
     }
 
     impl Observer for Drift {
         fn on_tick(&mut self, r: &TickRecord<'_>) {
             let p: Vec<Vector2<f64>> = r.poses.iter().map(|q| q.position()).collect();
-            let c = p.iter().sum::<Vector2<f64>>() / p.len() as f64;
-            if self.start.is_empty() {
-                let c0 = c;
-                self.start = p.iter().map(|x| x - c0).collect();
-            }
-            // Best rotation of the start shape onto the current one (2-D Procrustes).
-            let (dot, cross) = self
-                .start
-                .iter()
-                .zip(&p)
-                .fold((0.0, 0.0), |(d, x), (q, pi)| {
-                    let v = pi - c;
-                    (d + q.dot(&v), x + q.perp(&v))
-                });
-            let angle = cross.atan2(dot);
-            let unwrapped = match self.heading.last() {
-                None => angle,
-                Some(&last) => last + formation_sim::world::wrap_angle(angle - last),
-            };
-            self.heading.push(unwrapped);
+            let c = self.heading.push(&p);
             self.centroid.push(c);
         }
     }
@@ -284,7 +265,7 @@ mod shared_edges {
     fn a_biased_lidar_makes_the_square_drift_unless_edges_are_shared() {
         let own = biased_square(EdgeEstimate::Own);
         let (c0, c_mid, c_end) = (own.centroid[0], own.centroid[2000], own.centroid[3999]);
-        let turned = (own.heading[3999] - own.heading[0]).to_degrees();
+        let turned = (own.heading.headings[3999] - own.heading.headings[0]).to_degrees();
         println!(
             "own edges: centroid moved {:.3} m in 200 s ({:.2} mm/s), heading turned {turned:.3}° ({:.5}°/s)",
             (c_end - c0).norm(),
@@ -304,9 +285,9 @@ mod shared_edges {
         );
 
         let shared = biased_square(EdgeEstimate::Shared);
-        let worst_heading = shared.heading[SETTLED..]
+        let worst_heading = shared.heading.headings[SETTLED..]
             .iter()
-            .map(|h| (h - shared.heading[SETTLED]).abs())
+            .map(|h| (h - shared.heading.headings[SETTLED]).abs())
             .fold(0.0, f64::max);
         let worst_centroid = shared.centroid[SETTLED..]
             .iter()
@@ -328,34 +309,20 @@ mod shared_edges {
 mod patrol {
     use super::*;
     use formation_core::{metrics, nalgebra::Vector2};
+    use formation_tests::HeadingTracker;
 
     /// Per tick: the label-free shape error and the formation's heading (best rotation
     /// of the labelled target onto the poses, unwrapped).
     struct Patrol {
-        target: Vec<Vector2<f64>>,
         formation: Formation,
         shape_error: Vec<f64>,
-        heading: Vec<f64>,
+        heading: HeadingTracker,
     }
 
     impl Observer for Patrol {
         fn on_tick(&mut self, r: &TickRecord<'_>) {
             let p: Vec<Vector2<f64>> = r.poses.iter().map(|q| q.position()).collect();
-            let c = p.iter().sum::<Vector2<f64>>() / p.len() as f64;
-            let (dot, cross) = self
-                .target
-                .iter()
-                .zip(&p)
-                .fold((0.0, 0.0), |(d, x), (q, pi)| {
-                    let v = pi - c;
-                    (d + q.dot(&v), x + q.perp(&v))
-                });
-            let angle = cross.atan2(dot);
-            let unwrapped = match self.heading.last() {
-                None => angle,
-                Some(&last) => last + formation_sim::world::wrap_angle(angle - last),
-            };
-            self.heading.push(unwrapped);
+            self.heading.push(&p);
             self.shape_error
                 .push(metrics::shape_error(&self.formation, &p));
         }
@@ -372,10 +339,9 @@ mod patrol {
             s.patrol_rate = rate;
             s.seed = seed;
             let mut obs = Patrol {
-                target: f.target_positions(),
                 formation: f.clone(),
                 shape_error: vec![],
-                heading: vec![],
+                heading: HeadingTracker::new(&f.target_positions()),
             };
             let r = run(&s, &mut obs).expect("a valid scenario runs");
             assert_eq!(r.contacts, 0, "seed {seed}");
@@ -384,7 +350,7 @@ mod patrol {
                 .iter()
                 .copied()
                 .fold(0.0, f64::max);
-            let turned = obs.heading[3999] - obs.heading[FORMED];
+            let turned = obs.heading.headings[3999] - obs.heading.headings[FORMED];
             let measured = turned / ((3999 - FORMED) as f64 * s.dt);
             println!(
                 "seed {seed}: commanded {rate} rad/s, measured {measured:.5} rad/s, worst shape error {:.2}% of S",

@@ -81,3 +81,54 @@ pub fn synthetic_scan(
         ranges,
     }
 }
+
+/// The heading of a team over time: the best rotation (2-D Procrustes, labels kept) of a
+/// reference shape onto each configuration, unwrapped across ±π.
+#[derive(Debug, Clone, Default)]
+pub struct HeadingTracker {
+    /// The reference shape, centred.
+    reference: Vec<Vector2<f64>>,
+    /// Heading at each pushed configuration, rad.
+    pub headings: Vec<f64>,
+}
+
+impl HeadingTracker {
+    /// Track against `reference` (any placement; it is centred here). Empty: the first
+    /// configuration pushed becomes the reference.
+    pub fn new(reference: &[Vector2<f64>]) -> Self {
+        let c = reference.iter().sum::<Vector2<f64>>() / reference.len().max(1) as f64;
+        Self {
+            reference: reference.iter().map(|q| q - c).collect(),
+            headings: Vec::new(),
+        }
+    }
+
+    /// Add one configuration; returns its centroid.
+    pub fn push(&mut self, positions: &[Vector2<f64>]) -> Vector2<f64> {
+        let c = positions.iter().sum::<Vector2<f64>>() / positions.len().max(1) as f64;
+        if self.reference.is_empty() {
+            self.reference = positions.iter().map(|p| p - c).collect();
+        }
+        let (dot, cross) =
+            self.reference
+                .iter()
+                .zip(positions)
+                .fold((0.0, 0.0), |(d, x), (q, p)| {
+                    let v = p - c;
+                    (d + q.dot(&v), x + q.perp(&v))
+                });
+        let angle = cross.atan2(dot);
+        let unwrapped = match self.headings.last() {
+            None => angle,
+            Some(&last) => {
+                let mut step = (angle - last).rem_euclid(std::f64::consts::TAU);
+                if step > std::f64::consts::PI {
+                    step -= std::f64::consts::TAU;
+                }
+                last + step
+            }
+        };
+        self.headings.push(unwrapped);
+        c
+    }
+}

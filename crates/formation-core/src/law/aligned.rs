@@ -24,7 +24,7 @@
 
 use nalgebra::Vector2;
 
-use super::{LawParams, NeighbourView, collision_filter, repulsion, saturate};
+use super::{LawParams, NeighbourView, guarded};
 use crate::{Formation, RobotId};
 
 /// Body-frame velocity of the aligned-slot law, m/s.
@@ -34,22 +34,15 @@ pub fn velocity(
     neighbours: &[NeighbourView],
     params: &LawParams,
 ) -> Vector2<f64> {
-    let nominal = match slot(formation, me, neighbours) {
-        Some(goal) => saturate(params.k_aligned * goal, params.max_speed),
-        None => return super::squared::velocity(formation, me, neighbours, params),
-    };
-    let filtered = collision_filter(
-        nominal,
-        neighbours,
-        params.safe_distance,
-        params.repulsion_distance,
-    );
-    let avoid = repulsion(
-        neighbours,
-        params.repulsion_distance,
-        params.repulsion_gain * params.k_aligned,
-    );
-    saturate(filtered + avoid, params.max_speed)
+    match slot(formation, me, neighbours) {
+        Some(goal) => guarded(
+            params.k_aligned * goal,
+            neighbours,
+            params,
+            params.k_aligned,
+        ),
+        None => super::squared::velocity(formation, me, neighbours, params),
+    }
 }
 
 /// Robot `me`'s vertex of the formation best aligned to what it sees of its graph

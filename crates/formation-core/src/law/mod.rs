@@ -285,6 +285,29 @@ pub fn patrol_velocity(neighbours: &[NeighbourView], omega: f64) -> Vector2<f64>
     omega * Vector2::new(centre.y, -centre.x)
 }
 
+/// What the `squared` and `aligned` laws do with their nominal velocity: saturate it,
+/// remove what closes on near neighbours ([`collision_filter`]), add the bounded
+/// repulsion at `repulsion_gain · gain`, and saturate again.
+pub fn guarded(
+    nominal: Vector2<f64>,
+    neighbours: &[NeighbourView],
+    params: &LawParams,
+    gain: f64,
+) -> Vector2<f64> {
+    let filtered = collision_filter(
+        saturate(nominal, params.max_speed),
+        neighbours,
+        params.safe_distance,
+        params.repulsion_distance,
+    );
+    let avoid = repulsion(
+        neighbours,
+        params.repulsion_distance,
+        params.repulsion_gain * gain,
+    );
+    saturate(filtered + avoid, params.max_speed)
+}
+
 /// Scale `v` down to at most `max_norm` (keeps direction; zero stays zero).
 pub fn saturate(v: Vector2<f64>, max_norm: f64) -> Vector2<f64> {
     let n = v.norm();

@@ -1,7 +1,7 @@
 //! The squared-distance gradient law (Krick, Broucke & Francis; Mesbahi & Egerstedt).
 //!
 //! `v_i = (k/S²) Σ_j (d_ij² − D*_ij²)(p_j − p_i)`, saturated at `max_speed`, passed
-//! through [`collision_filter`] (no closing on a neighbour nearer than the repulsion
+//! through [`collision_filter`](super::collision_filter) (no closing on a neighbour nearer than the repulsion
 //! distance, fully stopped at `safe_distance`), plus the seed law's bounded repulsion. It is the negative gradient of
 //! ¼ Σ (d² − d*²)² scaled by k/S²; dividing by S² makes the gain unitless in the shape
 //! (the gradient grows like d³, DESIGN.md fact 2) and the saturation keeps large
@@ -9,7 +9,7 @@
 
 use nalgebra::Vector2;
 
-use super::{LawParams, NeighbourView, collision_filter, repulsion, saturate};
+use super::{LawParams, NeighbourView, guarded};
 use crate::{Formation, RobotId};
 
 /// Body-frame velocity of the squared law, m/s.
@@ -29,17 +29,5 @@ pub fn velocity(
             k * (n.position_in_body.norm_squared() - target * target) * n.position_in_body
         })
         .sum();
-    let nominal = saturate(gradient, params.max_speed);
-    let filtered = collision_filter(
-        nominal,
-        neighbours,
-        params.safe_distance,
-        params.repulsion_distance,
-    );
-    let avoid = repulsion(
-        neighbours,
-        params.repulsion_distance,
-        params.repulsion_gain * params.k_squared,
-    );
-    saturate(filtered + avoid, params.max_speed)
+    guarded(gradient, neighbours, params, params.k_squared)
 }
