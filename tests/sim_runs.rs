@@ -131,6 +131,28 @@ mod safety {
         }
     }
 
+    /// Seeds per shape in the CI sweep below (the README's table uses 1000 per shape and
+    /// law, with `formation sweep`).
+    const CI_SEEDS: u64 = 16;
+
+    /// The default law over seeds 1000.. (not the seeds the README sweep starts from),
+    /// every built-in shape, default scenario: every run converges, contact-free.
+    #[test]
+    fn default_law_converges_contact_free_on_a_ci_sweep() {
+        for (name, f) in [
+            ("defensive", Formation::defensive(8.0)),
+            ("offensive", Formation::offensive(8.0)),
+            ("offensive1", Formation::offensive1(8.0)),
+        ] {
+            for seed in 1000..1000 + CI_SEEDS {
+                let mut s = Scenario::new(f.clone().expect("built-in shapes are valid"));
+                s.seed = seed;
+                assert_eq!(s.law, Law::Aligned, "the default law");
+                assert_safe_and_converged(&s, &format!("{name} seed {seed}"));
+            }
+        }
+    }
+
     /// Adversarial spawn: all four tanks within 5 m of each other (hulls 0.6 m apart),
     /// facing each other or away, for every built-in shape.
     #[test]
