@@ -113,6 +113,26 @@ fn parse_law(s: &str) -> Result<Law, String> {
     })
 }
 
+/// `formation check defensive | head -2`: when the reader closes the pipe, `println!`
+/// panics ("failed printing to stdout: Broken pipe"). The reader has what it wanted, so
+/// exit quietly with success instead of printing a panic. Every log has been finished
+/// by the time anything is printed to stdout.
+fn quiet_on_closed_stdout() {
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let payload = info.payload();
+        let message = payload
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| payload.downcast_ref::<&str>().copied())
+            .unwrap_or("");
+        if message.starts_with("failed printing to stdout") && message.contains("Broken pipe") {
+            std::process::exit(0);
+        }
+        default_hook(info);
+    }));
+}
+
 /// A failure and the exit code it deserves.
 enum Failure {
     BadInput(anyhow::Error),
@@ -120,6 +140,7 @@ enum Failure {
 }
 
 fn main() -> ExitCode {
+    quiet_on_closed_stdout();
     let cli = Cli::parse();
     match dispatch(cli) {
         Ok(()) => ExitCode::SUCCESS,

@@ -443,3 +443,41 @@ mod interrupt {
         assert!(report["messages"].as_u64().unwrap() > 0);
     }
 }
+
+mod pipes {
+    use std::io::Read;
+    use std::process::{Command, Stdio};
+
+    /// `formation … | head -1`: a reader that closes the pipe early gets no panic
+    /// message on stderr and a success exit (the output is a sweep report long enough
+    /// to outgrow a pipe that nobody reads).
+    #[test]
+    fn a_closed_stdout_is_not_a_panic() {
+        let bin = assert_cmd::cargo::cargo_bin("formation");
+        let mut child = Command::new(bin)
+            .args([
+                "sweep",
+                "defensive",
+                "--seeds",
+                "2",
+                "--steps",
+                "20",
+                "--json",
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take());
+        let mut stderr = String::new();
+        child
+            .stderr
+            .take()
+            .unwrap()
+            .read_to_string(&mut stderr)
+            .unwrap();
+        let status = child.wait().unwrap();
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        assert!(status.success(), "{status:?}: {stderr}");
+    }
+}
