@@ -238,6 +238,55 @@ mod aligned_law {
     }
 }
 
+mod jam {
+    use super::*;
+    use formation_core::{association::EgoMotion, jam::*};
+
+    /// Stuck (no motion), far from its slot, hulls close around: after one window the
+    /// robot backs away from them for `ESCAPE_TICKS`, then gives the law back. Moving,
+    /// or at its slot, or alone, it never escapes.
+    #[test]
+    fn a_stuck_robot_backs_away_and_a_moving_one_does_not() {
+        let near = [Vector2::new(3.2, 0.0), Vector2::new(0.0, 3.2)];
+        let still = EgoMotion::default();
+        let mut w = JamWatch::default();
+        let mut escapes = Vec::new();
+        for _ in 0..WINDOW_TICKS + ESCAPE_TICKS + 10 {
+            escapes.push(w.update(still, true, &near));
+        }
+        assert!(escapes[..WINDOW_TICKS as usize].iter().all(Option::is_none));
+        let during = &escapes[WINDOW_TICKS as usize..(WINDOW_TICKS + ESCAPE_TICKS) as usize];
+        for v in during {
+            let v = v.expect("escaping");
+            assert!((v.norm() - ESCAPE_SPEED).abs() < 1e-12);
+            assert!(
+                near.iter().all(|p| v.dot(p) < 0.0),
+                "away from every hull: {v}"
+            );
+        }
+        assert!(
+            escapes[(WINDOW_TICKS + ESCAPE_TICKS) as usize..]
+                .iter()
+                .all(Option::is_none)
+        );
+
+        let moving = EgoMotion {
+            translation: Vector2::new(0.05, 0.0),
+            rotation: 0.0,
+        };
+        for (ego, far, hulls) in [
+            (moving, true, &near[..]),
+            (still, false, &near[..]),
+            (still, true, &[][..]),
+        ] {
+            let mut w = JamWatch::default();
+            for _ in 0..3 * WINDOW_TICKS {
+                assert!(w.update(ego, far, hulls).is_none());
+            }
+        }
+    }
+}
+
 mod barrier {
     use super::*;
     use formation_core::law::{DriveCommand, braking_barrier};

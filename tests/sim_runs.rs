@@ -114,7 +114,8 @@ mod safety {
 
     /// Seeds on which earlier versions failed (occluded lines at spawn, range
     /// coincidences, a name kept wrong by tracking, contacts when two tanks closed head
-    /// on faster than the old filter could brake): all converge, contact-free.
+    /// on faster than the old filter could brake, three tanks jammed at the safe
+    /// distance): all converge, contact-free.
     #[test]
     fn aligned_law_converges_contact_free_on_starts_that_once_failed() {
         for seed in [18, 19, 26, 42, 43, 167] {
@@ -123,6 +124,10 @@ mod safety {
                 &format!("defensive seed {seed}"),
             );
         }
+        assert_safe_and_converged(
+            &scenario(Formation::offensive(8.0).unwrap(), 142),
+            "offensive seed 142 (a three-tank jam)",
+        );
         for seed in [30, 50, 61, 119] {
             assert_safe_and_converged(
                 &scenario(Formation::offensive1(8.0).unwrap(), seed),

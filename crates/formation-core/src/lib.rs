@@ -44,6 +44,7 @@ pub mod assignment;
 pub mod association;
 mod error;
 pub mod formation;
+pub mod jam;
 pub mod law;
 pub mod metrics;
 pub mod orientation;

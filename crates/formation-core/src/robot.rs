@@ -172,6 +172,8 @@ pub struct Robot {
     associator: Associator,
     /// Latest report of every peer (index = peer id).
     latest: Vec<Option<PeerReport>>,
+    /// Notices when the safety layers have it stuck far from its slot.
+    jam: crate::jam::JamWatch,
 }
 
 impl Robot {
@@ -182,6 +184,7 @@ impl Robot {
         Ok(Self {
             associator: Associator::new(config.id, n, config.association.clone()),
             latest: vec![None; n],
+            jam: crate::jam::JamWatch::default(),
             config,
         })
     }
@@ -298,6 +301,19 @@ impl Controller for Robot {
                 .velocity(f, self.config.id, &neighbours, &self.config.law_params)
         };
         v += crate::law::patrol_velocity(&neighbours, self.config.patrol_rate);
+        if self.config.law == Law::Aligned {
+            let far = crate::law::aligned::slot(f, self.config.id, &neighbours)
+                .is_some_and(|goal| goal.norm() > 0.1 * f.scale());
+            let near_within = self.config.law_params.repulsion_distance + 1.0;
+            let near: Vec<_> = detections
+                .iter()
+                .map(|d| d.centre_in_body)
+                .filter(|p| p.norm() < near_within)
+                .collect();
+            if let Some(escape) = self.jam.update(input.odometry, far, &near) {
+                v = escape;
+            }
+        }
         // Unnamed detections still repel: collision avoidance must not wait for identity.
         let unnamed: Vec<NeighbourView> = detections
             .iter()
