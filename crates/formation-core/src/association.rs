@@ -2,23 +2,28 @@
 //!
 //! Two sources of identity, combined:
 //!
-//! 1. **Radio range lists** (the source report's idea). Every robot radios the ranges it
-//!    measured. If my detection k is peer j, then j must have measured a range equal to
-//!    |p_k| (the shared edge), and the other ranges j measured should equal the distances
-//!    from p_k to my other detections. The peer whose list agrees best is the candidate.
+//! 1. **Radio views** (the source report's idea, extended with bearings). Every robot
+//!    radios the ranges and bearings of what it detected. If my detection k is peer j,
+//!    j must have measured a range equal to |p_k| (the shared edge), and j's view,
+//!    rotated so that its detection of me points back at me, must put its other
+//!    detections where I see mine from p_k (except those a nearer hull hides from j).
+//!    The peer whose view agrees best is the candidate. A peer that radios no bearings
+//!    is matched on its ranges alone, as in the source.
 //! 2. **Tracking over time.** Once a detection has an identity, it keeps it by gated
 //!    nearest-neighbour optimal assignment against the tracks predicted with the robot's
-//!    own ego-motion (dead reckoning of its own commands, no ground truth).
+//!    own ego-motion (dead reckoning of its own commands, no ground truth). A name the
+//!    named peer's own report keeps contradicting is dropped and found again.
 //!
 //! New identities are only given when the radio evidence is *unambiguous*: the best
 //! candidate is better than every alternative by a margin, for the detection and for the
-//! peer. What remains ambiguous (DESIGN.md fact 5): in a symmetric shape every robot's
-//! range list is the same ({a, a, a√2} in a square), so a robot that first sees its
-//! neighbours when they already stand in the target square cannot name them from ranges
-//! alone; it leaves them unnamed (the law ignores unnamed detections except for collision
-//! repulsion) until motion breaks the symmetry. Identities given while the configuration
-//! was asymmetric survive the symmetric phase through tracking, as long as no detection
-//! is lost for longer than `max_coast_ticks` while neighbours move.
+//! peer. What remains ambiguous (DESIGN.md fact 5): a pattern that looks the same from
+//! several robots, as the exact square does ({a, a, a√2} at the same relative bearings
+//! from every vertex), so a robot that first sees its neighbours when they already stand
+//! in the target square cannot name them; it leaves them unnamed (the law ignores
+//! unnamed detections except for collision avoidance; the robot creeps to break the
+//! symmetry, see `robot::symmetry_breaking_velocity`). Identities given while the
+//! configuration was asymmetric survive the symmetric phase through tracking, as long as
+//! no detection is lost for longer than `max_coast_ticks` while neighbours move.
 
 use nalgebra::{Rotation2, Vector2};
 
@@ -171,10 +176,9 @@ impl Associator {
         // A name the named peer contradicts is dropped: if what peer j radios it sees
         // does not fit where I see "j" (the same geometric match as below, with twice
         // the tolerance, see `Signature::contradicted_by`) for `max_coast_ticks` ticks
-        // running, the track
-        // has the wrong name (two neighbours crossed close by, or a merged segment), and
-        // tracking alone would keep it forever. The detection is then free for the radio
-        // match below.
+        // running, the track has the wrong name (two neighbours crossed close by, or a
+        // merged segment), and tracking alone would keep it forever. The detection is
+        // then free for the radio match below.
         let tolerance = self.params.range_tolerance;
         for (k, m) in matched.iter().enumerate() {
             let Some(t) = *m else { continue };
@@ -193,7 +197,7 @@ impl Associator {
         let max_coast = self.params.max_coast_ticks;
         self.tracks.retain(|t| t.missed <= max_coast);
 
-        // 2. Radio: unambiguous range-list agreement for the rest.
+        // 2. Radio: unambiguous agreement of radioed views for the rest.
         let free_detections: Vec<usize> = (0..detections.len())
             .filter(|&k| identities[k].is_none())
             .collect();
@@ -255,6 +259,9 @@ impl Associator {
 /// radio match O(detections × peers) per tick in large teams.
 const SIGNATURE_LEN: usize = 8;
 
+/// Nearest detections considered for a signature (its points and what may hide them).
+const SIGNATURE_CANDIDATES: usize = 3 * SIGNATURE_LEN;
+
 /// A peer's report as points: what it saw, in its own body frame.
 struct PeerView {
     /// Its finite ranges, ascending.
@@ -309,17 +316,30 @@ impl Signature {
             .filter(|&(m, _)| m != k)
             .map(|(_, d)| d.centre_in_body - p_k)
             .collect();
-        others.sort_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()));
+        let nearer =
+            |a: &Vector2<f64>, b: &Vector2<f64>| a.norm_squared().total_cmp(&b.norm_squared());
+        // Only the nearest candidates matter (as points and as what may hide them): this
+        // keeps a signature O(detections) in large teams.
+        if others.len() > SIGNATURE_CANDIDATES {
+            others.select_nth_unstable_by(SIGNATURE_CANDIDATES, nearer);
+            others.truncate(SIGNATURE_CANDIDATES);
+        }
+        others.sort_by(nearer);
         // Seen from p_k, a point is hidden by any nearer hull close to its line of sight.
         let blockers: Vec<Vector2<f64>> = others.iter().copied().chain([-p_k]).collect();
-        others.retain(|u| {
+        let hidden = |u: &Vector2<f64>| {
             let (len, dir) = (u.norm(), u / u.norm().max(1e-12));
-            !blockers.iter().any(|w| {
+            blockers.iter().any(|w| {
                 let along = w.dot(&dir);
                 along > 0.0 && along < len && (w - along * dir).norm() < occlusion_radius
             })
-        });
-        others.truncate(SIGNATURE_LEN);
+        };
+        let others: Vec<Vector2<f64>> = others
+            .iter()
+            .filter(|u| !hidden(u))
+            .take(SIGNATURE_LEN)
+            .copied()
+            .collect();
         Self {
             edge: p_k.norm(),
             me_from_k: -p_k,
