@@ -218,6 +218,45 @@ mod bad_input {
             (
                 vec![
                     "run".into(),
+                    write(
+                        "schedule.toml",
+                        &format!("{base}[[schedule]]\nat_s = 5.0\nformation = \"blob\"\n"),
+                    ),
+                ],
+                "schedule[0].formation: unknown built-in \"blob\"",
+            ),
+            (
+                vec![
+                    "run".into(),
+                    write(
+                        "schedule_time.toml",
+                        &format!("{base}[[schedule]]\nat_s = -1.0\nformation = \"patrol\"\n"),
+                    ),
+                ],
+                "schedule.at_s = -1",
+            ),
+            (
+                vec![
+                    "run".into(),
+                    write(
+                        "bias.toml",
+                        &format!("{base}[lidar]\nbias_per_robot = [0.1, 0, 0, 0, 0]\n"),
+                    ),
+                ],
+                "lidar.bias_per_robot = 5",
+            ),
+            (
+                vec![
+                    "run".into(),
+                    "switching".into(),
+                    "--robots".into(),
+                    "5".into(),
+                ],
+                "schedule.formation = 4",
+            ),
+            (
+                vec![
+                    "run".into(),
                     dir.join("missing.toml").to_string_lossy().into_owned(),
                 ],
                 "cannot read scenario file",
