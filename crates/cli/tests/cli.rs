@@ -149,6 +149,32 @@ mod logs {
         }
     }
 
+    /// After scheduled orders, `inspect` recomputes the final errors against the
+    /// formation commanded last (the log holds one `formation` record per order), as the
+    /// summary does.
+    #[test]
+    fn inspect_follows_scheduled_orders() {
+        let dir = temp_dir("orders");
+        let (log, summary_path) = (dir.join("switch.mcap"), dir.join("switch.json"));
+        formation()
+            .args(["run", "switching", "--quiet", "--steps", "4900", "--out"])
+            .arg(&log)
+            .arg("--summary")
+            .arg(&summary_path)
+            .assert()
+            .success();
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&summary_path).unwrap()).unwrap();
+        let report = inspect_json(&log);
+        assert_eq!(summary["formation"], "offensive");
+        assert_eq!(report["formation"]["name"], "offensive");
+        let (x, y) = (
+            summary["final_max_error"].as_f64().unwrap(),
+            report["final_errors"]["max_error"].as_f64().unwrap(),
+        );
+        assert!((x - y).abs() < 1e-9 * (1.0 + x), "summary {x}, inspect {y}");
+    }
+
     /// Same seed ⇒ byte-identical MCAP files.
     #[test]
     fn same_seed_gives_byte_identical_logs() {
