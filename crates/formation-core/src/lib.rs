@@ -8,15 +8,20 @@
 //! - [`formation`]: commanded shapes (vertices or distance matrix, scale, sensing graph)
 //!   and their validation.
 //! - [`rigidity`]: rigidity matrix, rank test, rigidity eigenvalue, Laplacian λ2.
-//! - [`law`]: control laws (`seed`, `squared`), collision repulsion, and the tracked-drive
-//!   helper that turns a body-frame velocity into (forward speed, yaw rate).
+//! - [`law`]: control laws (`aligned`, the default; `squared`; the source's `seed`),
+//!   collision filter and repulsion, the braking barrier on the executed command, the
+//!   patrol term, and the tracked-drive helper that turns a body-frame velocity into
+//!   (forward speed, yaw rate).
+//! - [`jam`]: noticing that the safety layers have a robot stuck far from its slot, and
+//!   backing out.
 //! - [`metrics`]: Lyapunov function, distance errors, label-free shape error.
 //! - [`orientation`]: turret control from relative measurements (defensive, consensus).
 //! - [`perception`]: lidar scan → segments → hull detections in the body frame.
-//! - [`association`]: detections → neighbour identities (radio range lists + tracking).
+//! - [`association`]: detections → neighbour identities (radioed ranges and bearings,
+//!   tracking, correction of names a peer contradicts).
 //! - [`assignment`]: optimal assignment (Hungarian algorithm) shared by the above.
-//! - [`robot`]: one robot's whole tick (perception → association → law → drive) as a
-//!   pure `step(input) -> output`.
+//! - [`robot`]: one robot's whole tick (operator orders → perception → association →
+//!   law → drive → barrier → turret) as a pure `step(input) -> output`.
 //!
 //! # Embedding example
 //!
