@@ -57,16 +57,16 @@ pub enum FormationError {
         /// Value as given.
         value: f64,
     },
-    /// D[i][j] differs from D[j][i].
+    /// `D[i][j]` differs from `D[j][i]`.
     #[error("distance matrix is not symmetric: [{i}][{j}] = {a} but [{j}][{i}] = {b}")]
     NotSymmetric {
         /// Row.
         i: usize,
         /// Column.
         j: usize,
-        /// D[i][j].
+        /// `D[i][j]`.
         a: f64,
-        /// D[j][i].
+        /// `D[j][i]`.
         b: f64,
     },
     /// The distances cannot be those of points in the plane.

@@ -10,7 +10,7 @@
 //! - [`actor`]: one named OS thread per robot, lockstep over channels.
 //! - [`log`]: MCAP logging with Foxglove schemas, written on a logger thread.
 //! - [`log_reader`]: reading a log back (topics, counts, errors recomputed).
-//! - [`run`]: the runner, its [`run::Observer`] hook and the [`run::RunSummary`].
+//! - [`run`](mod@run): the runner, its [`run::Observer`] hook and the [`run::RunSummary`].
 //! - [`scenario_file`]: TOML scenario files, validated with errors naming file and field.
 //! - [`seeds`]: one run seed split per purpose and per robot.
 //!
