@@ -689,9 +689,8 @@ mod association {
 
     /// A wrong name is not kept forever. Two neighbours swap places between two ticks
     /// (a stand-in for any tracking mistake), so that tracking hands each one the
-    /// other's name; what they
-    /// radio contradicts the names, which are dropped and corrected within
-    /// `max_coast_ticks` + 2 ticks.
+    /// other's name; what they radio contradicts the names, which are dropped and
+    /// corrected within `max_coast_ticks` + 2 ticks.
     #[test]
     fn names_the_named_peer_contradicts_are_corrected() {
         let before = [

@@ -120,13 +120,7 @@ impl HeadingTracker {
         let angle = cross.atan2(dot);
         let unwrapped = match self.headings.last() {
             None => angle,
-            Some(&last) => {
-                let mut step = (angle - last).rem_euclid(std::f64::consts::TAU);
-                if step > std::f64::consts::PI {
-                    step -= std::f64::consts::TAU;
-                }
-                last + step
-            }
+            Some(&last) => last + formation_sim::world::wrap_angle(angle - last),
         };
         self.headings.push(unwrapped);
         c

@@ -7,7 +7,7 @@ use std::path::Path;
 
 use anyhow::Context;
 use formation_core::Formation;
-use formation_sim::{Observer, TickRecord};
+use formation_sim::{Observer, TickRecord, run::Event};
 use plotters::prelude::*;
 
 /// Collects what the plot needs, every tick.
@@ -19,7 +19,7 @@ pub struct PlotRecorder {
     tracks: Vec<Vec<(f64, f64)>>,
     last_poses: Vec<(f64, f64, f64)>,
     last_turrets: Vec<f64>,
-    /// The formation commanded at the last tick (scheduled orders change it).
+    /// The formation of the last scheduled order, if any was sent.
     pub last_formation: Option<Formation>,
 }
 
@@ -36,8 +36,10 @@ impl Observer for PlotRecorder {
         }
         self.last_poses = r.poses.iter().map(|p| (p.x, p.y, p.heading)).collect();
         self.last_turrets = r.turrets.to_vec();
-        if self.last_formation.as_ref() != Some(r.formation) {
-            self.last_formation = Some(r.formation.clone());
+    }
+    fn on_event(&mut self, event: &Event) {
+        if let Event::OrderSent { order, .. } = event {
+            self.last_formation = Some(order.formation.clone());
         }
     }
 }
@@ -53,8 +55,8 @@ const COLOURS: [RGBColor; 8] = [
     RGBColor(127, 127, 127),
 ];
 
-/// Write the SVG; the target drawn is the formation commanded last (`formation` if the
-/// recorder saw no tick).
+/// Write the SVG; the target drawn is the formation commanded last: that of the last
+/// order the recorder saw, else `formation`.
 pub fn render(
     path: &Path,
     formation: &Formation,

@@ -104,8 +104,8 @@ pub struct Track {
     pub position_in_body: Vector2<f64>,
     /// Ticks since it was last detected.
     pub missed: u32,
-    /// Consecutive ticks its detection's range was missing from the named peer's own
-    /// radioed ranges.
+    /// Consecutive ticks the named peer's own report contradicted it (see
+    /// `Signature::contradicted_by`).
     pub conflicts: u32,
 }
 

@@ -293,21 +293,29 @@ impl Controller for Robot {
             })
             .collect();
         let f = &self.config.formation;
+        let me = self.config.id;
+        let params = &self.config.law_params;
+        let aligned = self.config.law == Law::Aligned;
+        // The aligned law's slot, computed once: the law drives to it and the jam watch
+        // asks whether it is still far.
+        let slot = aligned
+            .then(|| crate::law::aligned::slot(f, me, &neighbours))
+            .flatten();
         let mut v = if neighbours.is_empty() && !detections.is_empty() {
-            symmetry_breaking_velocity(self.config.id)
+            symmetry_breaking_velocity(me)
+        } else if aligned {
+            crate::law::aligned::velocity_toward(slot, f, me, &neighbours, params)
         } else {
-            self.config
-                .law
-                .velocity(f, self.config.id, &neighbours, &self.config.law_params)
+            self.config.law.velocity(f, me, &neighbours, params)
         };
         v += crate::law::patrol_velocity(&neighbours, self.config.patrol_rate);
-        if self.config.law == Law::Aligned {
-            let far = crate::law::aligned::slot(f, self.config.id, &neighbours)
-                .is_some_and(|goal| goal.norm() > 0.1 * f.scale());
-            let near_within = self.config.law_params.repulsion_distance + 1.0;
-            let near: Vec<_> = detections
+        let seen: Vec<_> = detections.iter().map(|d| d.centre_in_body).collect();
+        if aligned {
+            let far = slot.is_some_and(|goal| goal.norm() > 0.1 * f.scale());
+            let near_within = params.repulsion_distance + 1.0;
+            let near: Vec<_> = seen
                 .iter()
-                .map(|d| d.centre_in_body)
+                .copied()
                 .filter(|p| p.norm() < near_within)
                 .collect();
             if let Some(escape) = self.jam.update(input.odometry, far, &near) {
@@ -324,12 +332,16 @@ impl Controller for Robot {
                 position_in_body: d.centre_in_body,
             })
             .collect();
-        let p = &self.config.law_params;
-        let gain = p.repulsion_gain * self.config.law.gain(p);
+        let gain = params.repulsion_gain * self.config.law.gain(params);
         if self.config.law.filters_collisions() {
-            v = crate::law::collision_filter(v, &unnamed, p.safe_distance, p.repulsion_distance);
+            v = crate::law::collision_filter(
+                v,
+                &unnamed,
+                params.safe_distance,
+                params.repulsion_distance,
+            );
         }
-        v += crate::law::repulsion(&unnamed, p.repulsion_distance, gain);
+        v += crate::law::repulsion(&unnamed, params.repulsion_distance, gain);
         let mut command = if neighbours.is_empty() && unnamed.is_empty() {
             DriveCommand::STOP
         } else {
@@ -350,8 +362,12 @@ impl Controller for Robot {
             }
         };
         if self.config.law.filters_collisions() {
-            let seen: Vec<_> = detections.iter().map(|d| d.centre_in_body).collect();
-            command = crate::law::braking_barrier(command, &seen, p.safe_distance, p.barrier_decel);
+            command = crate::law::braking_barrier(
+                command,
+                &seen,
+                params.safe_distance,
+                params.barrier_decel,
+            );
         }
         // Feed the hull's own turn forward so the turret holds its world direction.
         let turret_rate = self.turret_rate(&neighbours, input.turret_in_body) - command.yaw_rate;

@@ -364,18 +364,18 @@ impl Scenario {
                 reason: "has more entries than the formation has robots",
             });
         }
+        let bad = |field: &'static str, value: f64, reason: &'static str| {
+            Err(BadParameter {
+                field,
+                value,
+                reason,
+            })
+        };
         for (k, o) in self.schedule.iter().enumerate() {
-            let bad = |field: &'static str, value: f64, reason: &'static str| {
-                Err(BadParameter {
-                    field,
-                    value,
-                    reason,
-                })
-            };
             if !(o.at_s.is_finite() && o.at_s >= 0.0) {
                 return bad("schedule.at_s", o.at_s, "must be a finite time >= 0");
             }
-            if self.schedule[..k].iter().any(|p| p.at_s > o.at_s) {
+            if k > 0 && self.schedule[k - 1].at_s > o.at_s {
                 return bad("schedule.at_s", o.at_s, "orders must be in time order");
             }
             if o.order.formation.len() != self.formation.len() {

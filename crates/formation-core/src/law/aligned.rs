@@ -34,7 +34,25 @@ pub fn velocity(
     neighbours: &[NeighbourView],
     params: &LawParams,
 ) -> Vector2<f64> {
-    match slot(formation, me, neighbours) {
+    velocity_toward(
+        slot(formation, me, neighbours),
+        formation,
+        me,
+        neighbours,
+        params,
+    )
+}
+
+/// [`velocity`] for a caller that has already computed `slot(formation, me, neighbours)`
+/// (the robot also uses it to judge whether it is stuck far from its slot).
+pub fn velocity_toward(
+    slot: Option<Vector2<f64>>,
+    formation: &Formation,
+    me: RobotId,
+    neighbours: &[NeighbourView],
+    params: &LawParams,
+) -> Vector2<f64> {
+    match slot {
         Some(goal) => guarded(
             params.k_aligned * goal,
             neighbours,
