@@ -7,7 +7,7 @@ use formation_sim::{Scenario, scenario_file::ScenarioFile};
 use crate::ScenarioArgs;
 
 /// Built-in scenarios: the files of `scenarios/`, so that a user copies one and edits it.
-pub const BUILTINS: [(&str, &str); 5] = [
+pub const BUILTINS: [(&str, &str); 9] = [
     (
         "defensive",
         include_str!("../../../scenarios/defensive.toml"),
@@ -25,6 +25,10 @@ pub const BUILTINS: [(&str, &str); 5] = [
         "switching",
         include_str!("../../../scenarios/switching.toml"),
     ),
+    ("ring", include_str!("../../../scenarios/ring.toml")),
+    ("grid", include_str!("../../../scenarios/grid.toml")),
+    ("wedge", include_str!("../../../scenarios/wedge.toml")),
+    ("line", include_str!("../../../scenarios/line.toml")),
 ];
 
 /// The scenario a user asked for, validated.
@@ -55,10 +59,16 @@ pub fn build(args: &ScenarioArgs) -> anyhow::Result<Scenario> {
                 "--robots applies to built-in shapes only; {origin} gives its own vertices or distances"
             );
         }
+        let file_robots = file
+            .formation
+            .build()
+            .map_err(|message| anyhow::anyhow!("{origin}: {message}"))?
+            .len();
         file.formation.robots = Some(n);
-        // Space grows with the team so that the spawn clearance stays satisfiable.
+        // The spawn box keeps the file's density (its side grows with √N), so that the
+        // clearance stays satisfiable and the start stays as connected.
         if let formation_sim::scenario::SpawnSpec::Box { max, min, .. } = &mut file.spawn {
-            let grow = (n as f64 / 4.0).sqrt().max(1.0);
+            let grow = (n as f64 / file_robots as f64).sqrt().max(1.0);
             max[0] = min[0] + (max[0] - min[0]) * grow;
             max[1] = min[1] + (max[1] - min[1]) * grow;
         }

@@ -46,6 +46,10 @@ pub struct PeerReport {
     pub identities: Vec<Option<RobotId>>,
     /// The sender's turret angle relative to its own hull, rad.
     pub turret_in_body: f64,
+    /// The sender's estimate of the common frame's x axis in its own body frame (see
+    /// [`crate::law::frame`]); None when its formation needs no common frame.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub frame_in_body: Option<[f64; 2]>,
 }
 
 /// How the robot moved during the last tick, in its previous body frame (dead reckoning

@@ -214,7 +214,7 @@ impl Formation {
     /// Names accepted by [`Formation::builtin`].
     pub const BUILTIN_NAMES: [&'static str; 4] = ["defensive", "offensive", "offensive1", "patrol"];
 
-    fn named(mut self, name: &str) -> Self {
+    pub(crate) fn named(mut self, name: &str) -> Self {
         self.name = name.to_owned();
         self
     }

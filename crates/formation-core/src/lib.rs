@@ -48,6 +48,7 @@
 pub mod assignment;
 pub mod association;
 mod error;
+pub mod families;
 pub mod formation;
 pub mod jam;
 pub mod law;

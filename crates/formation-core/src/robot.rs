@@ -165,13 +165,28 @@ pub trait Controller: Send {
     fn step(&mut self, input: RobotInput) -> RobotOutput;
 }
 
+/// A peer's report that has not expired yet, after [`REPORT_EXPIRY_TICKS`] of silence
+/// it is forgotten (the peer is out of radio range, jammed or destroyed).
+pub const REPORT_EXPIRY_TICKS: u64 = 40;
+
+/// The latest report of a peer and when (on my own tick counter) it arrived.
+#[derive(Debug, Clone)]
+struct Heard {
+    report: PeerReport,
+    at_tick: u64,
+}
+
 /// The formation-keeping robot of this crate.
 #[derive(Debug, Clone)]
 pub struct Robot {
     config: RobotConfig,
     associator: Associator,
-    /// Latest report of every peer (index = peer id).
-    latest: Vec<Option<PeerReport>>,
+    /// Latest report of every peer heard within [`REPORT_EXPIRY_TICKS`], by peer id:
+    /// only peers in radio range take space, and they are visited in id order.
+    latest: std::collections::BTreeMap<RobotId, Heard>,
+    /// The common frame, for formations on sparse graphs (None on complete graphs,
+    /// where each robot's Procrustes fit of the whole shape needs none).
+    frame: Option<crate::law::frame::CommonFrame>,
     /// Notices when the safety layers have it stuck far from its slot.
     jam: crate::jam::JamWatch,
 }
@@ -183,7 +198,9 @@ impl Robot {
         let n = config.formation.len();
         Ok(Self {
             associator: Associator::new(config.id, n, config.association.clone()),
-            latest: vec![None; n],
+            latest: std::collections::BTreeMap::new(),
+            frame: needs_common_frame(&config.formation)
+                .then(crate::law::frame::CommonFrame::default),
             jam: crate::jam::JamWatch::default(),
             config,
         })
@@ -193,6 +210,18 @@ impl Robot {
     pub fn config(&self) -> &RobotConfig {
         &self.config
     }
+
+    /// Its estimate of the common frame's x axis in its body frame (sparse formations).
+    pub fn common_frame(&self) -> Option<nalgebra::Vector2<f64>> {
+        self.frame.map(|f| f.x_axis_in_body)
+    }
+}
+
+/// Whether robots of `formation` agree on a common frame by consensus instead of each
+/// fitting the whole shape to what it sees: on every graph but the complete one, where a
+/// robot's neighbours are not the whole team (see [`crate::law::frame`]).
+pub fn needs_common_frame(formation: &Formation) -> bool {
+    !formation.is_complete()
 }
 
 impl Robot {
@@ -205,8 +234,8 @@ impl Robot {
         let me = self.config.id;
         let theirs = self
             .latest
-            .get(id)
-            .and_then(Option::as_ref)
+            .get(&id)
+            .map(|heard| &heard.report)
             .and_then(|report| {
                 let k = report.identities.iter().position(|x| *x == Some(me))?;
                 report
@@ -239,7 +268,7 @@ impl Robot {
                 let coupled: Vec<(f64, f64)> = neighbours
                     .iter()
                     .filter_map(|n| {
-                        let report = self.latest.get(n.id)?.as_ref()?;
+                        let report = &self.latest.get(&n.id)?.report;
                         let k = report.identities.iter().position(|id| *id == Some(me))?;
                         let bearing_ji = *report.bearings.get(k)?;
                         let bearing_ij = n.position_in_body.y.atan2(n.position_in_body.x);
@@ -256,29 +285,72 @@ impl Robot {
     }
 }
 
+impl Robot {
+    /// Keep the freshest report per peer (late deliveries do not overwrite) and forget
+    /// peers silent for [`REPORT_EXPIRY_TICKS`] of my own ticks.
+    fn hear(&mut self, now: u64, inbox: Vec<PeerReport>) {
+        for report in inbox {
+            let from = report.from;
+            if from >= self.config.formation.len() || from == self.config.id {
+                continue;
+            }
+            let newer = self
+                .latest
+                .get(&from)
+                .is_none_or(|old| old.report.sender_tick <= report.sender_tick);
+            if newer {
+                self.latest.insert(
+                    from,
+                    Heard {
+                        report,
+                        at_tick: now,
+                    },
+                );
+            }
+        }
+        self.latest
+            .retain(|_, heard| now.saturating_sub(heard.at_tick) <= REPORT_EXPIRY_TICKS);
+    }
+}
+
+/// The frames of the named neighbours that named me back and radioed one (their
+/// relative heading from the bearings both ends measured).
+fn neighbour_frames(
+    latest: &std::collections::BTreeMap<RobotId, Heard>,
+    me: RobotId,
+    neighbours: &[NeighbourView],
+) -> Vec<crate::law::frame::NeighbourFrame> {
+    neighbours
+        .iter()
+        .filter_map(|n| {
+            let report = &latest.get(&n.id)?.report;
+            let w = report.frame_in_body?;
+            let k = report.identities.iter().position(|id| *id == Some(me))?;
+            let bearing_ji = *report.bearings.get(k)?;
+            let bearing_ij = n.position_in_body.y.atan2(n.position_in_body.x);
+            Some(crate::law::frame::NeighbourFrame {
+                relative_heading: orientation::relative_heading(bearing_ij, bearing_ji),
+                frame_in_their_body: nalgebra::Vector2::new(w[0], w[1]),
+            })
+        })
+        .collect()
+}
+
 impl Controller for Robot {
     fn step(&mut self, input: RobotInput) -> RobotOutput {
         for order in input.orders {
             if order.formation.len() == self.config.formation.len() {
+                if needs_common_frame(&order.formation) && self.frame.is_none() {
+                    self.frame = Some(crate::law::frame::CommonFrame::default());
+                }
                 self.config.formation = order.formation;
                 self.config.patrol_rate = order.patrol_rate;
                 self.config.turret.mode = order.turret;
             }
         }
-        for report in input.inbox {
-            // Keep the freshest report per peer; late deliveries do not overwrite.
-            let from = report.from;
-            if from < self.latest.len() && from != self.config.id {
-                let newer = self.latest[from]
-                    .as_ref()
-                    .is_none_or(|old| old.sender_tick <= report.sender_tick);
-                if newer {
-                    self.latest[from] = Some(report);
-                }
-            }
-        }
+        self.hear(input.tick, input.inbox);
         let detections = detect(&input.scan, &self.config.perception);
-        let reports: Vec<PeerReport> = self.latest.iter().flatten().cloned().collect();
+        let reports: Vec<PeerReport> = self.latest.values().map(|h| h.report.clone()).collect();
         let identities = self
             .associator
             .update(&detections, input.odometry, &reports);
@@ -298,9 +370,17 @@ impl Controller for Robot {
         let aligned = self.config.law == Law::Aligned;
         // The aligned law's slot, computed once: the law drives to it and the jam watch
         // asks whether it is still far.
-        let slot = aligned
-            .then(|| crate::law::aligned::slot(f, me, &neighbours))
-            .flatten();
+        let slot = if !aligned {
+            None
+        } else if let Some(frame) = &mut self.frame {
+            let heard = neighbour_frames(&self.latest, me, &neighbours);
+            frame.update(input.odometry.rotation, &heard);
+            frame
+                .rotation()
+                .and_then(|r| crate::law::frame::slot(f, me, &neighbours, r))
+        } else {
+            crate::law::aligned::slot(f, me, &neighbours)
+        };
         let mut v = if neighbours.is_empty() && !detections.is_empty() {
             symmetry_breaking_velocity(me)
         } else if aligned {
@@ -378,6 +458,7 @@ impl Controller for Robot {
             bearings: detections.iter().map(Detection::bearing).collect(),
             identities: identities.clone(),
             turret_in_body: input.turret_in_body,
+            frame_in_body: self.frame.map(|f| [f.x_axis_in_body.x, f.x_axis_in_body.y]),
         };
         RobotOutput {
             command,

@@ -1,6 +1,14 @@
-//! The radio: every robot broadcasts its report; each copy to each peer is lost with
-//! probability `loss` and otherwise delivered `delay_ticks` later. Draws come from the
-//! run's radio stream in (tick, sender, receiver) order, so delivery replays exactly.
+//! The radio: every robot broadcasts its report to the peers within `range` (all of them
+//! when no range is set; the distance is ground truth, the physics of the link); each
+//! copy to each peer is lost with probability `loss` and otherwise delivered
+//! `delay_ticks` later. Draws come from the run's radio stream in (tick, sender,
+//! receiver) order, so delivery replays exactly. With a range, receivers are found
+//! through a grid of cells one range wide, so a broadcast costs O(peers near the
+//! sender), not O(team).
+
+use std::collections::HashMap;
+
+use formation_core::nalgebra::Vector2;
 
 use formation_core::association::PeerReport;
 use rand::Rng;
@@ -16,6 +24,10 @@ pub struct Radio {
     in_flight: Vec<(u64, usize, PeerReport)>,
     sent: u64,
     lost: u64,
+    /// Robots by grid cell (cells `range` wide) for this tick's positions.
+    cells: HashMap<(i64, i64), Vec<usize>>,
+    positions: Vec<Vector2<f64>>,
+    receivers: Vec<usize>,
 }
 
 impl Radio {
@@ -27,12 +39,50 @@ impl Radio {
             in_flight: Vec::new(),
             sent: 0,
             lost: 0,
+            cells: HashMap::new(),
+            positions: Vec::new(),
+            receivers: Vec::new(),
         }
     }
 
-    /// Broadcast `report` from `from` at `tick` to every other robot of `robots`.
-    pub fn broadcast(&mut self, tick: u64, from: usize, robots: usize, report: &PeerReport) {
-        for to in (0..robots).filter(|&to| to != from) {
+    /// Where the robots are when this tick's reports are sent (ground truth).
+    pub fn place(&mut self, positions: &[Vector2<f64>]) {
+        self.positions.clear();
+        self.positions.extend_from_slice(positions);
+        let Some(range) = self.spec.range else { return };
+        for members in self.cells.values_mut() {
+            members.clear();
+        }
+        for (i, p) in positions.iter().enumerate() {
+            self.cells.entry(cell(*p, range)).or_default().push(i);
+        }
+    }
+
+    /// Broadcast `report` from `from` at `tick` to every other robot in range (see
+    /// [`Radio::place`]; without a range, to every other robot).
+    pub fn broadcast(&mut self, tick: u64, from: usize, report: &PeerReport) {
+        let mut receivers = std::mem::take(&mut self.receivers);
+        receivers.clear();
+        match (self.spec.range, self.positions.get(from)) {
+            (Some(range), Some(&at)) => {
+                let (cx, cy) = cell(at, range);
+                for dx in -1..=1 {
+                    for dy in -1..=1 {
+                        let Some(members) = self.cells.get(&(cx + dx, cy + dy)) else {
+                            continue;
+                        };
+                        receivers.extend(
+                            members.iter().copied().filter(|&to| {
+                                to != from && (self.positions[to] - at).norm() <= range
+                            }),
+                        );
+                    }
+                }
+                receivers.sort_unstable();
+            }
+            _ => receivers.extend((0..self.positions.len()).filter(|&to| to != from)),
+        }
+        for &to in &receivers {
             self.sent += 1;
             if self.rng.random::<f64>() < self.spec.loss {
                 self.lost += 1;
@@ -41,6 +91,7 @@ impl Radio {
             self.in_flight
                 .push((tick + self.spec.delay_ticks, to, report.clone()));
         }
+        self.receivers = receivers;
     }
 
     /// Every message due for `to` at `tick` (removed from flight), in send order.
@@ -62,4 +113,9 @@ impl Radio {
     pub fn counts(&self) -> (u64, u64) {
         (self.sent, self.lost)
     }
+}
+
+/// The grid cell of a point, cells `size` wide.
+fn cell(p: Vector2<f64>, size: f64) -> (i64, i64) {
+    ((p.x / size).floor() as i64, (p.y / size).floor() as i64)
 }

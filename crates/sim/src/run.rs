@@ -192,6 +192,9 @@ pub struct RunSummary {
     pub lyapunov_final: f64,
     /// Smallest hull gap over the run, m.
     pub min_clearance: f64,
+    /// Times the box spawn was drawn again because its sensing graph was not connected
+    /// at the lidar range (see [`spawn_poses`]).
+    pub spawn_resamples: u32,
     /// Worst turret error at the last tick, degrees (None when turrets are held): the
     /// largest angle between a turret and its goal, outward from the true centroid in
     /// `defensive` mode, the turrets' circular mean in `offensive` mode.
@@ -230,6 +233,16 @@ pub enum RunError {
         robot: usize,
         /// Tries made.
         attempts: u32,
+    },
+    /// No box spawn had a connected sensing graph.
+    #[error(
+        "spawn: none of {draws} draws of the box had every robot linked to the others within the lidar range ({range} m); shrink the box or raise lidar.range_max"
+    )]
+    Disconnected {
+        /// Draws made.
+        draws: u32,
+        /// The lidar range, m.
+        range: f64,
     },
     /// A robot thread could not be started.
     #[error("could not start robot threads: {0}")]
@@ -273,18 +286,27 @@ pub fn robot_config(scenario: &Scenario, id: usize) -> RobotConfig {
     }
 }
 
-/// Initial poses of a scenario (from its spawn spec and the spawn stream of its seed).
-pub fn spawn_poses(scenario: &Scenario) -> Result<Vec<Pose2D>, RunError> {
+/// Initial poses of a scenario (from its spawn spec and the spawn stream of its seed),
+/// and how many times a box spawn was drawn again because its sensing graph was not
+/// connected.
+///
+/// A box spawn is redrawn (from the same stream, so it replays) until every robot is
+/// linked to every other through robots within `lidar.range_max` of each other
+/// (occlusion ignored): no decentralized law can join two groups that cannot see each
+/// other. Explicit poses are used as given.
+pub fn spawn_poses(scenario: &Scenario) -> Result<(Vec<Pose2D>, u32), RunError> {
     let n = scenario.formation.len();
     match &scenario.spawn {
-        SpawnSpec::Poses(p) => Ok(p
-            .iter()
-            .map(|q| Pose2D {
-                x: q[0],
-                y: q[1],
-                heading: q[2],
-            })
-            .collect()),
+        SpawnSpec::Poses(p) => Ok((
+            p.iter()
+                .map(|q| Pose2D {
+                    x: q[0],
+                    y: q[1],
+                    heading: q[2],
+                })
+                .collect(),
+            0,
+        )),
         SpawnSpec::Box {
             min,
             max,
@@ -292,35 +314,75 @@ pub fn spawn_poses(scenario: &Scenario) -> Result<Vec<Pose2D>, RunError> {
         } => {
             let mut rng = stream(scenario.seed, Purpose::Spawn);
             let diag = scenario.hull.length.hypot(scenario.hull.width);
-            let mut poses: Vec<Pose2D> = Vec::with_capacity(n);
-            const ATTEMPTS: u32 = 100_000;
-            for robot in 0..n {
-                let mut placed = false;
-                for _ in 0..ATTEMPTS {
-                    let p = Pose2D {
-                        x: rng.random_range(min[0]..max[0]),
-                        y: rng.random_range(min[1]..max[1]),
-                        heading: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
-                    };
-                    if poses
-                        .iter()
-                        .all(|q| (q.position() - p.position()).norm() >= diag + clearance)
-                    {
-                        poses.push(p);
-                        placed = true;
-                        break;
-                    }
-                }
-                if !placed {
-                    return Err(RunError::Spawn {
-                        robot,
-                        attempts: ATTEMPTS,
-                    });
+            for resamples in 0..=MAX_SPAWN_RESAMPLES {
+                let poses = sample_box(&mut rng, n, *min, *max, diag + clearance)?;
+                if sensing_graph_connected(&poses, scenario.lidar.range_max) {
+                    return Ok((poses, resamples));
                 }
             }
-            Ok(poses)
+            Err(RunError::Disconnected {
+                draws: MAX_SPAWN_RESAMPLES + 1,
+                range: scenario.lidar.range_max,
+            })
         }
     }
+}
+
+/// Most redraws of a box spawn whose sensing graph is not connected.
+pub const MAX_SPAWN_RESAMPLES: u32 = 1000;
+
+/// `n` poses uniform in the box with random headings, centres at least `spacing` apart
+/// (rejection sampling, robot by robot).
+fn sample_box(
+    rng: &mut rand_chacha::ChaCha8Rng,
+    n: usize,
+    min: [f64; 2],
+    max: [f64; 2],
+    spacing: f64,
+) -> Result<Vec<Pose2D>, RunError> {
+    const ATTEMPTS: u32 = 100_000;
+    let mut poses: Vec<Pose2D> = Vec::with_capacity(n);
+    for robot in 0..n {
+        let placed = (0..ATTEMPTS).find_map(|_| {
+            let p = Pose2D {
+                x: rng.random_range(min[0]..max[0]),
+                y: rng.random_range(min[1]..max[1]),
+                heading: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+            };
+            poses
+                .iter()
+                .all(|q| (q.position() - p.position()).norm() >= spacing)
+                .then_some(p)
+        });
+        match placed {
+            Some(p) => poses.push(p),
+            None => {
+                return Err(RunError::Spawn {
+                    robot,
+                    attempts: ATTEMPTS,
+                });
+            }
+        }
+    }
+    Ok(poses)
+}
+
+/// Whether every robot reaches every other through hops of at most `range` m.
+pub fn sensing_graph_connected(poses: &[Pose2D], range: f64) -> bool {
+    let mut reached = vec![false; poses.len()];
+    let mut frontier = vec![0];
+    if let Some(first) = reached.first_mut() {
+        *first = true;
+    }
+    while let Some(i) = frontier.pop() {
+        for j in 0..poses.len() {
+            if !reached[j] && (poses[i].position() - poses[j].position()).norm() <= range {
+                reached[j] = true;
+                frontier.push(j);
+            }
+        }
+    }
+    reached.iter().all(|r| *r)
 }
 
 /// Run with a stop flag (checked every tick) and, optionally, custom controllers (one per
@@ -347,7 +409,7 @@ pub fn run_with(
             c
         }
     };
-    let poses0 = spawn_poses(scenario)?;
+    let (poses0, spawn_resamples) = spawn_poses(scenario)?;
     let mut world = World::new(&poses0, &scenario.hull, &scenario.drive, scenario.dt);
     let mut lidars: Vec<Lidar> = (0..n)
         .map(|i| {
@@ -455,9 +517,10 @@ pub fn run_with(
             });
             failed.push((robot, reason));
         }
+        radio.place(&positions);
         for (i, out) in outputs.iter().enumerate() {
             if let Some(out) = out {
-                radio.broadcast(tick, i, n, &out.broadcast);
+                radio.broadcast(tick, i, &out.broadcast);
             }
         }
 
@@ -561,6 +624,7 @@ pub fn run_with(
         lyapunov_initial,
         lyapunov_final: last_errors.lyapunov,
         min_clearance,
+        spawn_resamples,
         final_turret_error_deg: last_turret_error.map(f64::to_degrees),
         contacts: world.contacts(),
         rays_cast,

@@ -130,6 +130,9 @@ pub struct RadioSpec {
     pub loss: f64,
     /// Delivery delay, ticks (≥ 1: a report sent at tick t is read at t + delay).
     pub delay_ticks: u64,
+    /// Largest sender-to-receiver distance a report reaches, m (hull centres, when it is
+    /// sent); absent: every robot hears every other.
+    pub range: Option<f64>,
 }
 
 impl Default for RadioSpec {
@@ -137,6 +140,7 @@ impl Default for RadioSpec {
         Self {
             loss: 0.1,
             delay_ticks: 1,
+            range: None,
         }
     }
 }
@@ -401,6 +405,9 @@ impl Scenario {
             });
         }
         probability("radio.loss", self.radio.loss)?;
+        if let Some(range) = self.radio.range {
+            positive("radio.range", range)?;
+        }
         if self.radio.delay_ticks == 0 {
             return Err(BadParameter {
                 field: "radio.delay_ticks",

@@ -31,13 +31,15 @@ pub struct ScenarioFileError {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FormationSpec {
-    /// `defensive`, `offensive`, `offensive1`, `patrol`, or `polygon` (with `robots`).
+    /// `defensive`, `offensive`, `offensive1`, `patrol`, or a family for any team size
+    /// (with `robots`): `polygon`, `ring`, `grid`, `wedge`, `line`.
     pub builtin: Option<String>,
     /// Unit-scale vertices `[[x, y], …]`.
     pub vertices: Option<Vec<[f64; 2]>>,
     /// Unit-scale distance matrix.
     pub distances: Option<Vec<Vec<f64>>>,
-    /// For a built-in: replace it by a regular n-gon of the same side.
+    /// For a family: the team size. For a 4-robot built-in: replace it by a regular
+    /// n-gon of the same side (a ring graph beyond [`COMPLETE_POLYGON_MAX_ROBOTS`]).
     pub robots: Option<usize>,
     /// S, metres per unit (default 8).
     pub scale: Option<f64>,
@@ -180,6 +182,20 @@ impl ScenarioFile {
     }
 }
 
+/// Largest `--robots N` polygon kept on the complete graph; larger ones are rings (each
+/// robot joined to its first and second neighbours), which robots with a local view
+/// can serve.
+pub const COMPLETE_POLYGON_MAX_ROBOTS: usize = 8;
+
+/// The regular n-gon a 4-tank built-in becomes with `robots = n`.
+fn team_polygon(n: usize, scale: f64) -> Result<Formation, formation_core::FormationError> {
+    if n <= COMPLETE_POLYGON_MAX_ROBOTS {
+        Formation::regular_polygon(n, scale)
+    } else {
+        Formation::ring(n, scale)
+    }
+}
+
 impl FormationSpec {
     /// The formation this table describes.
     pub fn build(&self) -> Result<Formation, String> {
@@ -196,23 +212,30 @@ impl FormationSpec {
         }
         let mut f = if let Some(name) = &self.builtin {
             match (name.as_str(), self.robots) {
-                ("polygon", Some(n)) => Formation::regular_polygon(n, scale)
-                    .map_err(|e| format!("formation.robots: {e}"))?,
-                ("polygon", None) => {
-                    return Err("formation.builtin = \"polygon\" needs formation.robots".to_owned());
+                (family, Some(n)) if Formation::FAMILY_NAMES.contains(&family) => {
+                    Formation::family(family, n, scale)
+                        .ok_or_else(|| format!("formation.builtin = {family:?} is unknown"))?
+                        .map_err(|e| format!("formation.robots: {e}"))?
+                }
+                (family, None) if Formation::FAMILY_NAMES.contains(&family) => {
+                    return Err(format!(
+                        "formation.builtin = {family:?} needs formation.robots"
+                    ));
                 }
                 (_, robots) => {
                     let f = Formation::builtin(name, scale)
                         .ok_or_else(|| {
                             format!(
-                                "formation.builtin = {name:?} is unknown; expected one of: {}, polygon",
-                                Formation::BUILTIN_NAMES.join(", ")
+                                "formation.builtin = {name:?} is unknown; expected one of: {}, {}",
+                                Formation::BUILTIN_NAMES.join(", "),
+                                Formation::FAMILY_NAMES.join(", ")
                             )
                         })?
                         .map_err(|e| format!("formation.scale: {e}"))?;
                     match robots {
-                        Some(n) if n != f.len() => Formation::regular_polygon(n, scale)
-                            .map_err(|e| format!("formation.robots: {e}"))?,
+                        Some(n) if n != f.len() => {
+                            team_polygon(n, scale).map_err(|e| format!("formation.robots: {e}"))?
+                        }
                         _ => f,
                     }
                 }

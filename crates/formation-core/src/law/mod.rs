@@ -7,6 +7,7 @@
 
 pub mod aligned;
 pub mod drive;
+pub mod frame;
 pub mod seed;
 pub mod squared;
 

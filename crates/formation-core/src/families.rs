@@ -1,0 +1,218 @@
+//! Formation families for teams of any size, each on a sparse rigid graph whose edges join
+//! robots that stand near each other (DESIGN.md fact 11), so that a range-limited lidar
+//! and radio can serve every edge.
+//!
+//! | family | shape at spacing S | graph |
+//! |---|---|---|
+//! | [`Formation::ring`] | regular n-gon of side S | each robot to its first and second neighbours (2n edges) |
+//! | [`Formation::grid`] | phalanx: ⌈√n⌉ columns, rows at S, the last row partial | lattice edges plus one diagonal per cell |
+//! | [`Formation::wedge`] | filled arrowhead: row r of a triangular lattice holds r + 1 robots, apex (robot 0) in front | the lattice triangles |
+//! | [`Formation::line`] | line abreast in two staggered ranks | a triangle strip (2n − 3 edges, minimally rigid) |
+//!
+//! A single-file line is never rigid (its rigidity matrix has rank n − 1 < 2n − 3), which
+//! is why `line` uses two ranks. Every family is infinitesimally rigid for every n ≥ 3
+//! (tested for n up to 300).
+
+use nalgebra::Vector2;
+
+use crate::{Formation, FormationError, RobotId};
+
+/// √3 / 2: the row spacing of a triangular lattice of unit side.
+const ROW: f64 = 0.866_025_403_784_438_6;
+
+impl Formation {
+    /// Names of the families, each taking a robot count (see [`Formation::family`]).
+    pub const FAMILY_NAMES: [&'static str; 5] = ["polygon", "ring", "grid", "wedge", "line"];
+
+    /// Family `name` with `n` robots at spacing `scale`, or `None` for an unknown name.
+    /// `polygon` is the regular n-gon on the complete graph (kept for small teams).
+    pub fn family(name: &str, n: usize, scale: f64) -> Option<Result<Self, FormationError>> {
+        match name {
+            "polygon" => Some(Self::regular_polygon(n, scale)),
+            "ring" => Some(Self::ring(n, scale)),
+            "grid" => Some(Self::grid(n, scale)),
+            "wedge" => Some(Self::wedge(n, scale)),
+            "line" => Some(Self::line(n, scale)),
+            _ => None,
+        }
+    }
+
+    /// A regular n-gon of side `scale`, each robot joined to its first and second
+    /// neighbours around the ring (a closed strip of triangles: rigid).
+    pub fn ring(n: usize, scale: f64) -> Result<Self, FormationError> {
+        let polygon = Self::regular_polygon(n, scale)?;
+        let edges: Vec<(RobotId, RobotId)> = (0..n)
+            .flat_map(|i| [(i, (i + 1) % n), (i, (i + 2) % n)])
+            .map(|(a, b)| (a.min(b), a.max(b)))
+            .collect();
+        polygon.sparse(format!("{n}-ring"), edges)
+    }
+
+    /// A phalanx of `n` robots: ⌈√n⌉ columns at spacing `scale`, rows `scale` apart,
+    /// robot 0 at the front left, the last row partial. Edges: each robot to its right
+    /// and rear neighbours and to the one diagonally behind on the right (or, with none
+    /// there, on the left).
+    pub fn grid(n: usize, scale: f64) -> Result<Self, FormationError> {
+        too_few(n)?;
+        let cols = (n as f64).sqrt().ceil() as usize;
+        let at = |r: usize, c: usize| (r * cols + c < n).then_some(r * cols + c);
+        let vertices: Vec<Vector2<f64>> = (0..n)
+            .map(|k| Vector2::new((k % cols) as f64, -((k / cols) as f64)))
+            .collect();
+        let mut edges = Vec::new();
+        for k in 0..n {
+            let (r, c) = (k / cols, k % cols);
+            if c + 1 < cols {
+                edges.extend(at(r, c + 1).map(|j| (k, j)));
+            }
+            edges.extend(at(r + 1, c).map(|j| (k, j)));
+            if c + 1 < cols {
+                // The diagonal triangulates the cell.
+                edges.extend(at(r + 1, c + 1).map(|j| (k, j)));
+            }
+            // The first robot past the end of a partial row below braces to that row's
+            // last robot, so that a top row with nothing under it is not left a line.
+            if c > 0 && at(r + 1, c).is_none() {
+                edges.extend(at(r + 1, c - 1).map(|j| (k, j)));
+            }
+        }
+        Self::from_unit_lattice(format!("{n}-grid"), &vertices, scale, edges)
+    }
+
+    /// A filled arrowhead of `n` robots on a triangular lattice of side `scale`: robot 0
+    /// at the apex in front (+y), row r holding r + 1 robots behind it, the last row
+    /// partial (filled from the left).
+    pub fn wedge(n: usize, scale: f64) -> Result<Self, FormationError> {
+        too_few(n)?;
+        let mut rc = Vec::with_capacity(n);
+        let mut r = 0;
+        while rc.len() < n {
+            for k in 0..=r {
+                if rc.len() < n {
+                    rc.push((r, k));
+                }
+            }
+            r += 1;
+        }
+        let index = |r: usize, k: usize| rc.iter().position(|&x| x == (r, k));
+        let vertices: Vec<Vector2<f64>> = rc
+            .iter()
+            .map(|&(r, k)| Vector2::new(k as f64 - 0.5 * r as f64, -ROW * r as f64))
+            .collect();
+        let mut edges = Vec::new();
+        for (i, &(r, k)) in rc.iter().enumerate() {
+            edges.extend(index(r, k + 1).map(|j| (i, j)));
+            edges.extend(index(r + 1, k).map(|j| (i, j)));
+            edges.extend(index(r + 1, k + 1).map(|j| (i, j)));
+        }
+        // A lone robot in a partial last row has one lattice edge; brace it to the second
+        // robot of the row in front (distance √3 S).
+        if let Some(&(r, 0)) = rc.last()
+            && r > 0
+            && index(r, 1).is_none()
+        {
+            edges.extend(index(r - 1, 1).map(|j| (j, n - 1)));
+        }
+        Self::from_unit_lattice(format!("{n}-wedge"), &vertices, scale, edges)
+    }
+
+    /// A line abreast of `n` robots in two staggered ranks, `scale` apart along the line
+    /// and between ranks' neighbours: robot i at (i S / 2, 0) for even i and at
+    /// (i S / 2, −(√3/2) S) for odd i. Edges: a triangle strip (i, i + 1), (i, i + 2).
+    pub fn line(n: usize, scale: f64) -> Result<Self, FormationError> {
+        too_few(n)?;
+        let vertices: Vec<Vector2<f64>> = (0..n)
+            .map(|i| Vector2::new(0.5 * i as f64, if i % 2 == 0 { 0.0 } else { -ROW }))
+            .collect();
+        let edges = (0..n)
+            .flat_map(|i| [(i, i + 1), (i, i + 2)])
+            .filter(|&(_, j)| j < n)
+            .collect();
+        Self::from_unit_lattice(format!("{n}-line"), &vertices, scale, edges)
+    }
+
+    fn from_unit_lattice(
+        name: String,
+        vertices: &[Vector2<f64>],
+        scale: f64,
+        edges: Vec<(RobotId, RobotId)>,
+    ) -> Result<Self, FormationError> {
+        Self::from_vertices(name.clone(), vertices, scale)?.sparse(name, edges)
+    }
+
+    /// This shape on `edges` (deduplicated) instead of its graph.
+    fn sparse(
+        self,
+        name: String,
+        mut edges: Vec<(RobotId, RobotId)>,
+    ) -> Result<Self, FormationError> {
+        for e in &mut edges {
+            *e = (e.0.min(e.1), e.0.max(e.1));
+        }
+        edges.sort_unstable();
+        edges.dedup();
+        Ok(self.with_edges(&edges)?.named(&name))
+    }
+}
+
+fn too_few(n: usize) -> Result<(), FormationError> {
+    if n < 3 {
+        Err(FormationError::TooFewRobots(n))
+    } else {
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_family_is_infinitesimally_rigid_with_edges_no_longer_than_twice_the_spacing() {
+        for n in (3..=64).chain([99, 100, 101, 255, 256, 300]) {
+            for name in ["ring", "grid", "wedge", "line"] {
+                let f = Formation::family(name, n, 8.0).unwrap().unwrap();
+                assert_eq!(f.len(), n);
+                let r = f.rigidity();
+                assert!(
+                    r.infinitesimally_rigid,
+                    "{name} n={n}: rank {} < {}",
+                    r.rank, r.required_rank
+                );
+                let longest = f
+                    .edges()
+                    .iter()
+                    .map(|&(i, j)| f.target_distance(i, j))
+                    .fold(0.0, f64::max);
+                assert!(
+                    longest <= 2.0 * 8.0 + 1e-9,
+                    "{name} n={n}: edge {longest} m"
+                );
+                // Sparse: O(n) edges, never the complete graph beyond a handful.
+                assert!(
+                    f.edges().len() <= 3 * n,
+                    "{name} n={n}: {} edges",
+                    f.edges().len()
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn nearest_neighbours_stand_one_spacing_apart() {
+        for name in ["ring", "grid", "wedge", "line"] {
+            let f = Formation::family(name, 40, 8.0).unwrap().unwrap();
+            let p = f.target_positions();
+            for i in 0..p.len() {
+                let nearest = (0..p.len())
+                    .filter(|&j| j != i)
+                    .map(|j| (p[i] - p[j]).norm())
+                    .fold(f64::INFINITY, f64::min);
+                assert!(
+                    (nearest - 8.0).abs() < 1e-9,
+                    "{name}: robot {i} nearest {nearest}"
+                );
+            }
+        }
+    }
+}

@@ -1,0 +1,225 @@
+//! A common frame without a compass, for formations on sparse graphs (DESIGN.md fact 10).
+//!
+//! A robot on a large formation sees only a few neighbours, so fitting the whole shape
+//! to its partial view (the Procrustes fit of [`super::aligned::slot`]) gives every
+//! robot a different rotation and the team can settle in a bent shape. Here the robots
+//! agree on the rotation first, by consensus, and then each needs only a translation:
+//!
+//! 1. **Orientation alignment** (after Oh & Ahn, IEEE TAC 2014). Each robot holds `w`,
+//!    the common frame's x axis expressed in its own body frame (it starts as its own
+//!    forward axis). Its own turn, from odometry, rotates `w` back. A neighbour j's `w_j`
+//!    (radioed) reads in my frame as `Rot(θ_j − θ_i) w_j`, and the relative heading
+//!    θ_j − θ_i = β_ij − β_ji + π comes from the bearings both ends measured (fact 5).
+//!    Each tick `w` moves a fixed fraction of the way to the mean of itself and its
+//!    neighbours' `w`s. In world coordinates this is linear consensus of vectors, which
+//!    converges on any connected graph, from any start but the measure-zero one where
+//!    the vectors cancel; `w` is not normalized, so the iteration stays linear.
+//! 2. **Displacement law** (Cortés, Automatica 2009). With the rotation R known, robot i's
+//!    best translation of the shape onto what it sees is the mean of `p_j − R q_j` over
+//!    itself (p = 0) and its named neighbours, and its goal is `R q_i` plus that mean:
+//!    `v_i ∝ mean_j ((p_j − p_i) − R (q_j − q_i))`, consensus on the offsets
+//!    `p_j − R q_j`, which converges on any connected graph. No rigidity is needed for
+//!    the law; the formation's graph says which distances the shape is judged on.
+//!
+//! Every quantity is in the robot's own body frame; nothing needs a clock, a compass or
+//! a global position.
+
+use nalgebra::{Rotation2, Vector2};
+
+use super::NeighbourView;
+use crate::{Formation, RobotId};
+
+/// Fraction of the disagreement with its neighbours' frames a robot removes per tick.
+/// At 20 Hz a fully connected group agrees within about a second; noise in the relative
+/// headings (about a degree per measurement) is averaged over ~10 ticks.
+pub const FRAME_MIXING: f64 = 0.1;
+
+/// A neighbour's frame as I can read it: its relative heading θ_j − θ_i and its `w`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NeighbourFrame {
+    /// θ_j − θ_i, rad.
+    pub relative_heading: f64,
+    /// The common x axis in j's body frame, as j radioed it.
+    pub frame_in_their_body: Vector2<f64>,
+}
+
+/// One robot's estimate of the common frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommonFrame {
+    /// The common x axis in my body frame (not unit length: see the module docs).
+    pub x_axis_in_body: Vector2<f64>,
+}
+
+impl Default for CommonFrame {
+    /// The robot's own forward axis: every robot proposes its own heading.
+    fn default() -> Self {
+        Self {
+            x_axis_in_body: Vector2::new(1.0, 0.0),
+        }
+    }
+}
+
+impl CommonFrame {
+    /// One tick: rotate by my own turn `rotation` (rad, from odometry), then move
+    /// [`FRAME_MIXING`] of the way to the mean of mine and my neighbours' frames.
+    pub fn update(&mut self, rotation: f64, neighbours: &[NeighbourFrame]) {
+        let mine = Rotation2::new(-rotation) * self.x_axis_in_body;
+        let theirs: Vec<Vector2<f64>> = neighbours
+            .iter()
+            .filter(|n| {
+                n.relative_heading.is_finite()
+                    && n.frame_in_their_body.iter().all(|x| x.is_finite())
+            })
+            .map(|n| Rotation2::new(n.relative_heading) * n.frame_in_their_body)
+            .collect();
+        let kept = agreeing(mine, &theirs);
+        let sum = kept.iter().fold(mine, |s, w| s + w);
+        let mean = sum / (kept.len() + 1) as f64;
+        self.x_axis_in_body = mine + FRAME_MIXING * (mean - mine);
+    }
+
+    /// The rotation from the formation frame to my body frame, as (cos, sin); None while
+    /// the frame has collapsed to nothing (no direction to agree on).
+    pub fn rotation(&self) -> Option<(f64, f64)> {
+        let norm = self.x_axis_in_body.norm();
+        (norm > 1e-9).then(|| (self.x_axis_in_body.x / norm, self.x_axis_in_body.y / norm))
+    }
+}
+
+/// Directions within [`OUTLIER_ANGLE`] of the group's mean direction, once the group (mine
+/// and theirs) mostly agrees (mean resultant length of the unit directions above
+/// [`COHERENT`]); all of them before that. A frame read through a wrong name (a
+/// misnamed neighbour gives a wrong relative heading) is then left out instead of
+/// turning an agreed team.
+fn agreeing(mine: Vector2<f64>, theirs: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+    let unit = |w: &Vector2<f64>| w / w.norm().max(1e-12);
+    let resultant = theirs.iter().map(unit).fold(unit(&mine), |s, u| s + u);
+    let coherence = resultant.norm() / (theirs.len() + 1) as f64;
+    if theirs.len() < 2 || coherence < COHERENT {
+        return theirs.to_vec();
+    }
+    let mean = unit(&resultant);
+    let cos_limit = OUTLIER_ANGLE.cos();
+    theirs
+        .iter()
+        .copied()
+        .filter(|w| unit(w).dot(&mean) >= cos_limit)
+        .collect()
+}
+
+/// See [`agreeing`], rad.
+pub const OUTLIER_ANGLE: f64 = 0.35;
+
+/// See [`agreeing`].
+pub const COHERENT: f64 = 0.8;
+
+/// Robot `me`'s goal, in its body frame, in the common frame `(c, s)`: its own vertex of
+/// the formation translated by the weighted mean offset of itself and its named
+/// neighbours.
+pub fn slot(
+    formation: &Formation,
+    me: RobotId,
+    neighbours: &[NeighbourView],
+    (c, s): (f64, f64),
+) -> Option<Vector2<f64>> {
+    let targets = formation.target_positions();
+    let rotate = |q: Vector2<f64>| Vector2::new(c * q.x - s * q.y, s * q.x + c * q.y);
+    let q_me = rotate(*targets.get(me)?);
+    let mut seen = vec![false; targets.len()];
+    seen[me] = true;
+    // Offsets p_j − R q_j, weighted, mine first (p = 0, weight 1). A neighbour's offset
+    // is off by about (frame error) × |q_j − q_i|, so neighbours far apart in the shape
+    // weigh less: 1 / max(1, |q_j − q_i| / S)². Weights keep it a consensus on a
+    // (weighted) connected graph.
+    let scale = formation.scale();
+    let q_i = targets[me];
+    let mut offsets: Vec<(Vector2<f64>, f64)> = vec![(-q_me, 1.0)];
+    for n in neighbours {
+        if n.id < targets.len() && !seen[n.id] {
+            seen[n.id] = true;
+            let apart = ((targets[n.id] - q_i).norm() / scale).max(1.0);
+            offsets.push((
+                n.position_in_body - rotate(targets[n.id]),
+                1.0 / (apart * apart),
+            ));
+        }
+    }
+    let centre = median(&offsets);
+    // A misnamed neighbour's offset is off by the distance between two vertices; once the
+    // offsets agree, such a stray lies far outside their spread and is left out.
+    let mut spread: Vec<f64> = offsets.iter().map(|(o, _)| (o - centre).norm()).collect();
+    spread.sort_by(f64::total_cmp);
+    let limit = (3.0 * spread[spread.len() / 2]).max(0.25 * scale);
+    let (sum, total) = offsets
+        .iter()
+        .filter(|(o, _)| (o - centre).norm() <= limit)
+        .fold((Vector2::zeros(), 0.0), |(s, t), (o, w)| {
+            (s + *o * *w, t + w)
+        });
+    (total > 0.0).then(|| q_me + sum / total)
+}
+
+/// Coordinate-wise median of weighted points (weights ignored: a robust centre).
+fn median(points: &[(Vector2<f64>, f64)]) -> Vector2<f64> {
+    let middle = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    Vector2::new(
+        middle(points.iter().map(|(p, _)| p.x).collect()),
+        middle(points.iter().map(|(p, _)| p.y).collect()),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frames_of_robots_with_different_headings_agree_in_the_world() {
+        // Three robots with headings 0, 2, −2.5 rad, all seeing each other.
+        let theta = [0.0, 2.0, -2.5];
+        let mut frames = [CommonFrame::default(); 3];
+        for _ in 0..300 {
+            let before = frames;
+            for i in 0..3 {
+                let others: Vec<NeighbourFrame> = (0..3)
+                    .filter(|&j| j != i)
+                    .map(|j| NeighbourFrame {
+                        relative_heading: theta[j] - theta[i],
+                        frame_in_their_body: before[j].x_axis_in_body,
+                    })
+                    .collect();
+                frames[i].update(0.0, &others);
+            }
+        }
+        let world: Vec<f64> = (0..3)
+            .map(|i| {
+                let w = Rotation2::new(theta[i]) * frames[i].x_axis_in_body;
+                w.y.atan2(w.x)
+            })
+            .collect();
+        assert!(
+            (world[0] - world[1]).abs() < 1e-6 && (world[0] - world[2]).abs() < 1e-6,
+            "{world:?}"
+        );
+    }
+
+    #[test]
+    fn slot_is_my_vertex_when_the_neighbours_stand_on_theirs() {
+        let f = Formation::ring(12, 8.0).unwrap();
+        let q = f.target_positions();
+        // Robot 3's body frame: the formation frame rotated by 0.7 rad, robot 3 at the origin.
+        let (c, s) = (0.7f64.cos(), 0.7f64.sin());
+        let rot = |v: Vector2<f64>| Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y);
+        let seen: Vec<NeighbourView> = [1, 2, 4, 5]
+            .iter()
+            .map(|&j| NeighbourView {
+                id: j,
+                position_in_body: rot(q[j] - q[3]),
+            })
+            .collect();
+        let goal = slot(&f, 3, &seen, (c, s)).unwrap();
+        assert!(goal.norm() < 1e-9, "{goal:?}");
+    }
+}

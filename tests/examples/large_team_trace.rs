@@ -1,0 +1,103 @@
+//! Trace a large-team run: every 5 s of simulated time, the distance error, how far the
+//! robots' common frames disagree in the world, and how many detections carry a wrong
+//! name (checked against ground truth, which only this observer sees).
+//!
+//! `cargo run --release -p formation-tests --example large_team_trace -- scenarios/ring.toml 16 1 6000`
+//! (scenario file, robots, seed, steps).
+
+use formation_core::nalgebra::{Rotation2, Vector2};
+use formation_sim::{
+    run::{Observer, TickRecord, run},
+    scenario_file::ScenarioFile,
+};
+
+struct Trace;
+
+impl Observer for Trace {
+    fn on_tick(&mut self, r: &TickRecord<'_>) {
+        if r.tick % 100 != 0 {
+            return;
+        }
+        let (mut wrong, mut unnamed, mut named) = (0, 0, 0);
+        let mut angles = Vec::new();
+        for (i, out) in r.outputs.iter().enumerate() {
+            let Some(out) = out else { continue };
+            let pose = &r.poses[i];
+            let to_world = Rotation2::new(pose.heading);
+            for (d, id) in out.detections.iter().zip(&out.identities) {
+                let at = pose.position() + to_world * d.centre_in_body;
+                let truth = (0..r.poses.len())
+                    .min_by(|&a, &b| {
+                        (r.poses[a].position() - at)
+                            .norm()
+                            .total_cmp(&(r.poses[b].position() - at).norm())
+                    })
+                    .unwrap_or(0);
+                match id {
+                    Some(id) if *id == truth => named += 1,
+                    Some(_) => wrong += 1,
+                    None => unnamed += 1,
+                }
+            }
+            if let Some(w) = out.broadcast.frame_in_body {
+                let w = to_world * Vector2::new(w[0], w[1]);
+                angles.push(w.y.atan2(w.x));
+            }
+        }
+        let spread = angles
+            .iter()
+            .map(|a| {
+                angles
+                    .iter()
+                    .map(|b| formation_sim::world::wrap_angle(a - b).abs())
+                    .fold(0.0, f64::max)
+            })
+            .fold(0.0, f64::max);
+        println!(
+            "t={:6.1}s max_err={:.3}S rms={:.3}S frame_spread={:.1}deg named={} wrong={} unnamed={} clearance={:.2}",
+            r.time_ns as f64 * 1e-9,
+            r.errors.max_error_rel,
+            r.errors.rms_error_rel,
+            spread.to_degrees(),
+            named,
+            wrong,
+            unnamed,
+            r.clearance
+        );
+    }
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let path = args.get(1).map_or("scenarios/ring.toml", String::as_str);
+    let mut file = ScenarioFile::parse(&std::fs::read_to_string(path)?, path)?;
+    if let Some(n) = args.get(2) {
+        let n: usize = n.parse()?;
+        let before = file.formation.build()?.len();
+        file.formation.robots = Some(n);
+        if let formation_sim::scenario::SpawnSpec::Box { min, max, .. } = &mut file.spawn {
+            let grow = (n as f64 / before as f64).sqrt().max(1.0);
+            max[0] = min[0] + (max[0] - min[0]) * grow;
+            max[1] = min[1] + (max[1] - min[1]) * grow;
+        }
+    }
+    if let Some(seed) = args.get(3) {
+        file.seed = Some(seed.parse()?);
+    }
+    if let Some(steps) = args.get(4) {
+        file.steps = Some(steps.parse()?);
+    }
+    let scenario = file.into_scenario(path)?;
+    let summary = run(&scenario, &mut Trace)?;
+    println!(
+        "converged={} step={:?} final_max_err={:.3}S shape={:.3}S contacts={} resamples={} wall={:.1}s",
+        summary.converged,
+        summary.converged_step,
+        summary.final_max_error_rel,
+        summary.shape_error_rel,
+        summary.contacts,
+        summary.spawn_resamples,
+        summary.timing.wall_s
+    );
+    Ok(())
+}
