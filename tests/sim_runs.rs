@@ -781,3 +781,189 @@ mod turrets {
         }
     }
 }
+
+mod large_teams {
+    use super::*;
+    use formation_core::nalgebra::Vector2;
+    use formation_sim::{
+        radio::Radio,
+        scenario::{RadioSpec, SpawnSpec},
+        seeds::{Purpose, stream},
+    };
+
+    /// A large-team scenario as the built-in files set it up: lidar 40 m, radio 80 m,
+    /// the source's density (a box of side 15·√N m), turrets held.
+    fn realistic(formation: Formation, seed: u64, steps: u64) -> Scenario {
+        let n = formation.len() as f64;
+        let mut s = Scenario::new(formation);
+        s.seed = seed;
+        s.steps = steps;
+        s.lidar.range_max = 40.0;
+        s.radio.range = Some(80.0);
+        let side = 15.0 * n.sqrt();
+        s.spawn = SpawnSpec::Box {
+            min: [0.0, 0.0],
+            max: [side, side],
+            clearance: 1.0,
+        };
+        s
+    }
+
+    fn assert_converged_contact_free(s: &Scenario, what: &str) {
+        let r = run(s, &mut NoObserver).expect("a valid scenario runs");
+        assert!(r.converged, "{what}: {r:?}");
+        assert_eq!(r.contacts, 0, "{what}");
+        assert!(
+            r.min_clearance > 0.1,
+            "{what}: clearance {}",
+            r.min_clearance
+        );
+        assert!(r.failed_robots.is_empty(), "{what}: {:?}", r.failed_robots);
+    }
+
+    #[test]
+    fn sixteen_robots_converge_contact_free_in_every_family_with_local_sensing() {
+        for (name, f) in [
+            ("ring", Formation::ring(16, 8.0)),
+            ("grid", Formation::grid(16, 8.0)),
+            ("wedge", Formation::wedge(16, 8.0)),
+            ("line", Formation::line(16, 8.0)),
+        ] {
+            let s = realistic(f.expect("families are valid"), 1, 3000);
+            assert_converged_contact_free(&s, &format!("16-robot {name}"));
+        }
+    }
+
+    #[test]
+    fn sixty_four_robots_converge_contact_free_with_local_sensing() {
+        let s = realistic(Formation::grid(64, 8.0).expect("valid"), 1, 4000);
+        assert_converged_contact_free(&s, "64-robot grid");
+    }
+
+    #[test]
+    fn no_report_travels_beyond_the_radio_range() {
+        let spec = RadioSpec {
+            loss: 0.0,
+            delay_ticks: 1,
+            range: Some(80.0),
+        };
+        let mut radio = Radio::new(&spec, stream(7, Purpose::Radio));
+        // Robots on a line 30 m apart: 0 reaches 1 and 2 (30, 60 m) but not 3 (90 m).
+        let positions: Vec<Vector2<f64>> =
+            (0..8).map(|i| Vector2::new(30.0 * i as f64, 5.0)).collect();
+        radio.place(&positions);
+        for from in 0..positions.len() {
+            let report = formation_core::association::PeerReport {
+                from,
+                ..Default::default()
+            };
+            radio.broadcast(0, from, &report);
+        }
+        let inboxes = radio.deliver(1, positions.len());
+        for (to, inbox) in inboxes.iter().enumerate() {
+            let mut heard: Vec<usize> = inbox.iter().map(|r| r.from).collect();
+            heard.sort_unstable();
+            let expected: Vec<usize> = (0..positions.len())
+                .filter(|&from| from != to && (positions[from] - positions[to]).norm() <= 80.0)
+                .collect();
+            assert_eq!(heard, expected, "robot {to}");
+        }
+    }
+
+    /// Robots 0..8 on a patch of a formation; a second team of 8 stands 2 km away,
+    /// beyond every lidar and radio. The near robots' every pose and command must be
+    /// the same, bit for bit, with and without the far team: a robot's decisions and
+    /// work depend only on what is in its range.
+    #[test]
+    fn far_away_robots_do_not_change_a_robots_decisions() {
+        let near: Vec<Vector2<f64>> = (0..8)
+            .map(|k| Vector2::new((k % 4) as f64, -((k / 4) as f64)))
+            .collect();
+        let far: Vec<Vector2<f64>> = near.iter().map(|v| v + Vector2::new(250.0, 0.0)).collect();
+        let chain = |n: usize| -> Vec<(usize, usize)> {
+            (0..n)
+                .flat_map(|i| [(i, i + 1), (i, i + 2)])
+                .filter(|&(_, j)| j < n)
+                .collect()
+        };
+        let small = Formation::from_vertices("patch", &near, 8.0)
+            .and_then(|f| f.with_edges(&chain(8)))
+            .expect("valid");
+        let both: Vec<Vector2<f64>> = near.iter().chain(&far).copied().collect();
+        let big = Formation::from_vertices("patch", &both, 8.0)
+            .and_then(|f| f.with_edges(&chain(16)))
+            .expect("valid");
+        let poses = |n: usize| -> SpawnSpec {
+            SpawnSpec::Poses(
+                (0..n)
+                    .map(|i| {
+                        let base = if i < 8 { 0.0 } else { 2000.0 };
+                        [
+                            base + 12.0 * (i % 8 % 3) as f64,
+                            11.0 * (i % 8 / 3) as f64,
+                            0.3 * i as f64,
+                        ]
+                    })
+                    .collect(),
+            )
+        };
+        let trace = |f: Formation| {
+            let n = f.len();
+            let mut s = Scenario::new(f);
+            s.steps = 300;
+            s.lidar.range_max = 40.0;
+            s.radio.range = Some(80.0);
+            s.radio.loss = 0.0;
+            s.spawn = poses(n);
+            let mut near_only = NearRecorder::default();
+            let r = run(&s, &mut near_only).expect("runs");
+            assert!(r.failed_robots.is_empty());
+            near_only.fingerprint
+        };
+        let alone = trace(small);
+        let with_far = trace(big);
+        assert_eq!(alone.len(), with_far.len());
+        let first_difference = alone.iter().zip(&with_far).position(|(a, b)| a != b);
+        assert_eq!(first_difference, None, "the near robots' run changed");
+    }
+
+    /// Fingerprint of robots 0..8's poses and commands per tick.
+    #[derive(Default)]
+    struct NearRecorder {
+        fingerprint: Vec<u64>,
+    }
+
+    impl Observer for NearRecorder {
+        fn on_tick(&mut self, r: &TickRecord<'_>) {
+            let mut h: u64 = 0xcbf29ce484222325;
+            let mut mix = |x: f64| {
+                h ^= x.to_bits();
+                h = h.wrapping_mul(0x100000001b3);
+            };
+            for p in &r.poses[..8] {
+                mix(p.x);
+                mix(p.y);
+                mix(p.heading);
+            }
+            for o in r.outputs[..8].iter().flatten() {
+                mix(o.command.forward);
+                mix(o.command.yaw_rate);
+                mix(o.detections.len() as f64);
+            }
+            self.fingerprint.push(h);
+        }
+    }
+
+    #[test]
+    fn a_box_spawn_is_redrawn_until_its_sensing_graph_is_connected() {
+        let s = realistic(Formation::ring(16, 8.0).expect("valid"), 3, 1);
+        let mut sparse = s.clone();
+        sparse.lidar.range_max = 12.0;
+        let (poses, resamples) = formation_sim::run::spawn_poses(&sparse).expect("spawns");
+        assert!(formation_sim::run::sensing_graph_connected(&poses, 12.0));
+        assert!(
+            resamples > 0,
+            "at 12 m a first draw of 16 in 60 m × 60 m is rarely connected"
+        );
+    }
+}

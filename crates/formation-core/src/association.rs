@@ -25,6 +25,8 @@
 //! configuration was asymmetric survive the symmetric phase through tracking, as long as
 //! no detection is lost for longer than `max_coast_ticks` while neighbours move.
 
+use std::borrow::Borrow;
+
 use nalgebra::{Rotation2, Vector2};
 
 use crate::{RobotId, assignment::assign, perception::Detection};
@@ -120,6 +122,9 @@ pub struct Associator {
     robots: usize,
     params: AssociationParams,
     tracks: Vec<Track>,
+    /// Each peer's report prepared for matching, by sender, with the sender tick it was
+    /// prepared from: a report is turned into points once, not once per tick.
+    views: std::collections::BTreeMap<RobotId, (u64, PeerView)>,
 }
 
 impl Associator {
@@ -130,6 +135,7 @@ impl Associator {
             robots,
             params,
             tracks: Vec::new(),
+            views: std::collections::BTreeMap::new(),
         }
     }
 
@@ -140,12 +146,14 @@ impl Associator {
 
     /// Identity of every detection (same order), using tracks first and the radio for
     /// the rest. `reports` are the latest report of each peer that has spoken.
-    pub fn update(
+    pub fn update<R: std::borrow::Borrow<PeerReport>>(
         &mut self,
         detections: &[Detection],
         ego: EgoMotion,
-        reports: &[PeerReport],
+        reports: &[R],
     ) -> Vec<Option<RobotId>> {
+        let reports: Vec<&PeerReport> = reports.iter().map(Borrow::borrow).collect();
+        self.prepare_views(&reports);
         for t in &mut self.tracks {
             t.position_in_body = ego.apply(t.position_in_body);
         }
@@ -187,11 +195,11 @@ impl Associator {
         for (k, m) in matched.iter().enumerate() {
             let Some(t) = *m else { continue };
             let track = &mut self.tracks[t];
-            let Some(report) = reports.iter().find(|r| r.from == track.id) else {
+            let Some((_, view)) = self.views.get(&track.id) else {
                 continue;
             };
             let signature = Signature::of(detections, k, self.params.occlusion_radius);
-            let contradicted = signature.contradicted_by(&PeerView::of(report), tolerance);
+            let contradicted = signature.contradicted_by(view, tolerance);
             track.conflicts = if contradicted { track.conflicts + 1 } else { 0 };
             if track.conflicts > self.params.max_coast_ticks {
                 identities[k] = None;
@@ -205,10 +213,11 @@ impl Associator {
         let free_detections: Vec<usize> = (0..detections.len())
             .filter(|&k| identities[k].is_none())
             .collect();
-        let free_peers: Vec<&PeerReport> = reports
+        let free_peers: Vec<(RobotId, &PeerView)> = reports
             .iter()
             .filter(|r| r.from != self.me && r.from < self.robots)
             .filter(|r| !self.tracks.iter().any(|t| t.id == r.from))
+            .filter_map(|r| self.views.get(&r.from).map(|(_, view)| (r.from, view)))
             .collect();
         if free_detections.is_empty() || free_peers.is_empty() {
             return identities;
@@ -216,7 +225,6 @@ impl Associator {
         // Signatures once per detection, peer views prepared once per peer (ranges sorted
         // for a binary search of the shared edge, which rejects most pairs before the
         // costlier geometric check): this match dominates the tick in large teams.
-        let views: Vec<PeerView> = free_peers.iter().map(|r| PeerView::of(r)).collect();
         let signatures: Vec<Signature> = free_detections
             .iter()
             .map(|&k| Signature::of(detections, k, self.params.occlusion_radius))
@@ -224,9 +232,9 @@ impl Associator {
         let costs: Vec<f64> = signatures
             .iter()
             .flat_map(|sig| {
-                views
+                free_peers
                     .iter()
-                    .map(move |view| sig.disagreement(view, tolerance))
+                    .map(move |(_, view)| sig.disagreement(view, tolerance))
             })
             .collect();
         let cols = free_peers.len();
@@ -245,7 +253,7 @@ impl Associator {
                 continue;
             }
             let k = free_detections[row];
-            let id = free_peers[col].from;
+            let id = free_peers[col].0;
             identities[k] = Some(id);
             self.tracks.push(Track {
                 id,
@@ -258,6 +266,24 @@ impl Associator {
     }
 }
 
+impl Associator {
+    /// Prepare each report not prepared yet (a new sender tick), and forget peers that
+    /// sent none of `reports`.
+    fn prepare_views(&mut self, reports: &[&PeerReport]) {
+        self.views
+            .retain(|from, _| reports.iter().any(|r| r.from == *from));
+        for r in reports {
+            let fresh = self
+                .views
+                .get(&r.from)
+                .is_some_and(|(tick, _)| *tick == r.sender_tick);
+            if !fresh {
+                self.views.insert(r.from, (r.sender_tick, PeerView::of(r)));
+            }
+        }
+    }
+}
+
 /// Most distances from a candidate to my other detections used in its signature: the
 /// nearest ones, which the candidate is also most likely to see. Bounding it keeps the
 /// radio match O(detections × peers) per tick in large teams.
@@ -267,6 +293,7 @@ const SIGNATURE_LEN: usize = 8;
 const SIGNATURE_CANDIDATES: usize = 3 * SIGNATURE_LEN;
 
 /// A peer's report as points: what it saw, in its own body frame.
+#[derive(Debug, Clone)]
 struct PeerView {
     /// Its finite ranges, ascending.
     sorted_ranges: Vec<f64>,

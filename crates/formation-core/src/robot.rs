@@ -120,8 +120,8 @@ pub struct RobotInput {
     pub tick: u64,
     /// Its own lidar scan.
     pub scan: LidarScan,
-    /// Radio reports received since the last tick.
-    pub inbox: Vec<PeerReport>,
+    /// Radio reports received since the last tick (shared: one broadcast reaches many).
+    pub inbox: Vec<std::sync::Arc<PeerReport>>,
     /// Its own motion over the last tick from wheel odometry, in its previous body frame.
     pub odometry: EgoMotion,
     /// Its own turret angle relative to its hull (turret encoder), rad.
@@ -172,7 +172,7 @@ pub const REPORT_EXPIRY_TICKS: u64 = 40;
 /// The latest report of a peer and when (on my own tick counter) it arrived.
 #[derive(Debug, Clone)]
 struct Heard {
-    report: PeerReport,
+    report: std::sync::Arc<PeerReport>,
     at_tick: u64,
 }
 
@@ -189,6 +189,45 @@ pub struct Robot {
     frame: Option<crate::law::frame::CommonFrame>,
     /// Notices when the safety layers have it stuck far from its slot.
     jam: crate::jam::JamWatch,
+    /// The last slot it had, kept fixed in the world by odometry (sparse formations).
+    remembered: RememberedSlot,
+}
+
+/// Ticks a robot keeps driving to its last slot after losing sight of every named
+/// robot (20 s at 20 Hz).
+pub const SLOT_MEMORY_TICKS: u32 = 400;
+
+/// The slot a robot last computed from what it saw, carried along by its own odometry.
+/// On a large formation the team spreads out while it forms, and a robot whose
+/// neighbours have moved out of its sight would otherwise stop where it is, stranded
+/// beyond the lidar range of everyone; driving on to where its slot was brings it back
+/// among them. Forgotten after [`SLOT_MEMORY_TICKS`] or once reached.
+#[derive(Debug, Clone, Default)]
+struct RememberedSlot {
+    slot_in_body: Option<nalgebra::Vector2<f64>>,
+    age: u32,
+}
+
+impl RememberedSlot {
+    /// The slot to drive to: `seen` when there is one (and remember it), else the
+    /// remembered one moved into the new body frame.
+    fn update(
+        &mut self,
+        seen: Option<nalgebra::Vector2<f64>>,
+        ego: EgoMotion,
+    ) -> Option<nalgebra::Vector2<f64>> {
+        if let Some(slot) = seen {
+            self.slot_in_body = Some(slot);
+            self.age = 0;
+            return seen;
+        }
+        self.age = self.age.saturating_add(1);
+        self.slot_in_body = self
+            .slot_in_body
+            .map(|p| ego.apply(p))
+            .filter(|p| self.age <= SLOT_MEMORY_TICKS && p.norm() > 1.0);
+        self.slot_in_body
+    }
 }
 
 impl Robot {
@@ -202,6 +241,7 @@ impl Robot {
             frame: needs_common_frame(&config.formation)
                 .then(crate::law::frame::CommonFrame::default),
             jam: crate::jam::JamWatch::default(),
+            remembered: RememberedSlot::default(),
             config,
         })
     }
@@ -288,7 +328,7 @@ impl Robot {
 impl Robot {
     /// Keep the freshest report per peer (late deliveries do not overwrite) and forget
     /// peers silent for [`REPORT_EXPIRY_TICKS`] of my own ticks.
-    fn hear(&mut self, now: u64, inbox: Vec<PeerReport>) {
+    fn hear(&mut self, now: u64, inbox: Vec<std::sync::Arc<PeerReport>>) {
         for report in inbox {
             let from = report.from;
             if from >= self.config.formation.len() || from == self.config.id {
@@ -350,7 +390,7 @@ impl Controller for Robot {
         }
         self.hear(input.tick, input.inbox);
         let detections = detect(&input.scan, &self.config.perception);
-        let reports: Vec<PeerReport> = self.latest.values().map(|h| h.report.clone()).collect();
+        let reports: Vec<&PeerReport> = self.latest.values().map(|h| &*h.report).collect();
         let identities = self
             .associator
             .update(&detections, input.odometry, &reports);
@@ -375,13 +415,18 @@ impl Controller for Robot {
         } else if let Some(frame) = &mut self.frame {
             let heard = neighbour_frames(&self.latest, me, &neighbours);
             frame.update(input.odometry.rotation, &heard);
-            frame
+            let seen_slot = frame
                 .rotation()
-                .and_then(|r| crate::law::frame::slot(f, me, &neighbours, r))
+                .and_then(|r| crate::law::frame::slot(f, me, &neighbours, r));
+            self.remembered.update(seen_slot, input.odometry)
         } else {
             crate::law::aligned::slot(f, me, &neighbours)
         };
-        let mut v = if neighbours.is_empty() && !detections.is_empty() {
+        // A robot on a sparse formation that has lost sight of every named robot keeps
+        // going to the slot it last had (see `RememberedSlot`); others creep to break a
+        // symmetric start.
+        let lost = neighbours.is_empty() && !(self.frame.is_some() && slot.is_some());
+        let mut v = if lost && !detections.is_empty() {
             symmetry_breaking_velocity(me)
         } else if aligned {
             crate::law::aligned::velocity_toward(slot, f, me, &neighbours, params)
@@ -422,7 +467,7 @@ impl Controller for Robot {
             );
         }
         v += crate::law::repulsion(&unnamed, params.repulsion_distance, gain);
-        let mut command = if neighbours.is_empty() && unnamed.is_empty() {
+        let mut command = if lost && unnamed.is_empty() {
             DriveCommand::STOP
         } else {
             match &self.config.drive {

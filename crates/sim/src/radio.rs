@@ -7,6 +7,7 @@
 //! sender), not O(team).
 
 use std::collections::HashMap;
+use std::sync::Arc;
 
 use formation_core::nalgebra::Vector2;
 
@@ -21,7 +22,7 @@ pub struct Radio {
     spec: RadioSpec,
     rng: ChaCha8Rng,
     /// (deliver_at_tick, receiver, report), in send order.
-    in_flight: Vec<(u64, usize, PeerReport)>,
+    in_flight: Vec<(u64, usize, Arc<PeerReport>)>,
     sent: u64,
     lost: u64,
     /// Robots by grid cell (cells `range` wide) for this tick's positions.
@@ -82,6 +83,7 @@ impl Radio {
             }
             _ => receivers.extend((0..self.positions.len()).filter(|&to| to != from)),
         }
+        let report = Arc::new(report.clone());
         for &to in &receivers {
             self.sent += 1;
             if self.rng.random::<f64>() < self.spec.loss {
@@ -89,13 +91,13 @@ impl Radio {
                 continue;
             }
             self.in_flight
-                .push((tick + self.spec.delay_ticks, to, report.clone()));
+                .push((tick + self.spec.delay_ticks, to, Arc::clone(&report)));
         }
         self.receivers = receivers;
     }
 
     /// Every message due for `to` at `tick` (removed from flight), in send order.
-    pub fn deliver(&mut self, tick: u64, robots: usize) -> Vec<Vec<PeerReport>> {
+    pub fn deliver(&mut self, tick: u64, robots: usize) -> Vec<Vec<Arc<PeerReport>>> {
         let mut inboxes = vec![Vec::new(); robots];
         let mut keep = Vec::with_capacity(self.in_flight.len());
         for (due, to, report) in self.in_flight.drain(..) {

@@ -144,6 +144,10 @@ pub fn slot(
             ));
         }
     }
+    if offsets.len() < 2 {
+        // Nobody named: no offset to agree with.
+        return None;
+    }
     let centre = median(&offsets);
     // A misnamed neighbour's offset is off by the distance between two vertices; once the
     // offsets agree, such a stray lies far outside their spread and is left out.
