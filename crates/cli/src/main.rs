@@ -70,6 +70,14 @@ enum Command {
         /// Print nothing but errors.
         #[arg(long)]
         quiet: bool,
+        /// Also serve the run live over the Foxglove WebSocket protocol on ADDR (default
+        /// 127.0.0.1:8765): the run waits for a viewer, then keeps to real time while one
+        /// is connected.
+        #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = formation_sim::live::DEFAULT_ADDR)]
+        live: Option<String>,
+        /// Simulated seconds per wall-clock second in the live view.
+        #[arg(long, default_value_t = 1.0, requires = "live")]
+        live_speed: f64,
     },
     /// Run many seeds in parallel and report success rate and failure modes.
     Sweep {
@@ -164,6 +172,8 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             summary,
             plot,
             quiet,
+            live,
+            live_speed,
         } => {
             let s = scenarios::build(&scenario).map_err(Failure::BadInput)?;
             let out = out.unwrap_or_else(|| {
@@ -177,7 +187,22 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             let handler_stop = Arc::clone(&stop);
             // Ctrl-C stops the run at the next tick; the log is then finished normally.
             let _ = ctrlc::set_handler(move || handler_stop.store(true, Ordering::Relaxed));
-            let logger = McapLogger::create(&out, &s).map_err(|e| Failure::Run(e.into()))?;
+            let live = live
+                .map(|addr| formation_sim::live::LiveOptions::new(&addr, live_speed))
+                .transpose()
+                .map_err(|e| Failure::BadInput(e.into()))?;
+            let mut logger = McapLogger::create(&out, &s).map_err(|e| Failure::Run(e.into()))?;
+            if let Some(options) = &live {
+                let server = logger
+                    .serve_live(options)
+                    .map_err(|e| Failure::Run(e.into()))?;
+                eprintln!(
+                    "live: waiting for a viewer on ws://{}:{} (Foxglove or Lichtblick: Open connection → Foxglove WebSocket)",
+                    options.host(),
+                    server.port()
+                );
+                server.wait_for_viewer(&stop);
+            }
             let progress = Progress::new(!quiet && std::io::stderr().is_terminal(), s.steps);
             let mut recorder = plot::PlotRecorder::default();
             let mut observers = (logger, (progress, &mut recorder));

@@ -87,6 +87,25 @@ fn draw(
     root.fill(&WHITE)?;
     let (left, right) = root.split_horizontally(800);
     let (top, bottom) = right.split_vertically(400);
+    // The legend gets its own strip under the trajectories: drawn inside the chart, it
+    // would cover whichever corner the tracks happen to pass through.
+    let mut entries = vec![(
+        Swatch::Ring(RGBColor(120, 120, 120)),
+        "target shape (aligned)".to_owned(),
+    )];
+    entries.extend((0..rec.tracks.len()).map(|i| {
+        (
+            Swatch::Line(COLOURS[i % COLOURS.len()]),
+            format!("robot {i}"),
+        )
+    }));
+    entries.push((Swatch::Cross, "start".to_owned()));
+    entries.push((Swatch::Triangle, "final pose, hull heading".to_owned()));
+    entries.push((Swatch::Turret, "turret".to_owned()));
+    let (width, height) = left.dim_in_pixel();
+    let legend_height = legend_height(entries.len(), width);
+    let (left, legend) = left.split_vertically(height.saturating_sub(legend_height));
+    draw_legend(&legend, &entries)?;
 
     // Trajectories, with equal axis scales.
     let all: Vec<(f64, f64)> = rec.tracks.iter().flatten().copied().collect();
@@ -144,24 +163,18 @@ fn draw(
                 RGBColor(170, 170, 170).stroke_width(1),
             ))?;
         }
-        chart
-            .draw_series(
-                placed
-                    .iter()
-                    .map(|&p| Circle::new(p, 6, RGBColor(120, 120, 120).stroke_width(1))),
-            )?
-            .label("target shape (aligned)")
-            .legend(|(x, y)| Circle::new((x, y), 5, RGBColor(120, 120, 120)));
+        chart.draw_series(
+            placed
+                .iter()
+                .map(|&p| Circle::new(p, 6, RGBColor(120, 120, 120).stroke_width(1))),
+        )?;
     }
     for (i, track) in rec.tracks.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()];
-        chart
-            .draw_series(LineSeries::new(
-                track.iter().copied(),
-                colour.stroke_width(2),
-            ))?
-            .label(format!("robot {i}"))
-            .legend(move |(x, y)| PathElement::new([(x, y), (x + 15, y)], colour.stroke_width(2)));
+        chart.draw_series(LineSeries::new(
+            track.iter().copied(),
+            colour.stroke_width(2),
+        ))?;
         if let Some(&start) = track.first() {
             chart.draw_series([Cross::new(start, 5, colour.stroke_width(2))])?;
         }
@@ -178,11 +191,6 @@ fn draw(
             ))?;
         }
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()?;
 
     let t_end = rec.times.last().copied().unwrap_or(1.0).max(1e-9);
     let e_max = rec
@@ -220,5 +228,63 @@ fn draw(
             .zip(rec.lyapunov.iter().map(|v| v.max(floor))),
         BLUE.stroke_width(2),
     ))?;
+    Ok(())
+}
+
+/// What a legend entry's sample looks like.
+enum Swatch {
+    /// A robot's track.
+    Line(RGBColor),
+    /// A target vertex.
+    Ring(RGBColor),
+    /// A spawn point.
+    Cross,
+    /// A final pose.
+    Triangle,
+    /// A turret direction.
+    Turret,
+}
+
+const LEGEND_COLUMN_PX: u32 = 190;
+const LEGEND_ROW_PX: u32 = 22;
+const LEGEND_INSET_PX: u32 = 60;
+
+fn legend_columns(width: u32) -> u32 {
+    (width.saturating_sub(LEGEND_INSET_PX) / LEGEND_COLUMN_PX).max(1)
+}
+
+/// Height of the legend strip: as many rows as the entries need at this width.
+fn legend_height(entries: usize, width: u32) -> u32 {
+    let rows = (entries as u32).div_ceil(legend_columns(width));
+    rows * LEGEND_ROW_PX + 12
+}
+
+fn draw_legend(
+    area: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+    entries: &[(Swatch, String)],
+) -> DrawResult {
+    let columns = legend_columns(area.dim_in_pixel().0);
+    for (k, (swatch, label)) in entries.iter().enumerate() {
+        let k = k as u32;
+        let x = (LEGEND_INSET_PX + (k % columns) * LEGEND_COLUMN_PX) as i32;
+        let y = (8 + (k / columns) * LEGEND_ROW_PX + LEGEND_ROW_PX / 2) as i32;
+        match swatch {
+            Swatch::Line(c) => {
+                area.draw(&PathElement::new([(x, y), (x + 20, y)], c.stroke_width(2)))?
+            }
+            Swatch::Ring(c) => area.draw(&Circle::new((x + 10, y), 6, c.stroke_width(1)))?,
+            Swatch::Cross => area.draw(&Cross::new((x + 10, y), 5, BLACK.stroke_width(2)))?,
+            Swatch::Triangle => area.draw(&TriangleMarker::new((x + 10, y), 6, BLACK.filled()))?,
+            Swatch::Turret => area.draw(&PathElement::new(
+                [(x, y), (x + 20, y)],
+                BLACK.stroke_width(1),
+            ))?,
+        }
+        area.draw(&Text::new(
+            label.clone(),
+            (x + 28, y - 8),
+            ("sans-serif", 15),
+        ))?;
+    }
     Ok(())
 }

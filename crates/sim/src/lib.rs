@@ -9,6 +9,7 @@
 //! - [`radio`]: lossy, delayed broadcast of what robots measured.
 //! - [`actor`]: one named OS thread per robot, lockstep over channels.
 //! - [`log`]: MCAP logging with Foxglove schemas, written on a logger thread.
+//! - [`live`]: the same messages served live over the Foxglove WebSocket protocol.
 //! - [`log_reader`]: reading a log back (topics, counts, errors recomputed).
 //! - [`run`](mod@run): the runner, its [`run::Observer`] hook and the [`run::RunSummary`].
 //! - [`scenario_file`]: TOML scenario files, validated with errors naming file and field.
@@ -20,6 +21,7 @@
 
 pub mod actor;
 pub mod lidar;
+pub mod live;
 pub mod log;
 pub mod log_reader;
 pub mod radio;

@@ -9,12 +9,12 @@
 //! never lost. Message log and publish times are simulated time; nothing in the file
 //! depends on the wall clock, so the same seed gives a byte-identical file.
 //!
-//! Topics (frames: `world`, `robot_{i}/base_link`, `robot_{i}/turret`):
+//! Topics (frames: `world`, `formation`, `robot_{i}/base_link`, `robot_{i}/turret`):
 //!
 //! | topic | schema | what |
 //! |---|---|---|
-//! | `/tf` | `foxglove.FrameTransforms` | world → robot_i/base_link → robot_i/turret, every tick |
-//! | `/robot_{i}/scan` | `foxglove.LaserScan` | robot i's own scan, in its sensor pose on base_link |
+//! | `/tf` | `foxglove.FrameTransforms` | world → robot_i/base_link → robot_i/turret, and world → formation (the team's centroid), every tick |
+//! | `/robot_{i}/scan` | `foxglove.LaserScan` | robot i's own scan, in its sensor pose on base_link, drawn 1.05 m up (above the hulls) |
 //! | `/robot_{i}/detections` | `foxglove.SceneUpdate` | what robot i perceived: hull centres, named or not |
 //! | `/robot_{i}/command` | JSON | its desired velocity, drive command, identities |
 //! | `/scene` | `foxglove.SceneUpdate` | hulls, turrets, formation edges coloured by error |
@@ -41,6 +41,7 @@ use serde_json::json;
 use thiserror::Error;
 
 use crate::Scenario;
+use crate::live::{ChannelSpec, LiveError, LiveOptions, LiveServer};
 use crate::run::{Event, Observer, TickRecord};
 
 /// Why logging failed.
@@ -121,6 +122,8 @@ pub struct McapLogger {
     thread: Option<JoinHandle<Result<(), LogError>>>,
     channels: Channels,
     flush_every_ticks: u64,
+    specs: Vec<ChannelSpec>,
+    live: Option<LiveServer>,
     /// The run's constant metadata (law, seed, dt, threshold), repeated with each
     /// formation record.
     run_metadata: BTreeMap<String, String>,
@@ -129,9 +132,53 @@ pub struct McapLogger {
     dt_ns: u64,
 }
 
-const JSON_COMMAND_SCHEMA: &str = r#"{"type":"object","properties":{"forward":{"type":"number"},"lateral":{"type":"number"},"yaw_rate":{"type":"number"},"velocity_in_body":{"type":"array","items":{"type":"number"}},"identities":{"type":"array"}}}"#;
-const JSON_METRICS_SCHEMA: &str = r#"{"type":"object","properties":{"time_s":{"type":"number"},"lyapunov":{"type":"number"},"max_error":{"type":"number"},"max_error_rel":{"type":"number"},"rms_error":{"type":"number"},"shape_error":{"type":"number"},"contacts":{"type":"integer"},"clearance":{"type":"number"}}}"#;
-const JSON_TRUTH_SCHEMA: &str = r#"{"type":"object","properties":{"tick":{"type":"integer"},"poses":{"type":"array","items":{"type":"array","items":{"type":"number"}}},"turrets":{"type":"array","items":{"type":"number"}}}}"#;
+// JSON schemas, in the subset Foxglove and Lichtblick parse (their parser is the same
+// code): one `type` string per field, an `items` schema for every array, and no array of
+// arrays (a viewer drops a topic whose schema breaks these). `tests/` checks every channel
+// against these rules and every message against its schema.
+const JSON_COMMAND_SCHEMA: &str = r#"{"type":"object","properties":{
+"forward":{"type":"number","description":"forward speed command, m/s"},
+"lateral":{"type":"number","description":"lateral speed command, m/s (0 for tracked tanks)"},
+"yaw_rate":{"type":"number","description":"yaw rate command, rad/s"},
+"velocity_in_body":{"type":"object","description":"desired velocity in the robot's body frame, m/s","properties":{"x":{"type":"number"},"y":{"type":"number"}}},
+"identities":{"type":"array","description":"for each detection of /robot_i/detections, in order: the robot id it was named as, or -1 when not named","items":{"type":"integer","minimum":-1}}}}"#;
+const JSON_METRICS_SCHEMA: &str = r#"{"type":"object","properties":{
+"time_s":{"type":"number","description":"simulated time, s"},
+"lyapunov":{"type":"number","description":"V = 1/2 sum over edges of (d - d*)^2, m^2"},
+"max_error":{"type":"number","description":"max over edges of |d - d*|, m"},
+"max_error_rel":{"type":"number","description":"max_error / S"},
+"rms_error":{"type":"number","description":"RMS over edges of d - d*, m"},
+"shape_error":{"type":"number","description":"label-free shape error, m (absent on ticks it is not computed)"},
+"contacts":{"type":"integer","minimum":0,"description":"hull contacts so far"},
+"clearance":{"type":"number","description":"smallest hull-to-hull gap now, m"}}}"#;
+const JSON_TRUTH_SCHEMA: &str = r#"{"type":"object","properties":{
+"tick":{"type":"integer","minimum":0},
+"poses":{"type":"array","description":"ground-truth pose of every robot, in id order","items":{"type":"object","properties":{"x":{"type":"number","description":"m, world frame"},"y":{"type":"number","description":"m, world frame"},"heading":{"type":"number","description":"rad, world frame"}}}},
+"turrets":{"type":"array","description":"turret angle of every robot relative to its hull, rad","items":{"type":"number"}}}}"#;
+
+/// Every JSON schema the logger writes, by schema name (for tests and tools).
+pub const JSON_SCHEMAS: [(&str, &str); 3] = [
+    ("formation.Command", JSON_COMMAND_SCHEMA),
+    ("formation.Metrics", JSON_METRICS_SCHEMA),
+    ("formation.GroundTruth", JSON_TRUTH_SCHEMA),
+];
+
+/// Heights of what the 3D view draws, m. Hull boxes stand on the ground; everything a
+/// user must see from above (turret, scan, detections, labels) sits over their tops.
+mod height {
+    /// Hull box height.
+    pub const HULL: f64 = 0.8;
+    /// Turret frame above base_link (the turret bar is 0.2 m thick, centred on it).
+    pub const TURRET: f64 = 0.9;
+    /// Scan points (drawn in the sensor pose, lifted so that hull tops do not hide them).
+    pub const SCAN: f64 = 1.05;
+    /// Detection spheres (0.5 m across).
+    pub const DETECTION: f64 = 1.3;
+    /// Id labels of hulls and detections.
+    pub const LABEL: f64 = 1.8;
+    /// Formation edges.
+    pub const EDGES: f64 = 0.1;
+}
 
 impl McapLogger {
     /// Create `path` (its parent directories too) and start the logger thread.
@@ -157,15 +204,26 @@ impl McapLogger {
             .map_err(mc)?;
         let n = scenario.formation.len();
         let no_meta = BTreeMap::new();
+        // Kept so that a live view can re-create the same channels.
+        let mut specs = Vec::new();
         let mut protobuf_channel =
             |schema: Option<foxglove::Schema>, topic: &str| -> Result<u16, LogError> {
                 let schema = schema.ok_or_else(|| LogError::Thread(path.clone()))?;
                 let id = writer
                     .add_schema(&schema.name, &schema.encoding, &schema.data)
                     .map_err(mc)?;
-                writer
+                let channel = writer
                     .add_channel(id, topic, "protobuf", &no_meta)
-                    .map_err(mc)
+                    .map_err(mc)?;
+                specs.push(ChannelSpec {
+                    mcap_id: channel,
+                    topic: topic.to_owned(),
+                    message_encoding: "protobuf".to_owned(),
+                    schema_name: schema.name.clone(),
+                    schema_encoding: schema.encoding.clone(),
+                    schema_data: schema.data.to_vec(),
+                });
+                Ok(channel)
             };
         let tf = protobuf_channel(FrameTransforms::get_schema(), topics::TF)?;
         let scene = protobuf_channel(SceneUpdate::get_schema(), topics::SCENE)?;
@@ -183,7 +241,18 @@ impl McapLogger {
             let id = writer
                 .add_schema(name, "jsonschema", schema.as_bytes())
                 .map_err(mc)?;
-            writer.add_channel(id, topic, "json", &no_meta).map_err(mc)
+            let channel = writer
+                .add_channel(id, topic, "json", &no_meta)
+                .map_err(mc)?;
+            specs.push(ChannelSpec {
+                mcap_id: channel,
+                topic: topic.to_owned(),
+                message_encoding: "json".to_owned(),
+                schema_name: name.to_owned(),
+                schema_encoding: "jsonschema".to_owned(),
+                schema_data: schema.as_bytes().to_vec(),
+            });
+            Ok(channel)
         };
         let metrics = json_channel("formation.Metrics", JSON_METRICS_SCHEMA, topics::METRICS)?;
         let ground_truth = json_channel(
@@ -271,6 +340,8 @@ impl McapLogger {
                 command,
             },
             flush_every_ticks: 200,
+            specs,
+            live: None,
             run_metadata,
             hull: (scenario.hull.length, scenario.hull.width),
             mount: (scenario.lidar.mount_x, scenario.lidar.mount_y),
@@ -283,6 +354,13 @@ impl McapLogger {
         &self.path
     }
 
+    /// Also serve the run live over the Foxglove WebSocket protocol, with the file's
+    /// topics and schemas; from then on every tick is paced to real time (see
+    /// [`crate::live`]) while a client is connected.
+    pub fn serve_live(&mut self, options: &LiveOptions) -> Result<&LiveServer, LiveError> {
+        Ok(self.live.insert(LiveServer::start(options, &self.specs)?))
+    }
+
     /// Write the summary section, close the file and join the logger thread.
     pub fn finish(mut self) -> Result<PathBuf, LogError> {
         self.close()?;
@@ -290,6 +368,9 @@ impl McapLogger {
     }
 
     fn close(&mut self) -> Result<(), LogError> {
+        if let Some(mut live) = self.live.take() {
+            live.stop();
+        }
         self.tx = None;
         match self.thread.take() {
             Some(handle) => handle
@@ -300,6 +381,9 @@ impl McapLogger {
     }
 
     fn send(&self, channel: u16, time_ns: u64, data: Vec<u8>) {
+        if let Some(live) = &self.live {
+            live.publish(channel, time_ns, &data);
+        }
         if let Some(tx) = &self.tx {
             // A send fails only when the logger thread died; its error surfaces at finish.
             let _ = tx.send(Record::Message {
@@ -344,11 +428,34 @@ fn yaw_quaternion(yaw: f64) -> Option<Quaternion> {
     })
 }
 
-fn pose(x: f64, y: f64, yaw: f64) -> Option<Pose> {
+/// A pose at `(x, y, z)` turned by `yaw` about z.
+fn pose(x: f64, y: f64, z: f64, yaw: f64) -> Option<Pose> {
     Some(Pose {
-        position: Some(Vector3 { x, y, z: 0.0 }),
+        position: Some(Vector3 { x, y, z }),
         orientation: yaw_quaternion(yaw),
     })
+}
+
+/// Diameter of a detection sphere, m (about a third of a hull's width: visible from
+/// the default camera distance without hiding the hull).
+const DETECTION_SIZE: f64 = 0.9;
+/// How far north of a hull its id label sits, and south of a detection its name, m.
+const LABEL_OFFSET: f64 = 1.7;
+
+/// The world-frame offset `(x, y)` in the body frame of a robot heading `heading`.
+fn world_offset_in_body(heading: f64, x: f64, y: f64) -> (f64, f64) {
+    let (sin, cos) = heading.sin_cos();
+    (cos * x + sin * y, -sin * x + cos * y)
+}
+
+/// Name of the frame at the team's centroid (see [`McapLogger`]'s `/tf`).
+pub const FORMATION_FRAME: &str = "formation";
+
+fn centroid(poses: &[crate::world::Pose2D]) -> (f64, f64) {
+    let n = poses.len().max(1) as f64;
+    poses
+        .iter()
+        .fold((0.0, 0.0), |(x, y), p| (x + p.x / n, y + p.y / n))
 }
 
 fn rgba(r: f64, g: f64, b: f64, a: f64) -> Option<Color> {
@@ -369,9 +476,27 @@ fn error_colour(error_rel: f64) -> Color {
 impl Observer for McapLogger {
     fn on_tick(&mut self, r: &TickRecord<'_>) {
         let t = r.time_ns;
+        if let Some(live) = &mut self.live {
+            live.pace(t);
+            live.set_time(t);
+        }
         let ch = &self.channels;
         let n = r.poses.len();
-        let mut transforms = Vec::with_capacity(2 * n);
+        let mut transforms = Vec::with_capacity(2 * n + 1);
+        // The `formation` frame sits at the team's centroid, axes along the world's, so a
+        // viewer that follows it keeps a moving (patrolling, switching) formation in view.
+        let (cx, cy) = centroid(r.poses);
+        transforms.push(FrameTransform {
+            timestamp: timestamp(t),
+            parent_frame_id: "world".to_owned(),
+            child_frame_id: FORMATION_FRAME.to_owned(),
+            translation: Some(Vector3 {
+                x: cx,
+                y: cy,
+                z: 0.0,
+            }),
+            rotation: yaw_quaternion(0.0),
+        });
         for (i, p) in r.poses.iter().enumerate() {
             transforms.push(FrameTransform {
                 timestamp: timestamp(t),
@@ -391,7 +516,7 @@ impl Observer for McapLogger {
                 translation: Some(Vector3 {
                     x: 0.0,
                     y: 0.0,
-                    z: 0.5,
+                    z: height::TURRET,
                 }),
                 rotation: yaw_quaternion(r.turrets.get(i).copied().unwrap_or(0.0)),
             });
@@ -404,7 +529,7 @@ impl Observer for McapLogger {
             let msg = LaserScan {
                 timestamp: timestamp(t),
                 frame_id: format!("robot_{i}/base_link"),
-                pose: pose(self.mount.0, self.mount.1, 0.0),
+                pose: pose(self.mount.0, self.mount.1, height::SCAN, 0.0),
                 start_angle: scan.angle_min,
                 end_angle: last,
                 ranges: scan.ranges.clone(),
@@ -420,11 +545,16 @@ impl Observer for McapLogger {
                 .iter()
                 .zip(&out.identities)
                 .map(|(d, id)| SpherePrimitive {
-                    pose: pose(d.centre_in_body.x, d.centre_in_body.y, 0.0),
+                    pose: pose(
+                        d.centre_in_body.x,
+                        d.centre_in_body.y,
+                        height::DETECTION,
+                        0.0,
+                    ),
                     size: Some(Vector3 {
-                        x: 0.5,
-                        y: 0.5,
-                        z: 0.5,
+                        x: DETECTION_SIZE,
+                        y: DETECTION_SIZE,
+                        z: DETECTION_SIZE,
                     }),
                     color: if id.is_some() {
                         rgba(0.2, 0.5, 1.0, 0.9)
@@ -433,17 +563,31 @@ impl Observer for McapLogger {
                     },
                 })
                 .collect();
+            // The label goes just south of the detection on a north-up view, the hull's
+            // own id label just north, so neither hides the other or the sphere: a wrong
+            // name reads as "saw 2" under hull 3.
+            let heading = r.poses.get(i).map_or(0.0, |p| p.heading);
+            let (dx, dy) = world_offset_in_body(heading, 0.0, -LABEL_OFFSET);
             let texts = out
                 .detections
                 .iter()
                 .zip(&out.identities)
                 .map(|(d, id)| TextPrimitive {
-                    pose: pose(d.centre_in_body.x, d.centre_in_body.y, 1.0),
+                    pose: pose(
+                        d.centre_in_body.x + dx,
+                        d.centre_in_body.y + dy,
+                        height::LABEL,
+                        0.0,
+                    ),
                     billboard: true,
-                    font_size: 14.0,
+                    font_size: 13.0,
                     scale_invariant: true,
-                    color: rgba(1.0, 1.0, 1.0, 1.0),
-                    text: id.map_or_else(|| "?".to_owned(), |id| format!("{id}")),
+                    color: if id.is_some() {
+                        rgba(0.55, 0.75, 1.0, 1.0)
+                    } else {
+                        rgba(1.0, 0.7, 0.2, 1.0)
+                    },
+                    text: id.map_or_else(|| "saw ?".to_owned(), |id| format!("saw {id}")),
                 })
                 .collect();
             let entity = SceneEntity {
@@ -466,8 +610,16 @@ impl Observer for McapLogger {
                 "forward": out.command.forward,
                 "lateral": out.command.lateral,
                 "yaw_rate": out.command.yaw_rate,
-                "velocity_in_body": out.velocity_in_body,
-                "identities": out.identities,
+                "velocity_in_body": {
+                    "x": out.velocity_in_body[0],
+                    "y": out.velocity_in_body[1],
+                },
+                // -1 for "not named": the viewers' schema subset has no nullable integer.
+                "identities": out
+                    .identities
+                    .iter()
+                    .map(|id| id.map_or(-1, |id| id as i64))
+                    .collect::<Vec<_>>(),
             });
             self.send_json(ch.command[i], t, &cmd);
         }
@@ -475,21 +627,23 @@ impl Observer for McapLogger {
         // Scene: hulls and turrets per robot, formation edges in the world frame.
         let mut entities = Vec::with_capacity(n + 1);
         for i in 0..n {
+            let heading = r.poses.get(i).map_or(0.0, |p| p.heading);
+            let (label_x, label_y) = world_offset_in_body(heading, 0.0, LABEL_OFFSET);
             entities.push(SceneEntity {
                 timestamp: timestamp(t),
                 frame_id: format!("robot_{i}/base_link"),
                 id: format!("robot_{i}/hull"),
                 cubes: vec![CubePrimitive {
-                    pose: pose(0.0, 0.0, 0.0),
+                    pose: pose(0.0, 0.0, height::HULL / 2.0, 0.0),
                     size: Some(Vector3 {
                         x: self.hull.0,
                         y: self.hull.1,
-                        z: 0.8,
+                        z: height::HULL,
                     }),
                     color: rgba(0.45, 0.5, 0.35, 1.0),
                 }],
                 texts: vec![TextPrimitive {
-                    pose: pose(0.0, 0.0, 1.5),
+                    pose: pose(label_x, label_y, height::LABEL, 0.0),
                     billboard: true,
                     font_size: 16.0,
                     scale_invariant: true,
@@ -503,7 +657,7 @@ impl Observer for McapLogger {
                 frame_id: format!("robot_{i}/turret"),
                 id: format!("robot_{i}/turret"),
                 cubes: vec![CubePrimitive {
-                    pose: pose(0.6, 0.0, 0.0),
+                    pose: pose(0.6, 0.0, 0.0, 0.0),
                     size: Some(Vector3 {
                         x: 1.6,
                         y: 0.2,
@@ -525,12 +679,12 @@ impl Observer for McapLogger {
             points.push(Point3 {
                 x: a.x,
                 y: a.y,
-                z: 0.1,
+                z: height::EDGES,
             });
             points.push(Point3 {
                 x: b.x,
                 y: b.y,
-                z: 0.1,
+                z: height::EDGES,
             });
             colors.push(c);
             colors.push(c);
@@ -541,7 +695,7 @@ impl Observer for McapLogger {
             id: "formation/edges".to_owned(),
             lines: vec![LinePrimitive {
                 r#type: line_primitive::Type::LineList as i32,
-                pose: pose(0.0, 0.0, 0.0),
+                pose: pose(0.0, 0.0, 0.0, 0.0),
                 thickness: 0.15,
                 scale_invariant: false,
                 points,
@@ -560,20 +714,27 @@ impl Observer for McapLogger {
             },
         );
 
-        let metrics = json!({
+        let mut metrics = json!({
             "time_s": t as f64 * 1e-9,
             "lyapunov": r.errors.lyapunov,
             "max_error": r.errors.max_error,
             "max_error_rel": r.errors.max_error_rel,
             "rms_error": r.errors.rms_error,
-            "shape_error": r.shape_error,
             "contacts": r.contacts,
             "clearance": r.clearance,
         });
+        // Absent rather than null when not computed: the schema's number has no null.
+        if let Some(shape) = r.shape_error {
+            metrics["shape_error"] = json!(shape);
+        }
         self.send_json(ch.metrics, t, &metrics);
         let truth = json!({
             "tick": r.tick,
-            "poses": r.poses.iter().map(|p| [p.x, p.y, p.heading]).collect::<Vec<_>>(),
+            "poses": r
+                .poses
+                .iter()
+                .map(|p| json!({"x": p.x, "y": p.y, "heading": p.heading}))
+                .collect::<Vec<_>>(),
             "turrets": r.turrets,
         });
         self.send_json(ch.ground_truth, t, &truth);

@@ -211,10 +211,15 @@ fn recompute(truth: &serde_json::Value, f: &Formation) -> Result<FinalErrors, St
     let positions: Vec<Vector2<f64>> = poses
         .iter()
         .map(|p| {
-            Vector2::new(
-                p[0].as_f64().unwrap_or(f64::NAN),
-                p[1].as_f64().unwrap_or(f64::NAN),
-            )
+            // `{"x", "y", "heading"}` objects; logs written before the schema fix hold
+            // `[x, y, heading]` arrays, still read.
+            let coord = |key: &str, index: usize| {
+                p.get(key)
+                    .or_else(|| p.get(index))
+                    .and_then(serde_json::Value::as_f64)
+                    .unwrap_or(f64::NAN)
+            };
+            Vector2::new(coord("x", 0), coord("y", 1))
         })
         .collect();
     if positions.len() != f.len() {
