@@ -546,3 +546,167 @@ mod pipes {
         assert!(status.success(), "{status:?}: {stderr}");
     }
 }
+
+/// What Foxglove and Lichtblick accept: they drop a topic whose JSON schema their parser
+/// rejects (an array of arrays: "Unsupported type array for array item"; an array without
+/// `items`: "Cannot read properties of undefined"), so every channel of a log must keep to
+/// that parser's subset, and every message must be what its schema says.
+mod viewer_schemas {
+    use super::*;
+    use serde_json::Value;
+
+    const SCALARS: [&str; 4] = ["boolean", "string", "number", "integer"];
+
+    /// Problems of a JSON schema node against the viewers' subset, `at` naming the field.
+    fn subset_problems(at: &str, node: &Value, problems: &mut Vec<String>) {
+        let Some(kind) = node["type"].as_str() else {
+            problems.push(format!("{at}: `type` is not one string: {}", node["type"]));
+            return;
+        };
+        match kind {
+            "object" => match node["properties"].as_object() {
+                Some(props) => {
+                    for (name, sub) in props {
+                        subset_problems(&format!("{at}.{name}"), sub, problems);
+                    }
+                }
+                None => problems.push(format!("{at}: object without `properties`")),
+            },
+            "array" => {
+                let items = &node["items"];
+                match items["type"].as_str() {
+                    None => problems.push(format!("{at}: array without an `items` type")),
+                    Some("array") => problems.push(format!("{at}: array of arrays")),
+                    Some(_) => subset_problems(&format!("{at}[]"), items, problems),
+                }
+            }
+            k if SCALARS.contains(&k) => {}
+            k => problems.push(format!("{at}: unsupported type {k:?}")),
+        }
+    }
+
+    /// Problems of a message against its schema: every field the message has is declared,
+    /// with the declared type (no null where a number is promised).
+    fn message_problems(at: &str, schema: &Value, value: &Value, problems: &mut Vec<String>) {
+        let ok = match schema["type"].as_str().unwrap_or("") {
+            "object" => {
+                if let Some(fields) = value.as_object() {
+                    for (name, v) in fields {
+                        match schema["properties"].get(name) {
+                            Some(sub) => {
+                                message_problems(&format!("{at}.{name}"), sub, v, problems)
+                            }
+                            None => problems.push(format!("{at}.{name}: not in the schema")),
+                        }
+                    }
+                }
+                value.is_object()
+            }
+            "array" => {
+                if let Some(items) = value.as_array() {
+                    for (k, v) in items.iter().enumerate() {
+                        message_problems(&format!("{at}[{k}]"), &schema["items"], v, problems);
+                    }
+                }
+                value.is_array()
+            }
+            "number" => value.is_number(),
+            "integer" => value.is_i64() || value.is_u64(),
+            "boolean" => value.is_boolean(),
+            "string" => value.is_string(),
+            _ => false,
+        };
+        if !ok {
+            problems.push(format!("{at}: {value} is not a {}", schema["type"]));
+        }
+    }
+
+    /// The checks catch what the viewers rejected before: the old `/ground_truth` and
+    /// `/robot_i/command` schemas fail them.
+    #[test]
+    fn the_subset_check_rejects_nested_arrays_and_arrays_without_items() {
+        let old_truth: Value = serde_json::from_str(r#"{"type":"object","properties":{"poses":{"type":"array","items":{"type":"array","items":{"type":"number"}}}}}"#).unwrap();
+        let old_command: Value = serde_json::from_str(
+            r#"{"type":"object","properties":{"identities":{"type":"array"}}}"#,
+        )
+        .unwrap();
+        for bad in [old_truth, old_command] {
+            let mut problems = Vec::new();
+            subset_problems("", &bad, &mut problems);
+            assert!(!problems.is_empty(), "{bad} passed");
+        }
+        let mut problems = Vec::new();
+        let schema: Value =
+            serde_json::from_str(r#"{"type":"object","properties":{"v":{"type":"number"}}}"#)
+                .unwrap();
+        message_problems("", &schema, &serde_json::json!({"v": null}), &mut problems);
+        assert!(!problems.is_empty(), "a null passed for a number");
+    }
+
+    /// Every channel of a real log (a scheduled run, so orders and events are in it) has
+    /// a schema a viewer accepts: JSON schemas in the subset, protobuf channels with a
+    /// Foxglove descriptor; and every JSON message of every channel matches its schema.
+    #[test]
+    fn every_channel_has_a_schema_the_viewers_accept_and_messages_match_it() {
+        let dir = temp_dir("viewer-schemas");
+        let log = dir.join("switching.mcap");
+        formation()
+            .args([
+                "run",
+                "switching",
+                "--seed",
+                "2",
+                "--quiet",
+                "--steps",
+                "200",
+                "--out",
+            ])
+            .arg(&log)
+            .assert()
+            .success();
+        let bytes = std::fs::read(&log).unwrap();
+        let mut problems = Vec::new();
+        // Every channel, from the summary: a topic with no message yet (`/log`) counts.
+        let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+        let mut topics = std::collections::BTreeSet::new();
+        for channel in summary.channels.values() {
+            topics.insert(channel.topic.clone());
+            let Some(schema) = channel.schema.as_ref() else {
+                problems.push(format!("{}: no schema", channel.topic));
+                continue;
+            };
+            match (channel.message_encoding.as_str(), schema.encoding.as_str()) {
+                ("json", "jsonschema") => {
+                    let schema: Value = serde_json::from_slice(&schema.data).unwrap();
+                    subset_problems(&channel.topic, &schema, &mut problems);
+                }
+                ("protobuf", "protobuf") => {
+                    if !schema.name.starts_with("foxglove.") || schema.data.is_empty() {
+                        problems.push(format!(
+                            "{}: protobuf schema {:?} without a Foxglove descriptor",
+                            channel.topic, schema.name
+                        ));
+                    }
+                }
+                (m, s) => problems.push(format!("{}: encoding {m} / {s}", channel.topic)),
+            }
+        }
+        // 5 shared topics and 3 per robot.
+        assert_eq!(topics.len(), 5 + 3 * 4, "{topics:?}");
+        for message in mcap::MessageStream::new(&bytes).unwrap() {
+            let message = message.unwrap();
+            let channel = &message.channel;
+            if let Some(schema) = channel
+                .schema
+                .as_ref()
+                .filter(|s| s.encoding == "jsonschema")
+            {
+                let schema: Value = serde_json::from_slice(&schema.data).unwrap();
+                let value: Value = serde_json::from_slice(&message.data).unwrap();
+                message_problems(&channel.topic, &schema, &value, &mut problems);
+            }
+        }
+        problems.dedup();
+        assert!(problems.is_empty(), "{problems:#?}");
+    }
+}
