@@ -496,7 +496,7 @@ mod isolation {
         let _: (
             u64,
             formation_core::perception::LidarScan,
-            Vec<formation_core::association::PeerReport>,
+            Vec<std::sync::Arc<formation_core::association::PeerReport>>,
         ) = (tick, scan, inbox);
         let _: formation_core::association::EgoMotion = odometry;
     }

@@ -106,7 +106,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Measure robot-steps/s, rays/s and actor round trip for 4, 16 and 64 robots.
+    /// Measure µs per robot-step, robot-seconds per wall-second, rays/s, actor round trip
+    /// and peak RSS for 4 to 1024 robots.
     Bench {
         /// Repetitions per size (the median is printed).
         #[arg(long, default_value_t = 3)]

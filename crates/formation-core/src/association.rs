@@ -122,8 +122,9 @@ pub struct Associator {
     robots: usize,
     params: AssociationParams,
     tracks: Vec<Track>,
-    /// Each peer's report prepared for matching, by sender, with the sender tick it was
-    /// prepared from: a report is turned into points once, not once per tick.
+    /// Each peer's report prepared for matching, by sender, with the fingerprint of the
+    /// report it was prepared from: a report is turned into points once, not once per
+    /// tick.
     views: std::collections::BTreeMap<RobotId, (u64, PeerView)>,
 }
 
@@ -267,21 +268,36 @@ impl Associator {
 }
 
 impl Associator {
-    /// Prepare each report not prepared yet (a new sender tick), and forget peers that
+    /// Prepare each report not prepared yet (a new fingerprint), and forget peers that
     /// sent none of `reports`.
     fn prepare_views(&mut self, reports: &[&PeerReport]) {
         self.views
             .retain(|from, _| reports.iter().any(|r| r.from == *from));
         for r in reports {
-            let fresh = self
-                .views
-                .get(&r.from)
-                .is_some_and(|(tick, _)| *tick == r.sender_tick);
+            let key = fingerprint(r);
+            let fresh = self.views.get(&r.from).is_some_and(|(k, _)| *k == key);
             if !fresh {
-                self.views.insert(r.from, (r.sender_tick, PeerView::of(r)));
+                self.views.insert(r.from, (key, PeerView::of(r)));
             }
         }
     }
+}
+
+/// A hash of what a report says that matching reads (its sender tick, ranges and
+/// bearings): the same sender tick should mean the same report, but a peer's counter is
+/// its own business, so the content decides.
+fn fingerprint(report: &PeerReport) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut mix = |x: u64| {
+        h ^= x;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    };
+    mix(report.sender_tick);
+    mix(report.ranges.len() as u64);
+    for x in report.ranges.iter().chain(&report.bearings) {
+        mix(x.to_bits());
+    }
+    h
 }
 
 /// Most distances from a candidate to my other detections used in its signature: the

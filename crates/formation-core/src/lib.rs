@@ -7,8 +7,11 @@
 //! Layout (one concern per module):
 //! - [`formation`]: commanded shapes (vertices or distance matrix, scale, sensing graph)
 //!   and their validation.
+//! - [`families`]: shapes for any team size on sparse rigid graphs (ring, grid, wedge,
+//!   line).
 //! - [`rigidity`]: rigidity matrix, rank test, rigidity eigenvalue, Laplacian λ2.
-//! - [`law`]: control laws (`aligned`, the default; `squared`; the source's `seed`),
+//! - [`law`]: control laws (`aligned`, the default, which on sparse graphs agrees on a
+//!   common frame by consensus, [`law::frame`]; `squared`; the source's `seed`),
 //!   collision filter and repulsion, the braking barrier on the executed command, the
 //!   patrol term, and the tracked-drive helper that turns a body-frame velocity into
 //!   (forward speed, yaw rate).
