@@ -98,6 +98,13 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Rewrite every complete chunk of a damaged or truncated log into a finished file.
+    Recover {
+        /// The damaged .mcap file.
+        input: PathBuf,
+        /// The finished .mcap file to write (must differ from the input).
+        output: PathBuf,
+    },
     /// Measure robot-steps/s, rays/s and actor round trip for 4, 16 and 64 robots.
     Bench {
         /// Repetitions per size (the median is printed).
@@ -218,9 +225,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
         Command::Inspect { file, json } => {
-            let bytes = std::fs::read(&file)
-                .with_context(|| format!("cannot read {}", file.display()))
-                .map_err(Failure::BadInput)?;
+            let bytes = read_mcap(&file)?;
             let report = formation_sim::log_reader::inspect(&bytes);
             if json {
                 println!(
@@ -246,6 +251,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                 }
             }
         }
+        Command::Recover { input, output } => recover(&input, &output),
         Command::Sweep {
             scenario,
             seeds,
@@ -301,6 +307,62 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
         }
         Command::Bench { repeat } => bench::bench(repeat.max(1), pin).map_err(Failure::Run),
     }
+}
+
+/// The bytes of an MCAP file to read, refusing one over [`MAX_MCAP_BYTES`] before
+/// reading it.
+fn read_mcap(path: &std::path::Path) -> Result<Vec<u8>, Failure> {
+    let cannot = |e: std::io::Error| {
+        Failure::BadInput(anyhow::anyhow!("cannot read {}: {e}", path.display()))
+    };
+    let len = std::fs::metadata(path).map_err(cannot)?.len();
+    if len > MAX_MCAP_BYTES {
+        return Err(Failure::BadInput(anyhow::anyhow!(
+            "{}: the file is {len} bytes, over the limit of {MAX_MCAP_BYTES} that inspect and recover read",
+            path.display()
+        )));
+    }
+    std::fs::read(path).map_err(cannot)
+}
+
+/// `inspect` and `recover` hold the whole file in memory.
+const MAX_MCAP_BYTES: u64 = 4 << 30;
+
+fn recover(input: &std::path::Path, output: &std::path::Path) -> Result<(), Failure> {
+    let same = match (input.canonicalize(), output.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    };
+    if same {
+        return Err(Failure::BadInput(anyhow::anyhow!(
+            "{}: recover needs an output file other than its input",
+            output.display()
+        )));
+    }
+    let bytes = read_mcap(input)?;
+    let r = formation_sim::recover::recover(&bytes, output).map_err(|e| match e {
+        formation_sim::recover::RecoverError::NotMcap(m) => {
+            Failure::BadInput(anyhow::anyhow!("{}: {m}", input.display()))
+        }
+        e => Failure::Run(e.into()),
+    })?;
+    println!(
+        "{}: {} messages from {} chunks rewritten to {}",
+        input.display(),
+        r.messages_written,
+        r.walk.chunks,
+        output.display()
+    );
+    if r.walk.chunks_dropped > 0 || r.messages_orphaned > 0 {
+        println!(
+            "  lost: {} chunks ({} messages or more), {} messages whose channel was lost",
+            r.walk.chunks_dropped, r.walk.messages_dropped, r.messages_orphaned
+        );
+    }
+    for p in &r.walk.problems {
+        println!("  problem (in the input): {p}");
+    }
+    Ok(())
 }
 
 /// A progress bar on stderr (hidden when not a terminal or `--quiet`).
@@ -370,8 +432,24 @@ fn print_inspection(file: &std::path::Path, r: &formation_sim::log_reader::Inspe
             e.lyapunov
         );
     }
+    if r.chunks_dropped > 0 || !r.finished {
+        println!(
+            "  read {} chunks; dropped {} chunks ({} messages or more); {}",
+            r.chunks,
+            r.chunks_dropped,
+            r.messages_dropped,
+            if r.finished {
+                "the file is finished"
+            } else {
+                "the file is not finished (`formation recover` rewrites what is readable)"
+            }
+        );
+    }
     for p in &r.problems {
         println!("  problem: {p}");
+    }
+    for n in &r.notes {
+        println!("  note: {n}");
     }
 }
 

@@ -509,6 +509,208 @@ mod interrupt {
     }
 }
 
+mod conformance {
+    use super::*;
+
+    /// Every file of the MCAP project's conformance suite (416 sound files, none a
+    /// formation log) is read with exactly the messages it holds, no problem, the note
+    /// "not a formation log", and exit 0.
+    #[test]
+    fn every_conformance_file_is_read_exactly_and_is_not_a_problem() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/mcap-conformance");
+        let list = std::fs::read_to_string(dir.join("messages.txt")).unwrap();
+        let mut n = 0;
+        for line in list.lines().filter(|l| !l.starts_with('#')) {
+            let (file, expected) = line.split_once(' ').unwrap();
+            let expected: u64 = expected.parse().unwrap();
+            let out = formation()
+                .arg("inspect")
+                .arg(dir.join(file))
+                .arg("--json")
+                .output()
+                .unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(0), "{file}: {stderr}");
+            let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+            assert_eq!(report["messages"], expected, "{file}: {report}");
+            assert_eq!(
+                report["problems"],
+                serde_json::json!([]),
+                "{file}: {report}"
+            );
+            assert!(
+                report["notes"].to_string().contains("not a formation log"),
+                "{file}: {report}"
+            );
+            n += 1;
+        }
+        assert_eq!(n, 416);
+    }
+}
+
+mod damaged_logs {
+    use super::*;
+
+    /// Exit code and JSON report of `inspect` on `path`.
+    fn inspect_any(path: &Path) -> (i32, serde_json::Value, String) {
+        let out = formation()
+            .arg("inspect")
+            .arg(path)
+            .arg("--json")
+            .output()
+            .expect("runs");
+        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        let report = serde_json::from_slice(&out.stdout).expect("inspect --json prints JSON");
+        (out.status.code().expect("exited"), report, stderr)
+    }
+
+    /// Offset of the `n`th chunk record (from 0), found by following the record lengths.
+    fn nth_chunk(bytes: &[u8], n: usize) -> usize {
+        let mut pos = 8;
+        let mut seen = 0;
+        loop {
+            if bytes[pos] == 0x06 {
+                if seen == n {
+                    return pos;
+                }
+                seen += 1;
+            }
+            let mut len = [0u8; 8];
+            len.copy_from_slice(&bytes[pos + 1..pos + 9]);
+            pos += 9 + u64::from_le_bytes(len) as usize;
+        }
+    }
+
+    /// A log cut anywhere says the file ends inside a record and still reads every
+    /// chunk before the cut.
+    #[test]
+    fn a_cut_log_ends_inside_a_record() {
+        let dir = temp_dir("cut");
+        let log = run_steps(&dir, "run.mcap", 1000, &[]);
+        let bytes = std::fs::read(&log).unwrap();
+        let cut = dir.join("cut.mcap");
+        std::fs::write(&cut, &bytes[..bytes.len() / 2 + 7]).unwrap();
+        let (code, report, stderr) = inspect_any(&cut);
+        assert_eq!(code, 2);
+        assert!(stderr.contains("ends inside a record"), "{stderr}");
+        assert_eq!(report["finished"], false);
+        assert!(report["chunks"].as_u64().unwrap() >= 1, "{report}");
+    }
+
+    /// A flipped byte inside a chunk fails its CRC: that chunk's messages are dropped
+    /// and counted, the other chunks are read.
+    #[test]
+    fn a_chunk_that_fails_its_crc_is_dropped_and_counted() {
+        let dir = temp_dir("crc");
+        let log = run_steps(&dir, "run.mcap", 1000, &[]);
+        let sound = inspect_json(&log);
+        let mut bytes = std::fs::read(&log).unwrap();
+        // Chunk body: message_start_time, message_end_time, uncompressed_size,
+        // uncompressed_crc, ...: flip a bit of the stated CRC.
+        // The first chunk holds the schemas and channels; the second, messages.
+        let at = nth_chunk(&bytes, 1) + 9 + 24;
+        bytes[at] ^= 0x01;
+        let bad = dir.join("bad.mcap");
+        std::fs::write(&bad, &bytes).unwrap();
+        let (code, report, _) = inspect_any(&bad);
+        assert_eq!(code, 2, "{report}");
+        assert_eq!(report["chunks_dropped"], 1, "{report}");
+        let dropped = report["messages_dropped"].as_u64().unwrap();
+        assert!(dropped > 0, "{report}");
+        assert_eq!(
+            report["messages"].as_u64().unwrap() + dropped,
+            sound["messages"].as_u64().unwrap(),
+            "{report}"
+        );
+    }
+
+    /// A footer whose summary start points past the end of the file is a problem.
+    #[test]
+    fn a_summary_offset_past_the_end_is_a_problem() {
+        let dir = temp_dir("footer");
+        let log = run_steps(&dir, "run.mcap", 100, &[]);
+        let mut bytes = std::fs::read(&log).unwrap();
+        // Footer: opcode, length 20, summary_start, summary_offset_start, crc; end magic.
+        let footer = bytes.len() - 8 - 29;
+        assert_eq!(bytes[footer], 0x02);
+        let past = (bytes.len() as u64 + 1000).to_le_bytes();
+        bytes[footer + 9..footer + 17].copy_from_slice(&past);
+        let bad = dir.join("bad.mcap");
+        std::fs::write(&bad, &bytes).unwrap();
+        let (code, report, _) = inspect_any(&bad);
+        assert_eq!(code, 2, "{report}");
+        assert!(
+            report["problems"].to_string().contains("summary start"),
+            "{report}"
+        );
+    }
+
+    /// A chunk that states more uncompressed bytes than the limit is skipped without
+    /// being decompressed.
+    #[test]
+    fn a_chunk_stating_a_huge_size_is_not_decompressed() {
+        let dir = temp_dir("bomb");
+        let log = run_steps(&dir, "run.mcap", 100, &[]);
+        let mut bytes = std::fs::read(&log).unwrap();
+        let chunk = nth_chunk(&bytes, 1);
+        // Chunk body: message_start_time, message_end_time, uncompressed_size, ...
+        let size = chunk + 9 + 16;
+        bytes[size..size + 8].copy_from_slice(&(16u64 << 30).to_le_bytes());
+        let bad = dir.join("bomb.mcap");
+        std::fs::write(&bad, &bytes).unwrap();
+        let start = std::time::Instant::now();
+        let (code, report, _) = inspect_any(&bad);
+        assert_eq!(code, 2, "{report}");
+        assert!(
+            report["problems"].to_string().contains("over the limit"),
+            "{report}"
+        );
+        assert!(start.elapsed().as_secs() < 10);
+    }
+
+    /// A run killed with SIGKILL leaves a log that `recover` rewrites into a finished,
+    /// sound file with every message of its complete chunks and the final errors.
+    #[test]
+    fn a_sigkilled_run_is_recovered() {
+        let dir = temp_dir("sigkill");
+        let out = dir.join("killed.mcap");
+        let bin = assert_cmd::cargo::cargo_bin("formation");
+        let mut child = std::process::Command::new(bin)
+            .args([
+                "run",
+                "defensive",
+                "--steps",
+                "10000000",
+                "--quiet",
+                "--out",
+            ])
+            .arg(&out)
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(2000));
+        child.kill().unwrap();
+        child.wait().unwrap();
+        let (code, damaged, _) = inspect_any(&out);
+        assert_eq!(code, 2, "{damaged}");
+        assert_eq!(damaged["finished"], false);
+        let fixed = dir.join("fixed.mcap");
+        formation()
+            .arg("recover")
+            .arg(&out)
+            .arg(&fixed)
+            .assert()
+            .success();
+        let report = inspect_json(&fixed);
+        assert_eq!(report["problems"], serde_json::json!([]), "{report}");
+        assert_eq!(report["finished"], true);
+        assert_eq!(report["messages"], damaged["messages"], "{report}");
+        assert!(report["messages"].as_u64().unwrap() > 1000, "{report}");
+        assert!(report["final_errors"].is_object(), "{report}");
+        assert_eq!(report["formation"], damaged["formation"]);
+    }
+}
+
 mod pipes {
     use std::io::Read;
     use std::process::{Command, Stdio};

@@ -9,7 +9,9 @@
 //! - [`radio`]: lossy, delayed broadcast of what robots measured.
 //! - [`actor`]: one named OS thread per robot, lockstep over channels.
 //! - [`log`]: MCAP logging with Foxglove schemas, written on a logger thread.
+//! - [`mcap_walk`]: walking an MCAP file's records, trusting nothing in it.
 //! - [`log_reader`]: reading a log back (topics, counts, errors recomputed).
+//! - [`recover`]: rewriting the complete chunks of a damaged log into a finished file.
 //! - [`run`](mod@run): the runner, its [`run::Observer`] hook and the [`run::RunSummary`].
 //! - [`scenario_file`]: TOML scenario files, validated with errors naming file and field.
 //! - [`seeds`]: one run seed split per purpose and per robot.
@@ -22,7 +24,9 @@ pub mod actor;
 pub mod lidar;
 pub mod log;
 pub mod log_reader;
+pub mod mcap_walk;
 pub mod radio;
+pub mod recover;
 pub mod run;
 pub mod scenario;
 pub mod scenario_file;

@@ -1,15 +1,18 @@
 //! Reading a run log back: topics, schemas, counts, time span, and the final formation
-//! errors recomputed from the logged ground truth. CRCs are checked; a truncated or
-//! corrupt file still reports whatever could be read, plus what went wrong.
+//! errors recomputed from the logged ground truth. The file is walked by [`mcap_walk`],
+//! which trusts nothing in it: a truncated or corrupt file still reports whatever could be
+//! read, plus what went wrong and what was lost. A sound MCAP file that is not a formation
+//! log gets a note, not a problem.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 
 use formation_core::nalgebra::Vector2;
 use formation_core::{Formation, metrics};
-use mcap::read::Options;
+use mcap::records;
 use serde::Serialize;
 
 use crate::log::topics;
+use crate::mcap_walk::{self, Visitor};
 
 /// One topic of a log.
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -46,12 +49,22 @@ pub struct FinalErrors {
 /// What `formation inspect` reports. Stable, snake_case.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Inspection {
-    /// Every problem met (empty for a sound file).
+    /// Every problem met: damage, truncation, loss (empty for a sound file).
     pub problems: Vec<String>,
+    /// Remarks that are not problems, e.g. "not a formation log" for a sound foreign file.
+    pub notes: Vec<String>,
     /// Topics in first-seen order.
     pub topics: Vec<TopicInfo>,
     /// Messages read in all.
     pub messages: u64,
+    /// Chunks read whole.
+    pub chunks: u64,
+    /// Chunks dropped (CRC failed, damaged, over a size limit).
+    pub chunks_dropped: u64,
+    /// Messages seen in the dropped chunks: at least this many are lost.
+    pub messages_dropped: u64,
+    /// The writer finished the file (footer and end magic present).
+    pub finished: bool,
     /// Earliest log time, ns.
     pub start_ns: Option<u64>,
     /// Latest log time, ns.
@@ -64,121 +77,139 @@ pub struct Inspection {
     pub final_errors: Option<FinalErrors>,
 }
 
-/// Inspect an MCAP file's bytes.
-pub fn inspect(bytes: &[u8]) -> Inspection {
-    let mut problems = Vec::new();
-    let mut topics_seen: Vec<TopicInfo> = Vec::new();
-    let (mut start, mut end, mut count) = (None::<u64>, None::<u64>, 0u64);
-    let mut last_truth: Option<serde_json::Value> = None;
-    let mut formation = BTreeMap::new();
+/// Collects what `inspect` reports while the file is walked.
+#[derive(Default)]
+struct Collector {
+    problems: Vec<String>,
+    /// Channel id → (topic, schema id, encoding).
+    channels: HashMap<u16, (String, u16, String)>,
+    /// Schema id → name.
+    schemas: HashMap<u16, String>,
+    topics: Vec<TopicInfo>,
+    /// Channel id → index in `topics`.
+    topic_of: HashMap<u16, usize>,
+    orphans: u64,
+    start: Option<u64>,
+    end: Option<u64>,
+    last_truth: Option<serde_json::Value>,
+    formation: BTreeMap<String, String>,
+}
 
-    if bytes.len() < 8 || &bytes[..8] != mcap::MAGIC {
-        problems.push("not an MCAP file (bad magic at the start)".to_owned());
-        return Inspection {
-            problems,
-            topics: vec![],
-            messages: 0,
-            start_ns: None,
-            end_ns: None,
-            duration_s: 0.0,
-            formation,
-            final_errors: None,
-        };
+impl Visitor for Collector {
+    fn schema(&mut self, header: &records::SchemaHeader, _data: &[u8]) {
+        self.schemas
+            .entry(header.id)
+            .or_insert_with(|| header.name.clone());
     }
-    if bytes.len() < 16 || &bytes[bytes.len() - 8..] != mcap::MAGIC {
-        problems.push("file is truncated: no end magic (the writer did not finish; complete chunks are still read)".to_owned());
+
+    fn channel(&mut self, c: &records::Channel) {
+        self.channels
+            .entry(c.id)
+            .or_insert_with(|| (c.topic.clone(), c.schema_id, c.message_encoding.clone()));
     }
-    // Metadata records sit outside chunks.
-    match mcap::read::LinearReader::new_with_options(bytes, Options::IgnoreEndMagic.into()) {
-        Ok(reader) => {
-            for record in reader {
-                match record {
-                    Ok(mcap::records::Record::Metadata(m)) if m.name == "formation" => {
-                        formation = m.metadata
-                    }
-                    Ok(_) => {}
-                    Err(e) => {
-                        problems.push(format!("record scan stopped: {e}"));
-                        break;
-                    }
-                }
-            }
-        }
-        Err(e) => problems.push(format!("cannot read records: {e}")),
-    }
-    match mcap::MessageStream::new_with_options(
-        bytes,
-        Options::IgnoreEndMagic | Options::ValidateChunkCrcs,
-    ) {
-        Ok(stream) => {
-            for message in stream {
-                let message = match message {
-                    Ok(m) => m,
-                    Err(e) => {
-                        problems.push(format!(
-                            "message stream stopped after {count} messages: {e}"
-                        ));
-                        break;
-                    }
+
+    fn message(&mut self, header: &records::MessageHeader, data: &[u8]) {
+        let t = header.log_time;
+        self.start = Some(self.start.map_or(t, |s| s.min(t)));
+        self.end = Some(self.end.map_or(t, |e| e.max(t)));
+        let index = match self.topic_of.get(&header.channel_id) {
+            Some(&i) => i,
+            None => {
+                let Some((topic, schema, encoding)) = self.channels.get(&header.channel_id) else {
+                    self.orphans += 1;
+                    return;
                 };
-                count += 1;
-                start = Some(start.map_or(message.log_time, |s| s.min(message.log_time)));
-                end = Some(end.map_or(message.log_time, |e| e.max(message.log_time)));
-                let topic = &message.channel.topic;
-                match topics_seen.iter_mut().find(|t| &t.topic == topic) {
-                    Some(t) => t.messages += 1,
-                    None => topics_seen.push(TopicInfo {
-                        topic: topic.clone(),
-                        schema: message
-                            .channel
-                            .schema
-                            .as_ref()
-                            .map_or_else(String::new, |s| s.name.clone()),
-                        encoding: message.channel.message_encoding.clone(),
-                        messages: 1,
-                    }),
-                }
-                if topic == topics::GROUND_TRUTH {
-                    match serde_json::from_slice(&message.data) {
-                        Ok(v) => last_truth = Some(v),
-                        Err(e) => {
-                            problems.push(format!("bad {} message: {e}", topics::GROUND_TRUTH))
-                        }
-                    }
-                }
+                self.topics.push(TopicInfo {
+                    topic: topic.clone(),
+                    schema: self.schemas.get(schema).cloned().unwrap_or_default(),
+                    encoding: encoding.clone(),
+                    messages: 0,
+                });
+                self.topic_of
+                    .insert(header.channel_id, self.topics.len() - 1);
+                self.topics.len() - 1
+            }
+        };
+        let info = &mut self.topics[index];
+        info.messages += 1;
+        if info.topic == topics::GROUND_TRUTH {
+            match serde_json::from_slice(data) {
+                Ok(v) => self.last_truth = Some(v),
+                Err(e) => self
+                    .problems
+                    .push(format!("bad {} message: {e}", topics::GROUND_TRUTH)),
             }
         }
-        Err(e) => problems.push(format!("cannot read messages: {e}")),
     }
-    let final_errors = match (last_truth, formation_from_metadata(&formation)) {
-        (Some(truth), Ok(f)) => recompute(&truth, &f).map_err(|e| problems.push(e)).ok(),
-        (None, _) => {
-            problems.push(format!(
-                "no {} message: final errors cannot be recomputed",
-                topics::GROUND_TRUTH
-            ));
-            None
+
+    fn metadata(&mut self, m: &records::Metadata) {
+        if m.name == "formation" {
+            self.formation = m.metadata.clone();
         }
-        (_, Err(e)) => {
-            problems.push(e);
-            None
-        }
+    }
+}
+
+/// Inspect an MCAP file's bytes: walk it trusting nothing ([`mcap_walk`]), then, if it
+/// is a formation log, recompute the final errors from its last ground truth.
+pub fn inspect(bytes: &[u8]) -> Inspection {
+    let mut c = Collector::default();
+    let walk = mcap_walk::walk(bytes, &mut c);
+    let mut problems = walk.problems;
+    problems.append(&mut c.problems);
+    if c.orphans > 0 {
+        problems.push(format!(
+            "{} messages on channels never defined: not counted",
+            c.orphans
+        ));
+    }
+    let mut notes = Vec::new();
+    let final_errors = if c.formation.is_empty() {
+        notes.push(
+            "not a formation log (no `formation` metadata record): final errors are not recomputed"
+                .to_owned(),
+        );
+        None
+    } else {
+        final_errors(c.last_truth.as_ref(), &c.formation)
+            .map_err(|e| problems.push(e))
+            .ok()
     };
-    let duration_s = match (start, end) {
-        (Some(s), Some(e)) => (e - s) as f64 * 1e-9,
+    let duration_s = match (c.start, c.end) {
+        (Some(s), Some(e)) => e.saturating_sub(s) as f64 * 1e-9,
         _ => 0.0,
     };
     Inspection {
         problems,
-        topics: topics_seen,
-        messages: count,
-        start_ns: start,
-        end_ns: end,
+        notes,
+        messages: c.topics.iter().map(|t| t.messages).sum(),
+        topics: c.topics,
+        chunks: walk.chunks,
+        chunks_dropped: walk.chunks_dropped,
+        messages_dropped: walk.messages_dropped,
+        finished: walk.finished,
+        start_ns: c.start,
+        end_ns: c.end,
         duration_s,
-        formation,
+        formation: c.formation,
         final_errors,
     }
 }
+
+fn final_errors(
+    truth: Option<&serde_json::Value>,
+    meta: &BTreeMap<String, String>,
+) -> Result<FinalErrors, String> {
+    let truth = truth.ok_or_else(|| {
+        format!(
+            "no {} message: final errors cannot be recomputed",
+            topics::GROUND_TRUTH
+        )
+    })?;
+    recompute(truth, &formation_from_metadata(meta)?)
+}
+
+/// A log's formation may have at most this many robots (rebuilding it costs O(n³)).
+pub const MAX_METADATA_ROBOTS: usize = 1024;
 
 /// Rebuild the formation from the log's metadata record.
 pub fn formation_from_metadata(meta: &BTreeMap<String, String>) -> Result<Formation, String> {
@@ -193,6 +224,12 @@ pub fn formation_from_metadata(meta: &BTreeMap<String, String>) -> Result<Format
         .map_err(|e| format!("metadata target_distances: {e}"))?;
     let edges: Vec<(usize, usize)> =
         serde_json::from_str(get("edges")?).map_err(|e| format!("metadata edges: {e}"))?;
+    if distances.len() > MAX_METADATA_ROBOTS {
+        return Err(format!(
+            "metadata target_distances has {} rows, over the limit of {MAX_METADATA_ROBOTS} robots",
+            distances.len()
+        ));
+    }
     let unit: Vec<Vec<f64>> = distances
         .iter()
         .map(|r| r.iter().map(|d| d / scale).collect())
