@@ -186,7 +186,8 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             let _ = ctrlc::set_handler(move || handler_stop.store(true, Ordering::Relaxed));
             let logger = McapLogger::create(&out, &s).map_err(|e| Failure::Run(e.into()))?;
             let progress = Progress::new(!quiet && std::io::stderr().is_terminal(), s.steps);
-            let mut recorder = plot::PlotRecorder::default();
+            // Only `--plot` keeps anything per tick (a decimated record).
+            let mut recorder = plot.as_ref().map(|_| plot::PlotRecorder::default());
             let mut observers = (logger, (progress, &mut recorder));
             // After the logger thread started, so that it alone may use another core.
             if pin {
@@ -205,9 +206,9 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                     .with_context(|| format!("writing {}", path.display()))
                     .map_err(Failure::Run)?;
             }
-            if let Some(path) = &plot {
+            if let (Some(path), Some(recorder)) = (&plot, &recorder) {
                 let title = format!("{} · law {} · seed {}", r.formation, r.law, r.seed);
-                plot::render(path, &s.formation, &recorder, &title).map_err(Failure::Run)?;
+                plot::render(path, &s.formation, recorder, &title).map_err(Failure::Run)?;
             }
             if !quiet {
                 print_summary(&r);

@@ -10,7 +10,12 @@ use formation_core::Formation;
 use formation_sim::{Observer, TickRecord, run::Event};
 use plotters::prelude::*;
 
-/// Collects what the plot needs, every tick.
+/// Samples of the time series and tracks the recorder keeps at most: when full, every
+/// other sample is dropped and the stride doubles, so memory stays bounded whatever the
+/// run's length (the SVG is 800 px wide; 2000 points per curve are plenty).
+pub const MAX_SAMPLES: usize = 2000;
+
+/// Collects what the plot needs: one tick in `stride`, at most [`MAX_SAMPLES`].
 #[derive(Default)]
 pub struct PlotRecorder {
     times: Vec<f64>,
@@ -21,10 +26,39 @@ pub struct PlotRecorder {
     last_turrets: Vec<f64>,
     /// The formation of the last scheduled order, if any was sent.
     pub last_formation: Option<Formation>,
+    /// Ticks per kept sample (a power of two; 0 before the first tick).
+    stride: u64,
+}
+
+impl PlotRecorder {
+    /// Keep every other sample and double the stride.
+    fn halve(&mut self) {
+        fn every_other<T: Copy>(v: &mut Vec<T>) {
+            let kept: Vec<T> = v.iter().step_by(2).copied().collect();
+            *v = kept;
+        }
+        every_other(&mut self.times);
+        every_other(&mut self.max_error);
+        every_other(&mut self.lyapunov);
+        self.tracks.iter_mut().for_each(every_other);
+        self.stride *= 2;
+    }
 }
 
 impl Observer for PlotRecorder {
     fn on_tick(&mut self, r: &TickRecord<'_>) {
+        self.last_poses = r.poses.iter().map(|p| (p.x, p.y, p.heading)).collect();
+        self.last_turrets = r.turrets.to_vec();
+        self.stride = self.stride.max(1);
+        if r.tick % self.stride != 0 {
+            return;
+        }
+        if self.times.len() >= MAX_SAMPLES {
+            self.halve();
+            if r.tick % self.stride != 0 {
+                return;
+            }
+        }
         self.times.push(r.time_ns as f64 * 1e-9);
         self.max_error.push(r.errors.max_error);
         self.lyapunov.push(r.errors.lyapunov);
@@ -34,8 +68,6 @@ impl Observer for PlotRecorder {
         for (track, p) in self.tracks.iter_mut().zip(r.poses) {
             track.push((p.x, p.y));
         }
-        self.last_poses = r.poses.iter().map(|p| (p.x, p.y, p.heading)).collect();
-        self.last_turrets = r.turrets.to_vec();
     }
     fn on_event(&mut self, event: &Event) {
         if let Event::OrderSent { order, .. } = event {

@@ -711,6 +711,70 @@ mod damaged_logs {
     }
 }
 
+mod memory {
+    use super::*;
+
+    /// `VmHWM` (peak resident set) and `VmRSS` of a running process, in kB.
+    fn memory_kb(pid: u32) -> Option<(u64, u64)> {
+        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+        let field = |name: &str| {
+            status
+                .lines()
+                .find(|l| l.starts_with(name))?
+                .split_whitespace()
+                .nth(1)?
+                .parse()
+                .ok()
+        };
+        Some((field("VmHWM:")?, field("VmRSS:")?))
+    }
+
+    /// A 4-tank run of 10 simulated minutes with `--plot` peaks under 50 MB, its resident
+    /// set is flat over the second half (the logger queue is bounded, nothing is kept per
+    /// tick), and the plot keeps a decimated record: no curve has more than 2000 points.
+    #[test]
+    fn a_long_run_has_bounded_memory_and_a_decimated_plot() {
+        let dir = temp_dir("memory");
+        let svg = dir.join("long.svg");
+        let bin = assert_cmd::cargo::cargo_bin("formation");
+        let mut child = std::process::Command::new(bin)
+            .args(["run", "defensive", "--steps", "12000", "--quiet", "--out"])
+            .arg(dir.join("long.mcap"))
+            .arg("--plot")
+            .arg(&svg)
+            .spawn()
+            .unwrap();
+        let mut samples = Vec::new();
+        while child.try_wait().unwrap().is_none() {
+            if let Some(m) = memory_kb(child.id()) {
+                samples.push(m);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        assert!(child.wait().unwrap().success());
+        assert!(samples.len() > 20, "{} samples", samples.len());
+        let peak = samples.iter().map(|m| m.0).max().unwrap();
+        assert!(peak < 50_000, "peak RSS {peak} kB");
+        let half = samples[samples.len() / 2].1;
+        let last = samples[samples.len() - 1].1;
+        assert!(
+            last < half + 4_000,
+            "RSS grew from {half} kB to {last} kB over the second half"
+        );
+        let text = std::fs::read_to_string(&svg).unwrap();
+        let longest = text
+            .split("points=\"")
+            .skip(1)
+            .map(|rest| rest.split('"').next().unwrap().split_whitespace().count())
+            .max()
+            .unwrap();
+        assert!(
+            longest > 500 && longest <= 2000,
+            "longest curve {longest} points"
+        );
+    }
+}
+
 mod pipes {
     use std::io::Read;
     use std::process::{Command, Stdio};

@@ -30,7 +30,7 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::thread::JoinHandle;
 
-use crossbeam_channel::{Sender, unbounded};
+use crossbeam_channel::{Sender, bounded};
 use foxglove::Encode;
 use foxglove::schemas::{
     Color, CubePrimitive, FrameTransform, FrameTransforms, LaserScan, LinePrimitive, Log, Point3,
@@ -42,6 +42,11 @@ use thiserror::Error;
 
 use crate::Scenario;
 use crate::run::{Event, Observer, TickRecord};
+
+/// Records the queue to the logger thread holds at most (about 250 ticks of a 4-robot
+/// run, a few MB). When the writer falls behind, the simulation loop waits for it: a log
+/// never loses a message, and memory stays bounded whatever the run's length.
+pub const QUEUE_RECORDS: usize = 4096;
 
 /// Why logging failed.
 #[derive(Debug, Error)]
@@ -152,7 +157,9 @@ impl McapLogger {
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .profile("")
-            .chunk_size(Some(1 << 20))
+            // A chunk ends at 4 MiB or at the next flush, whichever comes first: fewer
+            // chunks, so a smaller chunk index held until the summary is written.
+            .chunk_size(Some(4 << 20))
             .create(BufWriter::new(file))
             .map_err(mc)?;
         let n = scenario.formation.len();
@@ -216,7 +223,7 @@ impl McapLogger {
             })
             .map_err(mc)?;
 
-        let (tx, rx) = unbounded::<Record>();
+        let (tx, rx) = bounded::<Record>(QUEUE_RECORDS);
         let thread_path = path.clone();
         let thread = std::thread::Builder::new()
             .name("mcap-logger".to_owned())

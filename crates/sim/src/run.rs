@@ -135,6 +135,20 @@ impl<T: Observer + ?Sized> Observer for &mut T {
 pub struct NoObserver;
 impl Observer for NoObserver {}
 
+/// `None` observes nothing: an observer that only some runs need.
+impl<T: Observer> Observer for Option<T> {
+    fn on_tick(&mut self, record: &TickRecord<'_>) {
+        if let Some(o) = self {
+            o.on_tick(record);
+        }
+    }
+    fn on_event(&mut self, event: &Event) {
+        if let Some(o) = self {
+            o.on_event(event);
+        }
+    }
+}
+
 /// Wall-clock figures (the only part of a summary that differs between replays).
 #[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct Timing {
