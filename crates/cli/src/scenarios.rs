@@ -33,8 +33,23 @@ pub fn build(args: &ScenarioArgs) -> anyhow::Result<Scenario> {
     let (origin, text) = match BUILTINS.iter().find(|(n, _)| *n == name) {
         Some((n, text)) => (format!("built-in scenario {n}"), (*text).to_owned()),
         None if name.ends_with(".toml") || std::path::Path::new(name).exists() => {
-            let text = std::fs::read_to_string(name)
-                .with_context(|| format!("cannot read scenario file {name}"))?;
+            let limit = formation_sim::scenario::limits::MAX_FILE_BYTES as u64;
+            let len = std::fs::metadata(name)
+                .with_context(|| format!("cannot read scenario file {name}"))?
+                .len();
+            if len > limit {
+                bail!(
+                    "{name}: the file is {len} bytes; a scenario file may have at most {limit} (the stated limit)"
+                );
+            }
+            let text =
+                std::fs::read(name).with_context(|| format!("cannot read scenario file {name}"))?;
+            let text = String::from_utf8(text).map_err(|e| {
+                anyhow::anyhow!(
+                    "{name}: not UTF-8 text: invalid byte at offset {}",
+                    e.utf8_error().valid_up_to()
+                )
+            })?;
             (name.to_owned(), text)
         }
         None => {
@@ -49,6 +64,12 @@ pub fn build(args: &ScenarioArgs) -> anyhow::Result<Scenario> {
     if let Some(n) = args.robots {
         if n < 3 {
             bail!("--robots {n}: a formation needs at least 3 robots");
+        }
+        if n > formation_sim::scenario::limits::MAX_ROBOTS {
+            bail!(
+                "--robots {n}: {}",
+                formation_sim::scenario::limits::ROBOTS_REASON
+            );
         }
         if file.formation.builtin.is_none() {
             bail!(

@@ -287,90 +287,102 @@ impl Scenario {
         }
     }
 
-    /// Check every field, naming the first bad one and its value.
+    /// Check every field, naming the first bad one and its value: the stages below, in
+    /// order (sizes first, so that nothing large is walked before it is bounded).
     pub fn validate(&self) -> Result<(), FormationError> {
-        use formation_core::FormationError::BadParameter;
-        let positive = |field: &'static str, value: f64| {
-            if value.is_finite() && value > 0.0 {
-                Ok(())
-            } else {
-                Err(BadParameter {
-                    field,
-                    value,
-                    reason: "must be a finite number > 0",
-                })
-            }
-        };
-        let probability = |field: &'static str, value: f64| {
-            if (0.0..=1.0).contains(&value) {
-                Ok(())
-            } else {
-                Err(BadParameter {
-                    field,
-                    value,
-                    reason: "must be a probability in [0, 1]",
-                })
-            }
-        };
+        self.check_sizes()?;
+        self.check_bodies()?;
+        self.check_lidar()?;
+        self.check_radio()?;
+        self.check_schedule()?;
+        self.check_timing()?;
+        self.check_gains()?;
+        self.check_association()?;
+        self.check_spawn()
+    }
+
+    /// Stated size limits ([`limits`]), each with its own error.
+    fn check_sizes(&self) -> Result<(), FormationError> {
+        let n = self.formation.len();
+        if n > limits::MAX_ROBOTS {
+            return bad("formation.robots", n as f64, limits::ROBOTS_REASON);
+        }
+        if self.lidar.beams > limits::MAX_BEAMS {
+            return bad(
+                "lidar.beams",
+                self.lidar.beams as f64,
+                "must be at most 10000 (the stated limit)",
+            );
+        }
+        if self.steps.saturating_mul(n as u64) > limits::MAX_ROBOT_STEPS {
+            return bad(
+                "steps",
+                self.steps as f64,
+                "steps × robots must be at most 40000000 (the stated limit)",
+            );
+        }
+        if self.schedule.len() > limits::MAX_ORDERS {
+            return bad(
+                "schedule",
+                self.schedule.len() as f64,
+                "must hold at most 1000 orders (the stated limit)",
+            );
+        }
+        Ok(())
+    }
+
+    /// Hull, drive and turret.
+    fn check_bodies(&self) -> Result<(), FormationError> {
         positive("hull.length", self.hull.length)?;
         positive("hull.width", self.hull.width)?;
+        at_most("hull.length", self.hull.length, limits::MAX_LENGTH_M)?;
+        at_most("hull.width", self.hull.width, limits::MAX_LENGTH_M)?;
         positive("drive.max_speed", self.drive.max_speed)?;
         positive("drive.max_accel", self.drive.max_accel)?;
         positive("drive.max_yaw_rate", self.drive.max_yaw_rate)?;
         positive("drive.heading_gain", self.drive.heading_gain)?;
+        non_negative("drive.turn_speed", self.drive.turn_speed)?;
         positive("drive.max_turret_rate", self.drive.max_turret_rate)?;
-        if self.lidar.beams == 0 {
-            return Err(BadParameter {
-                field: "lidar.beams",
-                value: 0.0,
-                reason: "must be at least 1",
-            });
+        positive("turret.gain", self.turret.gain)
+    }
+
+    fn check_lidar(&self) -> Result<(), FormationError> {
+        let l = &self.lidar;
+        if l.beams == 0 {
+            return bad("lidar.beams", 0.0, "must be at least 1");
         }
-        positive("lidar.fov", self.lidar.fov)?;
-        if self.lidar.fov > std::f64::consts::TAU + 1e-9 {
-            return Err(BadParameter {
-                field: "lidar.fov",
-                value: self.lidar.fov,
-                reason: "must be at most 2π",
-            });
+        positive("lidar.fov", l.fov)?;
+        if l.fov > std::f64::consts::TAU + 1e-9 {
+            return bad("lidar.fov", l.fov, "must be at most 2π");
         }
-        positive("lidar.range_max", self.lidar.range_max)?;
-        if !(self.lidar.noise_sigma.is_finite() && self.lidar.noise_sigma >= 0.0) {
-            return Err(BadParameter {
-                field: "lidar.noise_sigma",
-                value: self.lidar.noise_sigma,
-                reason: "must be >= 0",
-            });
+        positive("lidar.range_max", l.range_max)?;
+        at_most("lidar.range_max", l.range_max, limits::MAX_LENGTH_M)?;
+        non_negative("lidar.noise_sigma", l.noise_sigma)?;
+        probability("lidar.dropout", l.dropout)?;
+        finite("lidar.bias", l.bias)?;
+        if let Some(b) = l.bias_per_robot.iter().find(|b| !b.is_finite()) {
+            return bad("lidar.bias_per_robot", *b, "must be finite");
         }
-        probability("lidar.dropout", self.lidar.dropout)?;
-        if !self.lidar.bias.is_finite() {
-            return Err(BadParameter {
-                field: "lidar.bias",
-                value: self.lidar.bias,
-                reason: "must be finite",
-            });
+        if l.bias_per_robot.len() > self.formation.len() {
+            return bad(
+                "lidar.bias_per_robot",
+                l.bias_per_robot.len() as f64,
+                "has more entries than the formation has robots",
+            );
         }
-        if let Some(bad) = self.lidar.bias_per_robot.iter().find(|b| !b.is_finite()) {
-            return Err(BadParameter {
-                field: "lidar.bias_per_robot",
-                value: *bad,
-                reason: "must be finite",
-            });
+        finite("lidar.mount_x", l.mount_x)?;
+        finite("lidar.mount_y", l.mount_y)
+    }
+
+    fn check_radio(&self) -> Result<(), FormationError> {
+        probability("radio.loss", self.radio.loss)?;
+        if self.radio.delay_ticks == 0 {
+            return bad("radio.delay_ticks", 0.0, "must be at least 1");
         }
-        if self.lidar.bias_per_robot.len() > self.formation.len() {
-            return Err(BadParameter {
-                field: "lidar.bias_per_robot",
-                value: self.lidar.bias_per_robot.len() as f64,
-                reason: "has more entries than the formation has robots",
-            });
-        }
-        let bad = |field: &'static str, value: f64, reason: &'static str| {
-            Err(BadParameter {
-                field,
-                value,
-                reason,
-            })
-        };
+        Ok(())
+    }
+
+    fn check_schedule(&self) -> Result<(), FormationError> {
         for (k, o) in self.schedule.iter().enumerate() {
             if !(o.at_s.is_finite() && o.at_s >= 0.0) {
                 return bad("schedule.at_s", o.at_s, "must be a finite time >= 0");
@@ -385,45 +397,66 @@ impl Scenario {
                     "must have as many robots as the team",
                 );
             }
-            if !o.order.patrol_rate.is_finite() {
-                return bad(
-                    "schedule.patrol_rate",
-                    o.order.patrol_rate,
-                    "must be finite",
-                );
-            }
+            finite("schedule.patrol_rate", o.order.patrol_rate)?;
         }
-        if !self.patrol_rate.is_finite() {
-            return Err(BadParameter {
-                field: "patrol_rate",
-                value: self.patrol_rate,
-                reason: "must be finite",
-            });
-        }
-        probability("radio.loss", self.radio.loss)?;
-        if self.radio.delay_ticks == 0 {
-            return Err(BadParameter {
-                field: "radio.delay_ticks",
-                value: 0.0,
-                reason: "must be at least 1",
-            });
-        }
+        Ok(())
+    }
+
+    /// Control period, run length, robot timeout, patrol rate, convergence criterion.
+    fn check_timing(&self) -> Result<(), FormationError> {
         positive("dt", self.dt)?;
-        if self.steps == 0 {
-            return Err(BadParameter {
-                field: "steps",
-                value: 0.0,
-                reason: "must be at least 1",
-            });
+        if !(limits::MIN_DT_S..=limits::MAX_DT_S).contains(&self.dt) {
+            return bad("dt", self.dt, "must be between 0.001 s and 1 s");
         }
+        if self.steps == 0 {
+            return bad("steps", 0.0, "must be at least 1");
+        }
+        if self.robot_timeout_ms == 0 {
+            return bad("robot_timeout_ms", 0.0, "must be at least 1");
+        }
+        finite("patrol_rate", self.patrol_rate)?;
         positive("convergence.max_error_rel", self.convergence.max_error_rel)?;
         positive("convergence.hold_s", self.convergence.hold_s)?;
         positive(
             "convergence.wrong_shape_rel",
             self.convergence.wrong_shape_rel,
-        )?;
-        positive("turret.gain", self.turret.gain)?;
-        self.gains.validate()?;
+        )
+    }
+
+    /// The `[gains]` table (formation-core names its fields `law.…`; the file says
+    /// `gains.…`).
+    fn check_gains(&self) -> Result<(), FormationError> {
+        self.gains.validate().map_err(|e| match e {
+            FormationError::BadParameter {
+                field,
+                value,
+                reason,
+            } => FormationError::BadParameter {
+                field: gains_field(field),
+                value,
+                reason: match reason {
+                    "must be below law.repulsion_distance" => {
+                        "must be below gains.repulsion_distance"
+                    }
+                    other => other,
+                },
+            },
+            other => other,
+        })
+    }
+
+    fn check_association(&self) -> Result<(), FormationError> {
+        let a = &self.association;
+        positive("association.gate", a.gate)?;
+        positive("association.range_tolerance", a.range_tolerance)?;
+        non_negative("association.ambiguity_margin", a.ambiguity_margin)?;
+        non_negative("association.occlusion_radius", a.occlusion_radius)
+    }
+
+    /// Spawn: finite and bounded coordinates; a box the team fits in (by area, then by
+    /// the seeded sampler itself); explicit poses one per robot, hulls clear of each other.
+    fn check_spawn(&self) -> Result<(), FormationError> {
+        let n = self.formation.len();
         match &self.spawn {
             SpawnSpec::Box {
                 min,
@@ -431,47 +464,90 @@ impl Scenario {
                 clearance,
             } => {
                 for (field, v) in [("spawn.box.min", min), ("spawn.box.max", max)] {
-                    if let Some(bad) = v.iter().find(|x| !x.is_finite()) {
-                        return Err(BadParameter {
-                            field,
-                            value: *bad,
-                            reason: "must be finite",
-                        });
+                    for x in v {
+                        finite(field, *x)?;
+                        if x.abs() > limits::MAX_COORDINATE_M {
+                            return bad(field, *x, "must be within ±1e6 m");
+                        }
                     }
                 }
                 if max[0] <= min[0] || max[1] <= min[1] {
-                    return Err(BadParameter {
-                        field: "spawn.box.max",
-                        value: max[0].min(max[1]),
-                        reason: "must exceed spawn.box.min on both axes",
-                    });
+                    return bad(
+                        "spawn.box.max",
+                        max[0].min(max[1]),
+                        "must exceed spawn.box.min on both axes",
+                    );
                 }
-                if !(clearance.is_finite() && *clearance >= 0.0) {
-                    return Err(BadParameter {
-                        field: "spawn.box.clearance",
-                        value: *clearance,
-                        reason: "must be >= 0",
-                    });
+                non_negative("spawn.box.clearance", *clearance)?;
+                at_most("spawn.box.clearance", *clearance, limits::MAX_LENGTH_M)?;
+                let d = self.hull.length.hypot(self.hull.width) + clearance;
+                let area = (max[0] - min[0]) * (max[1] - min[1]);
+                if area < n as f64 * d * d {
+                    return bad(
+                        "spawn.box.max",
+                        area,
+                        "box area (m²) too small for the team: needs robots × (hull diagonal + clearance)²",
+                    );
+                }
+                if let Err(crate::run::RunError::Spawn { robot, .. }) =
+                    crate::run::spawn_poses(self)
+                {
+                    return bad(
+                        "spawn.box",
+                        robot as f64,
+                        "the seeded sampler could not place this robot: enlarge the box or lower the clearance",
+                    );
                 }
             }
             SpawnSpec::Poses(poses) => {
-                if poses.len() != self.formation.len() {
-                    return Err(BadParameter {
-                        field: "spawn.poses",
-                        value: poses.len() as f64,
-                        reason: "must give one pose per robot of the formation",
-                    });
+                if poses.len() != n {
+                    return bad(
+                        "spawn.poses",
+                        poses.len() as f64,
+                        "must give one pose per robot of the formation",
+                    );
                 }
-                if let Some(bad) = poses.iter().flatten().find(|x| !x.is_finite()) {
-                    return Err(BadParameter {
-                        field: "spawn.poses",
-                        value: *bad,
-                        reason: "must be finite",
-                    });
+                for x in poses.iter().flatten() {
+                    finite("spawn.poses", *x)?;
+                    if x.abs() > limits::MAX_COORDINATE_M {
+                        return bad("spawn.poses", *x, "must be within ±1e6 m");
+                    }
+                }
+                if let Some((i, j)) = self.overlapping_poses(poses) {
+                    return bad(
+                        "spawn.poses",
+                        j as f64,
+                        if i == 0 {
+                            "this robot's hull overlaps robot 0's"
+                        } else {
+                            "this robot's hull overlaps an earlier robot's"
+                        },
+                    );
                 }
             }
         }
         Ok(())
+    }
+
+    /// The first pair of explicit poses whose hull rectangles intersect.
+    fn overlapping_poses(&self, poses: &[[f64; 3]]) -> Option<(usize, usize)> {
+        use parry2d::math::{Pose, Vector};
+        use parry2d::shape::Cuboid;
+        let hull = Cuboid::new(Vector::new(
+            (self.hull.length / 2.0) as f32,
+            (self.hull.width / 2.0) as f32,
+        ));
+        let at = |p: &[f64; 3]| Pose::new(Vector::new(p[0] as f32, p[1] as f32), p[2] as f32);
+        for j in 1..poses.len() {
+            for i in 0..j {
+                let hit =
+                    parry2d::query::intersection_test(&at(&poses[i]), &hull, &at(&poses[j]), &hull);
+                if hit.is_ok_and(|h| h.intersecting) {
+                    return Some((i, j));
+                }
+            }
+        }
+        None
     }
 
     /// Perception settings a robot of this scenario uses (hull size, lidar mount).
@@ -488,5 +564,100 @@ impl Scenario {
                 .max(PerceptionParams::default().max_extent),
             ..PerceptionParams::default()
         }
+    }
+}
+
+/// Stated size limits of a scenario (documented in `scenarios/README.md`), each checked
+/// with its own error before anything of that size is built or walked.
+pub mod limits {
+    /// Robots in a team: `check` of a complete graph of 128 takes about 4 s (the
+    /// rigidity matrix has n(n − 1)/2 rows of 2n).
+    pub const MAX_ROBOTS: usize = 128;
+    /// Why a team is too large (shared by every place that counts robots).
+    pub const ROBOTS_REASON: &str = "must be at most 128 robots (the stated limit)";
+    /// Beams per scan.
+    pub const MAX_BEAMS: usize = 10_000;
+    /// Ticks × robots of one run (a 4-robot run of 10 million ticks).
+    pub const MAX_ROBOT_STEPS: u64 = 40_000_000;
+    /// Scheduled orders.
+    pub const MAX_ORDERS: usize = 1000;
+    /// Scenario file size, bytes.
+    pub const MAX_FILE_BYTES: usize = 1 << 20;
+    /// Any coordinate (spawn box, poses), m.
+    pub const MAX_COORDINATE_M: f64 = 1e6;
+    /// Any length (hull, lidar range, clearance), m.
+    pub const MAX_LENGTH_M: f64 = 1e4;
+    /// Control period bounds, s.
+    pub const MIN_DT_S: f64 = 1e-3;
+    /// Control period bounds, s.
+    pub const MAX_DT_S: f64 = 1.0;
+}
+
+type Checked = Result<(), FormationError>;
+
+fn bad(field: &'static str, value: f64, reason: &'static str) -> Checked {
+    Err(FormationError::BadParameter {
+        field,
+        value,
+        reason,
+    })
+}
+
+fn finite(field: &'static str, value: f64) -> Checked {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        bad(field, value, "must be finite")
+    }
+}
+
+fn positive(field: &'static str, value: f64) -> Checked {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        bad(field, value, "must be a finite number > 0")
+    }
+}
+
+fn non_negative(field: &'static str, value: f64) -> Checked {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        bad(field, value, "must be a finite number >= 0")
+    }
+}
+
+fn at_most(field: &'static str, value: f64, limit: f64) -> Checked {
+    if value <= limit {
+        Ok(())
+    } else {
+        bad(
+            field,
+            value,
+            "is over the stated limit (see scenarios/README.md)",
+        )
+    }
+}
+
+fn probability(field: &'static str, value: f64) -> Checked {
+    if (0.0..=1.0).contains(&value) {
+        Ok(())
+    } else {
+        bad(field, value, "must be a probability in [0, 1]")
+    }
+}
+
+/// formation-core's name of a `[gains]` field → the file's.
+fn gains_field(core: &'static str) -> &'static str {
+    match core {
+        "law.k_v" => "gains.k_v",
+        "law.k_squared" => "gains.k_squared",
+        "law.k_aligned" => "gains.k_aligned",
+        "law.max_speed" => "gains.max_speed",
+        "law.repulsion_distance" => "gains.repulsion_distance",
+        "law.repulsion_gain" => "gains.repulsion_gain",
+        "law.safe_distance" => "gains.safe_distance",
+        "law.barrier_decel" => "gains.barrier_decel",
+        other => other,
     }
 }

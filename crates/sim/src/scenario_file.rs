@@ -13,7 +13,7 @@ use thiserror::Error;
 
 use crate::Scenario;
 use crate::scenario::{
-    ConvergenceSpec, DriveSpec, HullSpec, LidarSpec, RadioSpec, SpawnSpec, TurretSpec,
+    ConvergenceSpec, DriveSpec, HullSpec, LidarSpec, RadioSpec, SpawnSpec, TurretSpec, limits,
 };
 
 /// Why a scenario file was rejected. The message names the origin (file path or
@@ -119,6 +119,16 @@ pub const DEFAULT_SCALE: f64 = 8.0;
 impl ScenarioFile {
     /// Parse TOML text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, ScenarioFileError> {
+        if text.len() > limits::MAX_FILE_BYTES {
+            return Err(ScenarioFileError {
+                origin: origin.to_owned(),
+                message: format!(
+                    "the file is {} bytes; a scenario file may have at most {} (the stated limit)",
+                    text.len(),
+                    limits::MAX_FILE_BYTES
+                ),
+            });
+        }
         toml::from_str(text).map_err(|e| ScenarioFileError {
             origin: origin.to_owned(),
             message: e.to_string(),
@@ -181,6 +191,43 @@ impl ScenarioFile {
 }
 
 impl FormationSpec {
+    /// Team and edge-list sizes against [`limits`], before anything is built.
+    fn check_sizes(&self) -> Result<(), String> {
+        let too_many = |field: &str, n: usize| {
+            format!(
+                "{field} = {n} robots is too many: {}",
+                limits::ROBOTS_REASON
+            )
+        };
+        if let Some(n) = self.robots.filter(|&n| n > limits::MAX_ROBOTS) {
+            return Err(too_many("formation.robots", n));
+        }
+        if let Some(n) = self
+            .vertices
+            .as_ref()
+            .map(Vec::len)
+            .filter(|&n| n > limits::MAX_ROBOTS)
+        {
+            return Err(too_many("formation.vertices", n));
+        }
+        if let Some(n) = self
+            .distances
+            .as_ref()
+            .map(Vec::len)
+            .filter(|&n| n > limits::MAX_ROBOTS)
+        {
+            return Err(too_many("formation.distances", n));
+        }
+        let max_edges = limits::MAX_ROBOTS * (limits::MAX_ROBOTS - 1) / 2;
+        if let Some(n) = self.edges.as_ref().map(Vec::len).filter(|&n| n > max_edges) {
+            return Err(format!(
+                "formation.edges has {n} edges, more than any team of at most {} robots has pairs",
+                limits::MAX_ROBOTS
+            ));
+        }
+        Ok(())
+    }
+
     /// The formation this table describes.
     pub fn build(&self) -> Result<Formation, String> {
         let scale = self.scale.unwrap_or(DEFAULT_SCALE);
@@ -189,6 +236,7 @@ impl FormationSpec {
             self.vertices.is_some(),
             self.distances.is_some(),
         ];
+        self.check_sizes()?;
         if given.iter().filter(|g| **g).count() != 1 {
             return Err(
                 "formation: give exactly one of `builtin`, `vertices`, `distances`".to_owned(),
