@@ -431,6 +431,142 @@ mod bad_input {
         }
     }
 
+    /// Hostile scenario files, one class of the "hostile input" issue each: exit 2 and
+    /// one bounded line naming the file and the field (and no panic, hang or abort).
+    #[test]
+    fn hostile_scenario_files_name_the_field() {
+        let dir = temp_dir("hostile");
+        let base = "[formation]\nbuiltin = \"defensive\"\n";
+        let many_vertices: String = (0..1000).map(|k| format!("[{k}, {}], ", k * k)).collect();
+        let cases: Vec<(&str, String, &str)> = vec![
+            (
+                "beams",
+                format!("{base}[lidar]\nbeams = 100000000\n"),
+                "lidar.beams",
+            ),
+            (
+                "robots",
+                "[formation]\nbuiltin = \"polygon\"\nrobots = 1000\n".into(),
+                "formation.robots",
+            ),
+            (
+                "million",
+                "[formation]\nbuiltin = \"polygon\"\nrobots = 1000000\n".into(),
+                "formation.robots",
+            ),
+            (
+                "vertices",
+                format!("[formation]\nvertices = [{many_vertices}]\n"),
+                "formation.vertices",
+            ),
+            (
+                "huge_box",
+                format!("{base}[spawn.box]\nmin = [0, 0]\nmax = [1e300, 1e300]\nclearance = 1\n"),
+                "spawn.box.max",
+            ),
+            (
+                "small_box",
+                format!("{base}[spawn.box]\nmin = [0, 0]\nmax = [3, 3]\nclearance = 1\n"),
+                "spawn.box",
+            ),
+            (
+                "overlap",
+                format!("{base}[spawn]\nposes = [[0, 0, 0], [1, 0, 0], [20, 0, 0], [0, 20, 0]]\n"),
+                "spawn.poses",
+            ),
+            (
+                "gate",
+                format!("{base}[association]\ngate = nan\n"),
+                "association.gate",
+            ),
+            (
+                "tolerance",
+                format!("{base}[association]\nrange_tolerance = -1\n"),
+                "association.range_tolerance",
+            ),
+            (
+                "turn",
+                format!("{base}[drive]\nturn_speed = -1\n"),
+                "drive.turn_speed",
+            ),
+            ("dt", format!("dt = 1000000.0\n{base}"), "dt"),
+            (
+                "mount",
+                format!("{base}[lidar]\nmount_x = nan\n"),
+                "lidar.mount_x",
+            ),
+            (
+                "timeout",
+                format!("robot_timeout_ms = 0\n{base}"),
+                "robot_timeout_ms",
+            ),
+            (
+                "gains",
+                format!("{base}[gains]\nk_aligned = -1\n"),
+                "gains.k_aligned",
+            ),
+            (
+                "scale",
+                "[formation]\nbuiltin = \"defensive\"\nscale = 1e300\n".into(),
+                "formation.scale",
+            ),
+            (
+                "overflow",
+                "[formation]\nvertices = [[1e308, 1e308], [-1e308, 0], [0, 1]]\n".into(),
+                "formation.vertices",
+            ),
+            ("steps", format!("steps = 100000000\n{base}"), "steps"),
+            ("type", format!("steps = \"many\"\n{base}"), "steps"),
+            (
+                "negative",
+                format!("{base}[lidar]\nbeams = -3\n"),
+                "lidar.beams",
+            ),
+            (
+                "long_string",
+                format!("[formation]\nbuiltin = \"{}\"\n", "a".repeat(1_000_000)),
+                "formation.builtin",
+            ),
+            (
+                "deep",
+                format!("{base}x = {}{}\n", "[".repeat(100_000), "]".repeat(100_000)),
+                "x",
+            ),
+            (
+                "big_file",
+                format!("{base}# {}\n", "x".repeat(2 << 20)),
+                "at most 1048576",
+            ),
+        ];
+        for (name, text, field) in &cases {
+            let path = dir.join(format!("{name}.toml"));
+            std::fs::write(&path, text).unwrap();
+            let out = formation().arg("check").arg(&path).output().unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{name}: {stderr:.500}");
+            assert!(
+                stderr.contains(*field),
+                "{name}: expected {field:?} in {stderr:.500}"
+            );
+            assert!(
+                stderr.contains(&format!("{name}.toml")),
+                "{name}: {stderr:.500}"
+            );
+            assert_eq!(
+                stderr.trim_end().lines().count(),
+                1,
+                "{name}: {stderr:.500}"
+            );
+            assert!(stderr.len() < 1000, "{name}: {} bytes", stderr.len());
+        }
+        let path = dir.join("utf8.toml");
+        std::fs::write(&path, b"[formation]\nbuiltin = \"def\xffensive\"\n").unwrap();
+        let out = formation().arg("check").arg(&path).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2));
+        assert!(stderr.contains("offset 26"), "{stderr}");
+    }
+
     /// A file-level error names the file.
     #[test]
     fn file_errors_name_the_file() {

@@ -661,3 +661,24 @@ fn gains_field(core: &'static str) -> &'static str {
         other => other,
     }
 }
+
+/// A number as an error message shows it: short (`1e300`, not 301 digits).
+pub fn show(x: f64) -> String {
+    if x != 0.0 && x.is_finite() && !(1e-3..1e9).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
+/// A validation error as one line, its value shown short.
+pub fn describe(e: &FormationError) -> String {
+    match e {
+        FormationError::BadParameter {
+            field,
+            value,
+            reason,
+        } => format!("{field} = {} is invalid: {reason}", show(*value)),
+        other => other.to_string(),
+    }
+}

@@ -27,6 +27,62 @@ pub struct ScenarioFileError {
     pub message: String,
 }
 
+/// Longest message an error carries, in characters: a value is quoted, not echoed whole.
+pub const MAX_MESSAGE_CHARS: usize = 300;
+
+impl ScenarioFileError {
+    /// An error about `origin`, made one line and at most [`MAX_MESSAGE_CHARS`] long (a
+    /// 1 MB string value must not come back as a 1 MB message).
+    pub fn new(origin: &str, message: impl AsRef<str>) -> Self {
+        Self {
+            origin: one_line(origin),
+            message: one_line(message.as_ref()),
+        }
+    }
+}
+
+/// `text` on one line (newlines and tabs become spaces) and cut to
+/// [`MAX_MESSAGE_CHARS`] with "…".
+fn one_line(text: &str) -> String {
+    let mut out = String::new();
+    for (k, c) in text.chars().enumerate() {
+        if k == MAX_MESSAGE_CHARS {
+            out.push('…');
+            break;
+        }
+        out.push(if c.is_control() { ' ' } else { c });
+    }
+    out
+}
+
+/// Line and column (from 1) of byte `offset` of `text`.
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = text.get(..offset).unwrap_or(text);
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
+/// The `table.key` whose line holds byte `offset` of `text`, if that line is a
+/// `key = value` line: the parser's own messages name the type, not the field.
+fn field_at(text: &str, offset: usize) -> Option<String> {
+    let start = text.get(..offset)?.rfind('\n').map_or(0, |k| k + 1);
+    let line = text[start..].lines().next()?;
+    let key = line.split_once('=')?.0.trim();
+    if key.is_empty() || key.starts_with('[') || key.starts_with('#') {
+        return None;
+    }
+    let table = text[..start].lines().rev().find_map(|l| {
+        let l = l.trim();
+        l.starts_with('[')
+            .then(|| l.trim_matches(|c| c == '[' || c == ']').trim().to_owned())
+    });
+    Some(match table {
+        Some(t) if !t.is_empty() => format!("{t}.{key}"),
+        _ => key.to_owned(),
+    })
+}
+
 /// The `[formation]` table: exactly one of `builtin`, `vertices`, `distances`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -120,27 +176,37 @@ impl ScenarioFile {
     /// Parse TOML text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, ScenarioFileError> {
         if text.len() > limits::MAX_FILE_BYTES {
-            return Err(ScenarioFileError {
-                origin: origin.to_owned(),
-                message: format!(
+            return Err(ScenarioFileError::new(
+                origin,
+                format!(
                     "the file is {} bytes; a scenario file may have at most {} (the stated limit)",
                     text.len(),
                     limits::MAX_FILE_BYTES
                 ),
-            });
+            ));
         }
-        toml::from_str(text).map_err(|e| ScenarioFileError {
-            origin: origin.to_owned(),
-            message: e.to_string(),
+        toml::from_str(text).map_err(|e| {
+            let at = e.span().map(|span| {
+                let (line, column) = line_column(text, span.start);
+                match field_at(text, span.start) {
+                    Some(field) => format!(" at line {line}, column {column} (`{field}`)"),
+                    None => format!(" at line {line}, column {column}"),
+                }
+            });
+            ScenarioFileError::new(
+                origin,
+                format!(
+                    "TOML parse error{}: {}",
+                    at.unwrap_or_default(),
+                    e.message()
+                ),
+            )
         })
     }
 
     /// Build and validate the scenario.
     pub fn into_scenario(self, origin: &str) -> Result<Scenario, ScenarioFileError> {
-        let err = |message: String| ScenarioFileError {
-            origin: origin.to_owned(),
-            message,
-        };
+        let err = |message: String| ScenarioFileError::new(origin, message);
         let formation = self.formation.build().map_err(err)?;
         let mut s = Scenario::new(formation);
         s.law = self.law.unwrap_or(s.law);
@@ -178,7 +244,8 @@ impl ScenarioFile {
         s.steps = self.steps.unwrap_or(s.steps);
         s.seed = self.seed.unwrap_or(s.seed);
         s.robot_timeout_ms = self.robot_timeout_ms.unwrap_or(s.robot_timeout_ms);
-        s.validate().map_err(|e| err(e.to_string()))?;
+        s.validate()
+            .map_err(|e| err(crate::scenario::describe(&e)))?;
         let rigidity = s.formation.rigidity();
         if !rigidity.infinitesimally_rigid {
             return Err(err(format!(
@@ -217,6 +284,24 @@ impl FormationSpec {
             .filter(|&n| n > limits::MAX_ROBOTS)
         {
             return Err(too_many("formation.distances", n));
+        }
+        if let Some(scale) = self.scale {
+            if !(scale.is_finite() && scale > 0.0 && scale <= limits::MAX_LENGTH_M) {
+                return Err(format!(
+                    "formation.scale = {} is invalid: must be a length in (0, {}] m",
+                    crate::scenario::show(scale),
+                    limits::MAX_LENGTH_M
+                ));
+            }
+        }
+        for (k, v) in self.vertices.iter().flatten().enumerate() {
+            if let Some(x) = v.iter().find(|x| !x.is_finite() || x.abs() > limits::MAX_COORDINATE_M) {
+                return Err(format!(
+                    "formation.vertices[{k}] has coordinate {}: must be finite and within ±{} units",
+                    crate::scenario::show(*x),
+                    limits::MAX_COORDINATE_M
+                ));
+            }
         }
         let max_edges = limits::MAX_ROBOTS * (limits::MAX_ROBOTS - 1) / 2;
         if let Some(n) = self.edges.as_ref().map(Vec::len).filter(|&n| n > max_edges) {
