@@ -516,6 +516,27 @@ mod bad_input {
                 "formation.vertices",
             ),
             ("steps", format!("steps = 100000000\n{base}"), "steps"),
+            (
+                "vertex_xyz",
+                "[formation]\nvertices = [[0, 0, 5], [1, 0], [0, 1]]\n".into(),
+                "formation.vertices",
+            ),
+            (
+                "edge_triple",
+                format!("{base}edges = [[0, 1, 2], [1, 2], [2, 3], [3, 0], [0, 2]]\n"),
+                "formation.edges",
+            ),
+            (
+                "pose_pair",
+                format!("{base}[spawn]\nposes = [[0, 0, 0], [10, 0], [20, 0, 0], [0, 20, 0]]\n"),
+                "spawn",
+            ),
+            (
+                "hull",
+                format!("{base}[hull]\nlength = -2\n"),
+                "hull.length = -2",
+            ),
+            ("fov", format!("{base}[lidar]\nfov = 7\n"), "lidar.fov = 7"),
             ("type", format!("steps = \"many\"\n{base}"), "steps"),
             (
                 "negative",

@@ -14,6 +14,7 @@
 //! - [`recover`]: rewriting the complete chunks of a damaged log into a finished file.
 //! - [`run`](mod@run): the runner, its [`run::Observer`] hook and the [`run::RunSummary`].
 //! - [`scenario_file`]: TOML scenario files, validated with errors naming file and field.
+//! - [`units`]: typed configuration values (parse, don't validate).
 //! - [`seeds`]: one run seed split per purpose and per robot.
 //!
 //! Ground truth lives in [`world`] and in what the runner hands to observers; robot
@@ -31,6 +32,7 @@ pub mod run;
 pub mod scenario;
 pub mod scenario_file;
 pub mod seeds;
+pub mod units;
 pub mod world;
 
 pub use run::{Observer, RunError, RunSummary, TickRecord, run};

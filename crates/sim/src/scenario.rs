@@ -9,13 +9,17 @@ use formation_core::{
 };
 use serde::{Deserialize, Serialize};
 
+use crate::units;
+
 /// Tank hull size. All tanks in a run share it (perception assumes so).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct HullSpec {
     /// Length along the driving axis, m.
+    #[serde(deserialize_with = "crate::units::metres")]
     pub length: f64,
     /// Width, m.
+    #[serde(deserialize_with = "crate::units::metres")]
     pub width: f64,
 }
 
@@ -46,16 +50,22 @@ pub struct DriveSpec {
     /// Tracked or holonomic.
     pub kind: DriveKind,
     /// Speed limit, m/s.
+    #[serde(deserialize_with = "crate::units::positive")]
     pub max_speed: f64,
     /// Acceleration limit, m/s².
+    #[serde(deserialize_with = "crate::units::positive")]
     pub max_accel: f64,
     /// Yaw rate limit, rad/s.
+    #[serde(deserialize_with = "crate::units::positive")]
     pub max_yaw_rate: f64,
     /// Yaw rate per radian of heading error, 1/s.
+    #[serde(deserialize_with = "crate::units::positive")]
     pub heading_gain: f64,
     /// Below this commanded speed the yaw rate shrinks in proportion, m/s.
+    #[serde(deserialize_with = "crate::units::non_negative")]
     pub turn_speed: f64,
     /// Turret slew rate limit, rad/s.
+    #[serde(deserialize_with = "crate::units::positive")]
     pub max_turret_rate: f64,
 }
 
@@ -81,21 +91,29 @@ pub struct LidarSpec {
     /// Beams per scan.
     pub beams: usize,
     /// Field of view, rad (2π = all round), centred on the sensor's x axis.
+    #[serde(deserialize_with = "crate::units::field_of_view")]
     pub fov: f64,
     /// Maximum range, m.
+    #[serde(deserialize_with = "crate::units::metres")]
     pub range_max: f64,
     /// Gaussian range noise standard deviation, m.
+    #[serde(deserialize_with = "crate::units::non_negative")]
     pub noise_sigma: f64,
     /// Probability that a beam returns nothing, per beam.
+    #[serde(deserialize_with = "crate::units::probability")]
     pub dropout: f64,
     /// Constant added to every return, m (for mismatch studies).
+    #[serde(deserialize_with = "crate::units::finite")]
     pub bias: f64,
     /// Per-robot bias overriding `bias`: entry i is robot i's, m (robots past the end
     /// use `bias`). E.g. `[0.05]` biases robot 0 alone.
+    #[serde(deserialize_with = "crate::units::finite_each")]
     pub bias_per_robot: Vec<f64>,
     /// Sensor origin in the body frame, m.
+    #[serde(deserialize_with = "crate::units::finite")]
     pub mount_x: f64,
     /// Sensor origin in the body frame, m.
+    #[serde(deserialize_with = "crate::units::finite")]
     pub mount_y: f64,
 }
 
@@ -127,6 +145,7 @@ impl LidarSpec {
 #[serde(deny_unknown_fields, default)]
 pub struct RadioSpec {
     /// Probability that one message to one peer is lost.
+    #[serde(deserialize_with = "crate::units::probability")]
     pub loss: f64,
     /// Delivery delay, ticks (≥ 1: a report sent at tick t is read at t + delay).
     pub delay_ticks: u64,
@@ -149,13 +168,17 @@ pub enum SpawnSpec {
     /// centres are at least `clearance` + the hull diagonal apart.
     Box {
         /// Lower corner, m.
+        #[serde(deserialize_with = "crate::units::exact")]
         min: [f64; 2],
         /// Upper corner, m.
+        #[serde(deserialize_with = "crate::units::exact")]
         max: [f64; 2],
         /// Minimum gap between hull bounding circles, m.
+        #[serde(deserialize_with = "crate::units::non_negative")]
         clearance: f64,
     },
     /// Explicit poses `[x, y, heading]` (m, m, rad), one per robot.
+    #[serde(deserialize_with = "crate::units::exact_each")]
     Poses(Vec<[f64; 3]>),
 }
 
@@ -177,6 +200,7 @@ pub struct TurretSpec {
     /// (agree on one direction by consensus).
     pub mode: formation_core::orientation::TurretMode,
     /// Gain, 1/s.
+    #[serde(deserialize_with = "crate::units::positive")]
     pub gain: f64,
 }
 
@@ -194,10 +218,13 @@ impl Default for TurretSpec {
 #[serde(deny_unknown_fields, default)]
 pub struct ConvergenceSpec {
     /// Max distance error / S below which the shape is held.
+    #[serde(deserialize_with = "crate::units::positive")]
     pub max_error_rel: f64,
     /// How long it must be held, s.
+    #[serde(deserialize_with = "crate::units::positive")]
     pub hold_s: f64,
     /// Shape error / S above which a run that stopped moving is a wrong shape.
+    #[serde(deserialize_with = "crate::units::positive")]
     pub wrong_shape_rel: f64,
 }
 
@@ -333,10 +360,8 @@ impl Scenario {
 
     /// Hull, drive and turret.
     fn check_bodies(&self) -> Result<(), FormationError> {
-        positive("hull.length", self.hull.length)?;
-        positive("hull.width", self.hull.width)?;
-        at_most("hull.length", self.hull.length, limits::MAX_LENGTH_M)?;
-        at_most("hull.width", self.hull.width, limits::MAX_LENGTH_M)?;
+        metres("hull.length", self.hull.length)?;
+        metres("hull.width", self.hull.width)?;
         positive("drive.max_speed", self.drive.max_speed)?;
         positive("drive.max_accel", self.drive.max_accel)?;
         positive("drive.max_yaw_rate", self.drive.max_yaw_rate)?;
@@ -351,12 +376,8 @@ impl Scenario {
         if l.beams == 0 {
             return bad("lidar.beams", 0.0, "must be at least 1");
         }
-        positive("lidar.fov", l.fov)?;
-        if l.fov > std::f64::consts::TAU + 1e-9 {
-            return bad("lidar.fov", l.fov, "must be at most 2π");
-        }
-        positive("lidar.range_max", l.range_max)?;
-        at_most("lidar.range_max", l.range_max, limits::MAX_LENGTH_M)?;
+        units::check::<units::FieldOfView>("lidar.fov", l.fov, units::FieldOfView::RULE)?;
+        metres("lidar.range_max", l.range_max)?;
         non_negative("lidar.noise_sigma", l.noise_sigma)?;
         probability("lidar.dropout", l.dropout)?;
         finite("lidar.bias", l.bias)?;
@@ -479,7 +500,9 @@ impl Scenario {
                     );
                 }
                 non_negative("spawn.box.clearance", *clearance)?;
-                at_most("spawn.box.clearance", *clearance, limits::MAX_LENGTH_M)?;
+                if *clearance > limits::MAX_LENGTH_M {
+                    return bad("spawn.box.clearance", *clearance, units::Metres::RULE);
+                }
                 let d = self.hull.length.hypot(self.hull.width) + clearance;
                 let area = (max[0] - min[0]) * (max[1] - min[1]);
                 if area < n as f64 * d * d {
@@ -604,47 +627,23 @@ fn bad(field: &'static str, value: f64, reason: &'static str) -> Checked {
 }
 
 fn finite(field: &'static str, value: f64) -> Checked {
-    if value.is_finite() {
-        Ok(())
-    } else {
-        bad(field, value, "must be finite")
-    }
+    units::check::<units::Finite>(field, value, units::Finite::RULE)
 }
 
 fn positive(field: &'static str, value: f64) -> Checked {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        bad(field, value, "must be a finite number > 0")
-    }
+    units::check::<units::Positive>(field, value, units::Positive::RULE)
 }
 
 fn non_negative(field: &'static str, value: f64) -> Checked {
-    if value.is_finite() && value >= 0.0 {
-        Ok(())
-    } else {
-        bad(field, value, "must be a finite number >= 0")
-    }
+    units::check::<units::NonNegative>(field, value, units::NonNegative::RULE)
 }
 
-fn at_most(field: &'static str, value: f64, limit: f64) -> Checked {
-    if value <= limit {
-        Ok(())
-    } else {
-        bad(
-            field,
-            value,
-            "is over the stated limit (see scenarios/README.md)",
-        )
-    }
+fn metres(field: &'static str, value: f64) -> Checked {
+    units::check::<units::Metres>(field, value, units::Metres::RULE)
 }
 
 fn probability(field: &'static str, value: f64) -> Checked {
-    if (0.0..=1.0).contains(&value) {
-        Ok(())
-    } else {
-        bad(field, value, "must be a probability in [0, 1]")
-    }
+    units::check::<units::Probability>(field, value, units::Probability::RULE)
 }
 
 /// formation-core's name of a `[gains]` field → the file's.

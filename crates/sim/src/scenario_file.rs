@@ -67,9 +67,13 @@ fn line_column(text: &str, offset: usize) -> (usize, usize) {
 /// `key = value` line: the parser's own messages name the type, not the field.
 fn field_at(text: &str, offset: usize) -> Option<String> {
     let start = text.get(..offset)?.rfind('\n').map_or(0, |k| k + 1);
-    let line = text[start..].lines().next()?;
+    let line = text[start..].lines().next()?.trim();
+    if line.starts_with('[') {
+        let table = line.trim_matches(|c| c == '[' || c == ']').trim();
+        return (!table.is_empty()).then(|| table.to_owned());
+    }
     let key = line.split_once('=')?.0.trim();
-    if key.is_empty() || key.starts_with('[') || key.starts_with('#') {
+    if key.is_empty() || key.starts_with('#') {
         return None;
     }
     let table = text[..start].lines().rev().find_map(|l| {
@@ -90,14 +94,17 @@ pub struct FormationSpec {
     /// `defensive`, `offensive`, `offensive1`, `patrol`, or `polygon` (with `robots`).
     pub builtin: Option<String>,
     /// Unit-scale vertices `[[x, y], …]`.
+    #[serde(default, deserialize_with = "crate::units::some_exact_each")]
     pub vertices: Option<Vec<[f64; 2]>>,
     /// Unit-scale distance matrix.
     pub distances: Option<Vec<Vec<f64>>>,
     /// For a built-in: replace it by a regular n-gon of the same side.
     pub robots: Option<usize>,
     /// S, metres per unit (default 8).
+    #[serde(default, deserialize_with = "crate::units::some_metres")]
     pub scale: Option<f64>,
     /// Sensing/control graph `[[i, j], …]` (default: complete).
+    #[serde(default, deserialize_with = "crate::units::some_exact_each")]
     pub edges: Option<Vec<[usize; 2]>>,
 }
 
@@ -107,11 +114,12 @@ pub struct FormationSpec {
 #[serde(deny_unknown_fields)]
 pub struct ScheduleSpec {
     /// When, s of simulated time.
+    #[serde(deserialize_with = "crate::units::non_negative")]
     pub at_s: f64,
     /// Built-in formation name.
     pub formation: String,
     /// Patrol rate, rad/s (default 0).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "crate::units::finite")]
     pub patrol_rate: f64,
     /// Turret mode (default: the scenario's).
     pub turret: Option<formation_core::orientation::TurretMode>,
@@ -128,6 +136,7 @@ pub struct ScenarioFile {
     /// `own` or `shared` edge lengths.
     pub edge_estimate: Option<EdgeEstimate>,
     /// Patrol rate, rad/s.
+    #[serde(default, deserialize_with = "crate::units::some_finite")]
     pub patrol_rate: Option<f64>,
     /// Orders during the run.
     #[serde(default)]
@@ -160,6 +169,7 @@ pub struct ScenarioFile {
     #[serde(default)]
     pub convergence: ConvergenceSpec,
     /// Control period, s.
+    #[serde(default, deserialize_with = "crate::units::some_positive")]
     pub dt: Option<f64>,
     /// Ticks.
     pub steps: Option<u64>,
@@ -186,21 +196,28 @@ impl ScenarioFile {
             ));
         }
         toml::from_str(text).map_err(|e| {
-            let at = e.span().map(|span| {
-                let (line, column) = line_column(text, span.start);
-                match field_at(text, span.start) {
-                    Some(field) => format!(" at line {line}, column {column} (`{field}`)"),
-                    None => format!(" at line {line}, column {column}"),
+            let Some(span) = e.span() else {
+                return ScenarioFileError::new(
+                    origin,
+                    format!("TOML parse error: {}", e.message()),
+                );
+            };
+            let (line, column) = line_column(text, span.start);
+            let message = match field_at(text, span.start) {
+                // A typed value refused its value (crate::units): say it as validation does.
+                Some(field) if e.message().contains(" is invalid: ") => {
+                    format!("line {line}, column {column}: {field} = {}", e.message())
                 }
-            });
-            ScenarioFileError::new(
-                origin,
-                format!(
-                    "TOML parse error{}: {}",
-                    at.unwrap_or_default(),
+                Some(field) => format!(
+                    "TOML parse error at line {line}, column {column} (`{field}`): {}",
                     e.message()
                 ),
-            )
+                None => format!(
+                    "TOML parse error at line {line}, column {column}: {}",
+                    e.message()
+                ),
+            };
+            ScenarioFileError::new(origin, message)
         })
     }
 
@@ -285,17 +302,11 @@ impl FormationSpec {
         {
             return Err(too_many("formation.distances", n));
         }
-        if let Some(scale) = self.scale {
-            if !(scale.is_finite() && scale > 0.0 && scale <= limits::MAX_LENGTH_M) {
-                return Err(format!(
-                    "formation.scale = {} is invalid: must be a length in (0, {}] m",
-                    crate::scenario::show(scale),
-                    limits::MAX_LENGTH_M
-                ));
-            }
-        }
         for (k, v) in self.vertices.iter().flatten().enumerate() {
-            if let Some(x) = v.iter().find(|x| !x.is_finite() || x.abs() > limits::MAX_COORDINATE_M) {
+            if let Some(x) = v
+                .iter()
+                .find(|x| !x.is_finite() || x.abs() > limits::MAX_COORDINATE_M)
+            {
                 return Err(format!(
                     "formation.vertices[{k}] has coordinate {}: must be finite and within ±{} units",
                     crate::scenario::show(*x),
