@@ -537,6 +537,11 @@ mod bad_input {
                 "hull.length = -2",
             ),
             ("fov", format!("{base}[lidar]\nfov = 7\n"), "lidar.fov = 7"),
+            (
+                "both_spawns",
+                format!("{base}[spawn]\nposes = [[0, 0, 0]]\n[spawn.box]\nmin = [0, 0]\n"),
+                "`spawn`): give one way only",
+            ),
             ("type", format!("steps = \"many\"\n{base}"), "steps"),
             (
                 "negative",

@@ -664,3 +664,22 @@ fn formation_metadata(
     meta.insert("edges".to_owned(), json!(f.edges()).to_string());
     meta
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The queue to the logger thread is bounded: a writer that falls behind makes the
+    /// simulation wait instead of growing memory.
+    #[test]
+    fn the_logger_queue_is_bounded() {
+        let path =
+            std::env::temp_dir().join(format!("formation-queue-{}.mcap", std::process::id()));
+        let s = Scenario::new(formation_core::Formation::defensive(8.0).expect("the square"));
+        let logger = McapLogger::create(&path, &s).expect("temp file");
+        let capacity = logger.tx.as_ref().and_then(|tx| tx.capacity());
+        assert_eq!(capacity, Some(QUEUE_RECORDS));
+        logger.finish().expect("finished");
+        let _ = std::fs::remove_file(&path);
+    }
+}

@@ -203,18 +203,25 @@ impl ScenarioFile {
                 );
             };
             let (line, column) = line_column(text, span.start);
+            let parser_says = e.message();
+            // serde's words for an enum table with two variants given.
+            let parser_says = if parser_says.starts_with("wanted exactly 1 element") {
+                "give one way only (e.g. `[spawn.box]` or `spawn.poses`, not both)"
+            } else {
+                parser_says
+            };
             let message = match field_at(text, span.start) {
                 // A typed value refused its value (crate::units): say it as validation does.
-                Some(field) if e.message().contains(" is invalid: ") => {
-                    format!("line {line}, column {column}: {field} = {}", e.message())
+                Some(field) if parser_says.contains(" is invalid: ") => {
+                    format!("line {line}, column {column}: {field} = {}", parser_says)
                 }
                 Some(field) => format!(
                     "TOML parse error at line {line}, column {column} (`{field}`): {}",
-                    e.message()
+                    parser_says
                 ),
                 None => format!(
                     "TOML parse error at line {line}, column {column}: {}",
-                    e.message()
+                    parser_says
                 ),
             };
             ScenarioFileError::new(origin, message)
