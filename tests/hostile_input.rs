@@ -304,3 +304,40 @@ mod mcap_reader {
         assert!(report.messages > 1000);
     }
 }
+
+mod mcap_limits {
+    use super::*;
+
+    /// One record: opcode, length, body.
+    fn record(opcode: u8, body: &[u8]) -> Vec<u8> {
+        let mut r = vec![opcode];
+        r.extend_from_slice(&(body.len() as u64).to_le_bytes());
+        r.extend_from_slice(body);
+        r
+    }
+
+    /// A small file of chunks that each state 64 MiB uncompressed (the per-chunk
+    /// limit) stops at the total limit, quickly, saying so.
+    #[test]
+    fn chunks_stating_more_than_the_total_limit_stop_the_walk() {
+        let mut file = b"\x89MCAP0\r\n".to_vec();
+        file.extend(record(0x01, &[0; 8]));
+        for _ in 0..40 {
+            let mut chunk = Vec::new();
+            chunk.extend_from_slice(&0u64.to_le_bytes());
+            chunk.extend_from_slice(&0u64.to_le_bytes());
+            chunk.extend_from_slice(&mcap_walk::MAX_CHUNK_UNCOMPRESSED.to_le_bytes());
+            chunk.extend_from_slice(&0u32.to_le_bytes());
+            chunk.extend_from_slice(&0u32.to_le_bytes()); // compression "" (none)
+            chunk.extend_from_slice(&0u64.to_le_bytes()); // no records
+            file.extend(record(0x06, &chunk));
+        }
+        let start = Instant::now();
+        let report = log_reader::inspect(&file);
+        assert!(start.elapsed() < CASE_LIMIT);
+        let problems = report.problems.join("\n");
+        assert!(problems.contains("in all, over the limit"), "{problems}");
+        // 1 GiB of 64 MiB chunks: the 17th goes over.
+        assert_eq!(report.chunks + report.chunks_dropped, 16, "{problems}");
+    }
+}

@@ -19,9 +19,14 @@ use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 /// 1 MiB chunks; the MCAP tools default to 4 MiB).
 pub const MAX_CHUNK_UNCOMPRESSED: u64 = 64 << 20;
 
-/// All chunks of one file together may state at most this many bytes uncompressed: the
-/// bound on the work of reading one file.
-pub const MAX_TOTAL_UNCOMPRESSED: u64 = 4 << 30;
+/// All chunks of one file together may state at most this many bytes uncompressed, plus
+/// [`MAX_EXPANSION`] times the file's size: the bound on the work of reading one file.
+/// (A formation log expands about 6.4 times; a 1.7 MB file of chunks that inflate to
+/// 16 GiB stops after about 1 GiB.)
+pub const MAX_TOTAL_UNCOMPRESSED: u64 = 1 << 30;
+
+/// See [`MAX_TOTAL_UNCOMPRESSED`].
+pub const MAX_EXPANSION: u64 = 32;
 
 /// Opcode and length of a record header.
 const FRAME: usize = 9;
@@ -313,9 +318,11 @@ impl Walker<'_> {
             return Flow::Go;
         }
         self.decompressed += header.uncompressed_size;
-        if self.decompressed > MAX_TOTAL_UNCOMPRESSED {
+        let limit = MAX_TOTAL_UNCOMPRESSED
+            .saturating_add(MAX_EXPANSION.saturating_mul(self.bytes.len() as u64));
+        if self.decompressed > limit {
             self.problem(format!(
-                "the chunks up to offset {pos} state {} bytes uncompressed in all, over the limit of {MAX_TOTAL_UNCOMPRESSED}: reading stops there; the {} bytes from offset {pos} on are not read",
+                "the chunks up to offset {pos} state {} bytes uncompressed in all, over the limit of {limit} for a file of this size: reading stops there; the {} bytes from offset {pos} on are not read",
                 self.decompressed,
                 self.bytes.len() - pos
             ));
