@@ -278,7 +278,7 @@ mod bad_input {
                     "--robots".into(),
                     "5".into(),
                 ],
-                "schedule.formation = 4",
+                "schedule[0].formation = 4 robots",
             ),
             (
                 vec![
@@ -472,7 +472,7 @@ mod bad_input {
             (
                 "overlap",
                 format!("{base}[spawn]\nposes = [[0, 0, 0], [1, 0, 0], [20, 0, 0], [0, 20, 0]]\n"),
-                "spawn.poses",
+                "spawn.poses[1] = [1.0, 0.0, 0.0] is invalid: its hull overlaps that of spawn.poses[0]",
             ),
             (
                 "gate",
@@ -516,6 +516,13 @@ mod bad_input {
                 "formation.vertices",
             ),
             ("steps", format!("steps = 100000000\n{base}"), "steps"),
+            (
+                "order",
+                format!(
+                    "{base}[[schedule]]\nat_s = 10.0\nformation = \"patrol\"\n[[schedule]]\nat_s = 5.0\nformation = \"defensive\"\n"
+                ),
+                "schedule[1].at_s = 5 is invalid: earlier than schedule[0].at_s = 10",
+            ),
             (
                 "vertex_xyz",
                 "[formation]\nvertices = [[0, 0, 5], [1, 0], [0, 1]]\n".into(),

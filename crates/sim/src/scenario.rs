@@ -553,7 +553,7 @@ impl Scenario {
     }
 
     /// The first pair of explicit poses whose hull rectangles intersect.
-    fn overlapping_poses(&self, poses: &[[f64; 3]]) -> Option<(usize, usize)> {
+    pub(crate) fn overlapping_poses(&self, poses: &[[f64; 3]]) -> Option<(usize, usize)> {
         use parry2d::math::{Pose, Vector};
         use parry2d::shape::Cuboid;
         let hull = Cuboid::new(Vector::new(

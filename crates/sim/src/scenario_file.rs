@@ -268,8 +268,7 @@ impl ScenarioFile {
         s.steps = self.steps.unwrap_or(s.steps);
         s.seed = self.seed.unwrap_or(s.seed);
         s.robot_timeout_ms = self.robot_timeout_ms.unwrap_or(s.robot_timeout_ms);
-        s.validate()
-            .map_err(|e| err(crate::scenario::describe(&e)))?;
+        s.validate().map_err(|e| err(with_index(&s, &e)))?;
         let rigidity = s.formation.rigidity();
         if !rigidity.infinitesimally_rigid {
             return Err(err(format!(
@@ -388,4 +387,48 @@ impl FormationSpec {
         }
         Ok(f)
     }
+}
+
+/// A validation error as one line; for a schedule entry or a spawn pose, naming which one
+/// (validation's own errors name the field only).
+fn with_index(s: &Scenario, e: &formation_core::FormationError) -> String {
+    use crate::scenario::{SpawnSpec, show};
+    let formation_core::FormationError::BadParameter { field, reason, .. } = e else {
+        return crate::scenario::describe(e);
+    };
+    let schedule = &s.schedule;
+    match *field {
+        "schedule.at_s" if reason.contains("time order") => {
+            if let Some(k) = (1..schedule.len()).find(|&k| schedule[k - 1].at_s > schedule[k].at_s)
+            {
+                return format!(
+                    "schedule[{k}].at_s = {} is invalid: earlier than schedule[{}].at_s = {}; orders must be in time order",
+                    show(schedule[k].at_s),
+                    k - 1,
+                    show(schedule[k - 1].at_s)
+                );
+            }
+        }
+        "schedule.formation" => {
+            let n = s.formation.len();
+            if let Some(k) = schedule.iter().position(|o| o.order.formation.len() != n) {
+                return format!(
+                    "schedule[{k}].formation = {} robots is invalid: the team has {n}",
+                    schedule[k].order.formation.len()
+                );
+            }
+        }
+        "spawn.poses" if reason.contains("overlaps") => {
+            if let SpawnSpec::Poses(poses) = &s.spawn {
+                if let Some((i, j)) = s.overlapping_poses(poses) {
+                    return format!(
+                        "spawn.poses[{j}] = {:?} is invalid: its hull overlaps that of spawn.poses[{i}] = {:?}",
+                        poses[j], poses[i]
+                    );
+                }
+            }
+        }
+        _ => {}
+    }
+    crate::scenario::describe(e)
 }
