@@ -278,7 +278,7 @@ mod bad_input {
                     "--robots".into(),
                     "5".into(),
                 ],
-                "schedule.formation = 4",
+                "schedule[0].formation = 4 robots",
             ),
             (
                 vec![
@@ -431,6 +431,175 @@ mod bad_input {
         }
     }
 
+    /// Hostile scenario files, one class of the "hostile input" issue each: exit 2 and
+    /// one bounded line naming the file and the field (and no panic, hang or abort).
+    #[test]
+    fn hostile_scenario_files_name_the_field() {
+        let dir = temp_dir("hostile");
+        let base = "[formation]\nbuiltin = \"defensive\"\n";
+        let many_vertices: String = (0..1000).map(|k| format!("[{k}, {}], ", k * k)).collect();
+        let cases: Vec<(&str, String, &str)> = vec![
+            (
+                "beams",
+                format!("{base}[lidar]\nbeams = 100000000\n"),
+                "lidar.beams",
+            ),
+            (
+                "robots",
+                "[formation]\nbuiltin = \"polygon\"\nrobots = 1000\n".into(),
+                "formation.robots",
+            ),
+            (
+                "million",
+                "[formation]\nbuiltin = \"polygon\"\nrobots = 1000000\n".into(),
+                "formation.robots",
+            ),
+            (
+                "vertices",
+                format!("[formation]\nvertices = [{many_vertices}]\n"),
+                "formation.vertices",
+            ),
+            (
+                "huge_box",
+                format!("{base}[spawn.box]\nmin = [0, 0]\nmax = [1e300, 1e300]\nclearance = 1\n"),
+                "spawn.box.max",
+            ),
+            (
+                "small_box",
+                format!("{base}[spawn.box]\nmin = [0, 0]\nmax = [3, 3]\nclearance = 1\n"),
+                "spawn.box",
+            ),
+            (
+                "overlap",
+                format!("{base}[spawn]\nposes = [[0, 0, 0], [1, 0, 0], [20, 0, 0], [0, 20, 0]]\n"),
+                "spawn.poses[1] = [1.0, 0.0, 0.0] is invalid: its hull overlaps that of spawn.poses[0]",
+            ),
+            (
+                "gate",
+                format!("{base}[association]\ngate = nan\n"),
+                "association.gate",
+            ),
+            (
+                "tolerance",
+                format!("{base}[association]\nrange_tolerance = -1\n"),
+                "association.range_tolerance",
+            ),
+            (
+                "turn",
+                format!("{base}[drive]\nturn_speed = -1\n"),
+                "drive.turn_speed",
+            ),
+            ("dt", format!("dt = 1000000.0\n{base}"), "dt"),
+            (
+                "mount",
+                format!("{base}[lidar]\nmount_x = nan\n"),
+                "lidar.mount_x",
+            ),
+            (
+                "timeout",
+                format!("robot_timeout_ms = 0\n{base}"),
+                "robot_timeout_ms",
+            ),
+            (
+                "gains",
+                format!("{base}[gains]\nk_aligned = -1\n"),
+                "gains.k_aligned",
+            ),
+            (
+                "scale",
+                "[formation]\nbuiltin = \"defensive\"\nscale = 1e300\n".into(),
+                "formation.scale",
+            ),
+            (
+                "overflow",
+                "[formation]\nvertices = [[1e308, 1e308], [-1e308, 0], [0, 1]]\n".into(),
+                "formation.vertices",
+            ),
+            ("steps", format!("steps = 100000000\n{base}"), "steps"),
+            (
+                "order",
+                format!(
+                    "{base}[[schedule]]\nat_s = 10.0\nformation = \"patrol\"\n[[schedule]]\nat_s = 5.0\nformation = \"defensive\"\n"
+                ),
+                "schedule[1].at_s = 5 is invalid: earlier than schedule[0].at_s = 10",
+            ),
+            (
+                "vertex_xyz",
+                "[formation]\nvertices = [[0, 0, 5], [1, 0], [0, 1]]\n".into(),
+                "formation.vertices",
+            ),
+            (
+                "edge_triple",
+                format!("{base}edges = [[0, 1, 2], [1, 2], [2, 3], [3, 0], [0, 2]]\n"),
+                "formation.edges",
+            ),
+            (
+                "pose_pair",
+                format!("{base}[spawn]\nposes = [[0, 0, 0], [10, 0], [20, 0, 0], [0, 20, 0]]\n"),
+                "spawn",
+            ),
+            (
+                "hull",
+                format!("{base}[hull]\nlength = -2\n"),
+                "hull.length = -2",
+            ),
+            ("fov", format!("{base}[lidar]\nfov = 7\n"), "lidar.fov = 7"),
+            (
+                "both_spawns",
+                format!("{base}[spawn]\nposes = [[0, 0, 0]]\n[spawn.box]\nmin = [0, 0]\n"),
+                "`spawn`): give one way only",
+            ),
+            ("type", format!("steps = \"many\"\n{base}"), "steps"),
+            (
+                "negative",
+                format!("{base}[lidar]\nbeams = -3\n"),
+                "lidar.beams",
+            ),
+            (
+                "long_string",
+                format!("[formation]\nbuiltin = \"{}\"\n", "a".repeat(1_000_000)),
+                "formation.builtin",
+            ),
+            (
+                "deep",
+                format!("{base}x = {}{}\n", "[".repeat(100_000), "]".repeat(100_000)),
+                "x",
+            ),
+            (
+                "big_file",
+                format!("{base}# {}\n", "x".repeat(2 << 20)),
+                "at most 1048576",
+            ),
+        ];
+        for (name, text, field) in &cases {
+            let path = dir.join(format!("{name}.toml"));
+            std::fs::write(&path, text).unwrap();
+            let out = formation().arg("check").arg(&path).output().unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{name}: {stderr:.500}");
+            assert!(
+                stderr.contains(*field),
+                "{name}: expected {field:?} in {stderr:.500}"
+            );
+            assert!(
+                stderr.contains(&format!("{name}.toml")),
+                "{name}: {stderr:.500}"
+            );
+            assert_eq!(
+                stderr.trim_end().lines().count(),
+                1,
+                "{name}: {stderr:.500}"
+            );
+            assert!(stderr.len() < 1000, "{name}: {} bytes", stderr.len());
+        }
+        let path = dir.join("utf8.toml");
+        std::fs::write(&path, b"[formation]\nbuiltin = \"def\xffensive\"\n").unwrap();
+        let out = formation().arg("check").arg(&path).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2));
+        assert!(stderr.contains("offset 26"), "{stderr}");
+    }
+
     /// A file-level error names the file.
     #[test]
     fn file_errors_name_the_file() {
@@ -506,6 +675,272 @@ mod interrupt {
             "{report}"
         );
         assert!(report["messages"].as_u64().unwrap() > 0);
+    }
+}
+
+mod conformance {
+    use super::*;
+
+    /// Every file of the MCAP project's conformance suite (416 sound files, none a
+    /// formation log) is read with exactly the messages it holds, no problem, the note
+    /// "not a formation log", and exit 0.
+    #[test]
+    fn every_conformance_file_is_read_exactly_and_is_not_a_problem() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/mcap-conformance");
+        let list = std::fs::read_to_string(dir.join("messages.txt")).unwrap();
+        let mut n = 0;
+        for line in list.lines().filter(|l| !l.starts_with('#')) {
+            let (file, expected) = line.split_once(' ').unwrap();
+            let expected: u64 = expected.parse().unwrap();
+            let out = formation()
+                .arg("inspect")
+                .arg(dir.join(file))
+                .arg("--json")
+                .output()
+                .unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(0), "{file}: {stderr}");
+            let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+            assert_eq!(report["messages"], expected, "{file}: {report}");
+            assert_eq!(
+                report["problems"],
+                serde_json::json!([]),
+                "{file}: {report}"
+            );
+            assert!(
+                report["notes"].to_string().contains("not a formation log"),
+                "{file}: {report}"
+            );
+            n += 1;
+        }
+        assert_eq!(n, 416);
+    }
+}
+
+mod damaged_logs {
+    use super::*;
+
+    /// Exit code and JSON report of `inspect` on `path`.
+    fn inspect_any(path: &Path) -> (i32, serde_json::Value, String) {
+        let out = formation()
+            .arg("inspect")
+            .arg(path)
+            .arg("--json")
+            .output()
+            .expect("runs");
+        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        let report = serde_json::from_slice(&out.stdout).expect("inspect --json prints JSON");
+        (out.status.code().expect("exited"), report, stderr)
+    }
+
+    /// Offset of the `n`th chunk record (from 0), found by following the record lengths.
+    fn nth_chunk(bytes: &[u8], n: usize) -> usize {
+        let mut pos = 8;
+        let mut seen = 0;
+        loop {
+            if bytes[pos] == 0x06 {
+                if seen == n {
+                    return pos;
+                }
+                seen += 1;
+            }
+            let mut len = [0u8; 8];
+            len.copy_from_slice(&bytes[pos + 1..pos + 9]);
+            pos += 9 + u64::from_le_bytes(len) as usize;
+        }
+    }
+
+    /// A log cut anywhere says the file ends inside a record and still reads every
+    /// chunk before the cut.
+    #[test]
+    fn a_cut_log_ends_inside_a_record() {
+        let dir = temp_dir("cut");
+        let log = run_steps(&dir, "run.mcap", 1000, &[]);
+        let bytes = std::fs::read(&log).unwrap();
+        let cut = dir.join("cut.mcap");
+        std::fs::write(&cut, &bytes[..bytes.len() / 2 + 7]).unwrap();
+        let (code, report, stderr) = inspect_any(&cut);
+        assert_eq!(code, 2);
+        assert!(stderr.contains("ends inside a record"), "{stderr}");
+        assert_eq!(report["finished"], false);
+        assert!(report["chunks"].as_u64().unwrap() >= 1, "{report}");
+    }
+
+    /// A flipped byte inside a chunk fails its CRC: that chunk's messages are dropped
+    /// and counted, the other chunks are read.
+    #[test]
+    fn a_chunk_that_fails_its_crc_is_dropped_and_counted() {
+        let dir = temp_dir("crc");
+        let log = run_steps(&dir, "run.mcap", 1000, &[]);
+        let sound = inspect_json(&log);
+        let mut bytes = std::fs::read(&log).unwrap();
+        // Chunk body: message_start_time, message_end_time, uncompressed_size,
+        // uncompressed_crc, ...: flip a bit of the stated CRC.
+        // The first chunk holds the schemas and channels; the second, messages.
+        let at = nth_chunk(&bytes, 1) + 9 + 24;
+        bytes[at] ^= 0x01;
+        let bad = dir.join("bad.mcap");
+        std::fs::write(&bad, &bytes).unwrap();
+        let (code, report, _) = inspect_any(&bad);
+        assert_eq!(code, 2, "{report}");
+        assert_eq!(report["chunks_dropped"], 1, "{report}");
+        let dropped = report["messages_dropped"].as_u64().unwrap();
+        assert!(dropped > 0, "{report}");
+        assert_eq!(
+            report["messages"].as_u64().unwrap() + dropped,
+            sound["messages"].as_u64().unwrap(),
+            "{report}"
+        );
+    }
+
+    /// A footer whose summary start points past the end of the file is a problem.
+    #[test]
+    fn a_summary_offset_past_the_end_is_a_problem() {
+        let dir = temp_dir("footer");
+        let log = run_steps(&dir, "run.mcap", 100, &[]);
+        let mut bytes = std::fs::read(&log).unwrap();
+        // Footer: opcode, length 20, summary_start, summary_offset_start, crc; end magic.
+        let footer = bytes.len() - 8 - 29;
+        assert_eq!(bytes[footer], 0x02);
+        let past = (bytes.len() as u64 + 1000).to_le_bytes();
+        bytes[footer + 9..footer + 17].copy_from_slice(&past);
+        let bad = dir.join("bad.mcap");
+        std::fs::write(&bad, &bytes).unwrap();
+        let (code, report, _) = inspect_any(&bad);
+        assert_eq!(code, 2, "{report}");
+        assert!(
+            report["problems"].to_string().contains("summary start"),
+            "{report}"
+        );
+    }
+
+    /// A chunk that states more uncompressed bytes than the limit is skipped without
+    /// being decompressed.
+    #[test]
+    fn a_chunk_stating_a_huge_size_is_not_decompressed() {
+        let dir = temp_dir("bomb");
+        let log = run_steps(&dir, "run.mcap", 100, &[]);
+        let mut bytes = std::fs::read(&log).unwrap();
+        let chunk = nth_chunk(&bytes, 1);
+        // Chunk body: message_start_time, message_end_time, uncompressed_size, ...
+        let size = chunk + 9 + 16;
+        bytes[size..size + 8].copy_from_slice(&(16u64 << 30).to_le_bytes());
+        let bad = dir.join("bomb.mcap");
+        std::fs::write(&bad, &bytes).unwrap();
+        let start = std::time::Instant::now();
+        let (code, report, _) = inspect_any(&bad);
+        assert_eq!(code, 2, "{report}");
+        assert!(
+            report["problems"].to_string().contains("over the limit"),
+            "{report}"
+        );
+        assert!(start.elapsed().as_secs() < 10);
+    }
+
+    /// A run killed with SIGKILL leaves a log that `recover` rewrites into a finished,
+    /// sound file with every message of its complete chunks and the final errors.
+    #[test]
+    fn a_sigkilled_run_is_recovered() {
+        let dir = temp_dir("sigkill");
+        let out = dir.join("killed.mcap");
+        let bin = assert_cmd::cargo::cargo_bin("formation");
+        let mut child = std::process::Command::new(bin)
+            .args([
+                "run",
+                "defensive",
+                "--steps",
+                "10000000",
+                "--quiet",
+                "--out",
+            ])
+            .arg(&out)
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(2000));
+        child.kill().unwrap();
+        child.wait().unwrap();
+        let (code, damaged, _) = inspect_any(&out);
+        assert_eq!(code, 2, "{damaged}");
+        assert_eq!(damaged["finished"], false);
+        let fixed = dir.join("fixed.mcap");
+        formation()
+            .arg("recover")
+            .arg(&out)
+            .arg(&fixed)
+            .assert()
+            .success();
+        let report = inspect_json(&fixed);
+        assert_eq!(report["problems"], serde_json::json!([]), "{report}");
+        assert_eq!(report["finished"], true);
+        assert_eq!(report["messages"], damaged["messages"], "{report}");
+        assert!(report["messages"].as_u64().unwrap() > 1000, "{report}");
+        assert!(report["final_errors"].is_object(), "{report}");
+        assert_eq!(report["formation"], damaged["formation"]);
+    }
+}
+
+mod memory {
+    use super::*;
+
+    /// `VmHWM` (peak resident set) and `VmRSS` of a running process, in kB.
+    fn memory_kb(pid: u32) -> Option<(u64, u64)> {
+        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+        let field = |name: &str| {
+            status
+                .lines()
+                .find(|l| l.starts_with(name))?
+                .split_whitespace()
+                .nth(1)?
+                .parse()
+                .ok()
+        };
+        Some((field("VmHWM:")?, field("VmRSS:")?))
+    }
+
+    /// A 4-tank run of 10 simulated minutes with `--plot` peaks under 50 MB, its resident
+    /// set is flat over the second half (the logger queue is bounded, nothing is kept per
+    /// tick), and the plot keeps a decimated record: no curve has more than 2000 points.
+    #[test]
+    fn a_long_run_has_bounded_memory_and_a_decimated_plot() {
+        let dir = temp_dir("memory");
+        let svg = dir.join("long.svg");
+        let bin = assert_cmd::cargo::cargo_bin("formation");
+        let mut child = std::process::Command::new(bin)
+            .args(["run", "defensive", "--steps", "12000", "--quiet", "--out"])
+            .arg(dir.join("long.mcap"))
+            .arg("--plot")
+            .arg(&svg)
+            .spawn()
+            .unwrap();
+        let mut samples = Vec::new();
+        while child.try_wait().unwrap().is_none() {
+            if let Some(m) = memory_kb(child.id()) {
+                samples.push(m);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        assert!(child.wait().unwrap().success());
+        assert!(samples.len() > 20, "{} samples", samples.len());
+        let peak = samples.iter().map(|m| m.0).max().unwrap();
+        assert!(peak < 50_000, "peak RSS {peak} kB");
+        let half = samples[samples.len() / 2].1;
+        let last = samples[samples.len() - 1].1;
+        assert!(
+            last < half + 4_000,
+            "RSS grew from {half} kB to {last} kB over the second half"
+        );
+        let text = std::fs::read_to_string(&svg).unwrap();
+        let longest = text
+            .split("points=\"")
+            .skip(1)
+            .map(|rest| rest.split('"').next().unwrap().split_whitespace().count())
+            .max()
+            .unwrap();
+        assert!(
+            longest > 500 && longest <= 2000,
+            "longest curve {longest} points"
+        );
     }
 }
 

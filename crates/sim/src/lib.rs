@@ -10,9 +10,12 @@
 //! - [`actor`]: one named OS thread per robot, lockstep over channels.
 //! - [`log`]: MCAP logging with Foxglove schemas, written on a logger thread.
 //! - [`live`]: the same messages served live over the Foxglove WebSocket protocol.
+//! - [`mcap_walk`]: walking an MCAP file's records, trusting nothing in it.
 //! - [`log_reader`]: reading a log back (topics, counts, errors recomputed).
+//! - [`recover`]: rewriting the complete chunks of a damaged log into a finished file.
 //! - [`run`](mod@run): the runner, its [`run::Observer`] hook and the [`run::RunSummary`].
 //! - [`scenario_file`]: TOML scenario files, validated with errors naming file and field.
+//! - [`units`]: typed configuration values (parse, don't validate).
 //! - [`seeds`]: one run seed split per purpose and per robot.
 //!
 //! Ground truth lives in [`world`] and in what the runner hands to observers; robot
@@ -24,11 +27,14 @@ pub mod lidar;
 pub mod live;
 pub mod log;
 pub mod log_reader;
+pub mod mcap_walk;
 pub mod radio;
+pub mod recover;
 pub mod run;
 pub mod scenario;
 pub mod scenario_file;
 pub mod seeds;
+pub mod units;
 pub mod world;
 
 pub use run::{Observer, RunError, RunSummary, TickRecord, run};

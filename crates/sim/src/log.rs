@@ -30,7 +30,7 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::thread::JoinHandle;
 
-use crossbeam_channel::{Sender, unbounded};
+use crossbeam_channel::{Sender, bounded};
 use foxglove::Encode;
 use foxglove::schemas::{
     Color, CubePrimitive, FrameTransform, FrameTransforms, LaserScan, LinePrimitive, Log, Point3,
@@ -43,6 +43,11 @@ use thiserror::Error;
 use crate::Scenario;
 use crate::live::{ChannelSpec, LiveError, LiveOptions, LiveServer};
 use crate::run::{Event, Observer, TickRecord};
+
+/// Records the queue to the logger thread holds at most (about 250 ticks of a 4-robot
+/// run, a few MB). When the writer falls behind, the simulation loop waits for it: a log
+/// never loses a message, and memory stays bounded whatever the run's length.
+pub const QUEUE_RECORDS: usize = 4096;
 
 /// Why logging failed.
 #[derive(Debug, Error)]
@@ -199,7 +204,9 @@ impl McapLogger {
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .profile("")
-            .chunk_size(Some(1 << 20))
+            // A chunk ends at 4 MiB or at the next flush, whichever comes first: fewer
+            // chunks, so a smaller chunk index held until the summary is written.
+            .chunk_size(Some(4 << 20))
             .create(BufWriter::new(file))
             .map_err(mc)?;
         let n = scenario.formation.len();
@@ -285,7 +292,7 @@ impl McapLogger {
             })
             .map_err(mc)?;
 
-        let (tx, rx) = unbounded::<Record>();
+        let (tx, rx) = bounded::<Record>(QUEUE_RECORDS);
         let thread_path = path.clone();
         let thread = std::thread::Builder::new()
             .name("mcap-logger".to_owned())
@@ -817,4 +824,23 @@ fn formation_metadata(
     );
     meta.insert("edges".to_owned(), json!(f.edges()).to_string());
     meta
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The queue to the logger thread is bounded: a writer that falls behind makes the
+    /// simulation wait instead of growing memory.
+    #[test]
+    fn the_logger_queue_is_bounded() {
+        let path =
+            std::env::temp_dir().join(format!("formation-queue-{}.mcap", std::process::id()));
+        let s = Scenario::new(formation_core::Formation::defensive(8.0).expect("the square"));
+        let logger = McapLogger::create(&path, &s).expect("temp file");
+        let capacity = logger.tx.as_ref().and_then(|tx| tx.capacity());
+        assert_eq!(capacity, Some(QUEUE_RECORDS));
+        logger.finish().expect("finished");
+        let _ = std::fs::remove_file(&path);
+    }
 }

@@ -9,13 +9,17 @@ use formation_core::{
 };
 use serde::{Deserialize, Serialize};
 
+use crate::units;
+
 /// Tank hull size. All tanks in a run share it (perception assumes so).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct HullSpec {
     /// Length along the driving axis, m.
+    #[serde(deserialize_with = "crate::units::metres")]
     pub length: f64,
     /// Width, m.
+    #[serde(deserialize_with = "crate::units::metres")]
     pub width: f64,
 }
 
@@ -46,16 +50,22 @@ pub struct DriveSpec {
     /// Tracked or holonomic.
     pub kind: DriveKind,
     /// Speed limit, m/s.
+    #[serde(deserialize_with = "crate::units::positive")]
     pub max_speed: f64,
     /// Acceleration limit, m/s².
+    #[serde(deserialize_with = "crate::units::positive")]
     pub max_accel: f64,
     /// Yaw rate limit, rad/s.
+    #[serde(deserialize_with = "crate::units::positive")]
     pub max_yaw_rate: f64,
     /// Yaw rate per radian of heading error, 1/s.
+    #[serde(deserialize_with = "crate::units::positive")]
     pub heading_gain: f64,
     /// Below this commanded speed the yaw rate shrinks in proportion, m/s.
+    #[serde(deserialize_with = "crate::units::non_negative")]
     pub turn_speed: f64,
     /// Turret slew rate limit, rad/s.
+    #[serde(deserialize_with = "crate::units::positive")]
     pub max_turret_rate: f64,
 }
 
@@ -81,21 +91,29 @@ pub struct LidarSpec {
     /// Beams per scan.
     pub beams: usize,
     /// Field of view, rad (2π = all round), centred on the sensor's x axis.
+    #[serde(deserialize_with = "crate::units::field_of_view")]
     pub fov: f64,
     /// Maximum range, m.
+    #[serde(deserialize_with = "crate::units::metres")]
     pub range_max: f64,
     /// Gaussian range noise standard deviation, m.
+    #[serde(deserialize_with = "crate::units::non_negative")]
     pub noise_sigma: f64,
     /// Probability that a beam returns nothing, per beam.
+    #[serde(deserialize_with = "crate::units::probability")]
     pub dropout: f64,
     /// Constant added to every return, m (for mismatch studies).
+    #[serde(deserialize_with = "crate::units::finite")]
     pub bias: f64,
     /// Per-robot bias overriding `bias`: entry i is robot i's, m (robots past the end
     /// use `bias`). E.g. `[0.05]` biases robot 0 alone.
+    #[serde(deserialize_with = "crate::units::finite_each")]
     pub bias_per_robot: Vec<f64>,
     /// Sensor origin in the body frame, m.
+    #[serde(deserialize_with = "crate::units::finite")]
     pub mount_x: f64,
     /// Sensor origin in the body frame, m.
+    #[serde(deserialize_with = "crate::units::finite")]
     pub mount_y: f64,
 }
 
@@ -127,11 +145,13 @@ impl LidarSpec {
 #[serde(deny_unknown_fields, default)]
 pub struct RadioSpec {
     /// Probability that one message to one peer is lost.
+    #[serde(deserialize_with = "crate::units::probability")]
     pub loss: f64,
     /// Delivery delay, ticks (≥ 1: a report sent at tick t is read at t + delay).
     pub delay_ticks: u64,
     /// Largest sender-to-receiver distance a report reaches, m (hull centres, when it is
     /// sent); absent: every robot hears every other.
+    #[serde(default, deserialize_with = "crate::units::some_metres")]
     pub range: Option<f64>,
 }
 
@@ -153,13 +173,17 @@ pub enum SpawnSpec {
     /// centres are at least `clearance` + the hull diagonal apart.
     Box {
         /// Lower corner, m.
+        #[serde(deserialize_with = "crate::units::exact")]
         min: [f64; 2],
         /// Upper corner, m.
+        #[serde(deserialize_with = "crate::units::exact")]
         max: [f64; 2],
         /// Minimum gap between hull bounding circles, m.
+        #[serde(deserialize_with = "crate::units::non_negative")]
         clearance: f64,
     },
     /// Explicit poses `[x, y, heading]` (m, m, rad), one per robot.
+    #[serde(deserialize_with = "crate::units::exact_each")]
     Poses(Vec<[f64; 3]>),
 }
 
@@ -181,6 +205,7 @@ pub struct TurretSpec {
     /// (agree on one direction by consensus).
     pub mode: formation_core::orientation::TurretMode,
     /// Gain, 1/s.
+    #[serde(deserialize_with = "crate::units::positive")]
     pub gain: f64,
 }
 
@@ -198,10 +223,13 @@ impl Default for TurretSpec {
 #[serde(deny_unknown_fields, default)]
 pub struct ConvergenceSpec {
     /// Max distance error / S below which the shape is held.
+    #[serde(deserialize_with = "crate::units::positive")]
     pub max_error_rel: f64,
     /// How long it must be held, s.
+    #[serde(deserialize_with = "crate::units::positive")]
     pub hold_s: f64,
     /// Shape error / S above which a run that stopped moving is a wrong shape.
+    #[serde(deserialize_with = "crate::units::positive")]
     pub wrong_shape_rel: f64,
 }
 
@@ -291,90 +319,99 @@ impl Scenario {
         }
     }
 
-    /// Check every field, naming the first bad one and its value.
+    /// Check every field, naming the first bad one and its value: the stages below, in
+    /// order (sizes first, so that nothing large is walked before it is bounded).
     pub fn validate(&self) -> Result<(), FormationError> {
-        use formation_core::FormationError::BadParameter;
-        let positive = |field: &'static str, value: f64| {
-            if value.is_finite() && value > 0.0 {
-                Ok(())
-            } else {
-                Err(BadParameter {
-                    field,
-                    value,
-                    reason: "must be a finite number > 0",
-                })
-            }
-        };
-        let probability = |field: &'static str, value: f64| {
-            if (0.0..=1.0).contains(&value) {
-                Ok(())
-            } else {
-                Err(BadParameter {
-                    field,
-                    value,
-                    reason: "must be a probability in [0, 1]",
-                })
-            }
-        };
-        positive("hull.length", self.hull.length)?;
-        positive("hull.width", self.hull.width)?;
+        self.check_sizes()?;
+        self.check_bodies()?;
+        self.check_lidar()?;
+        self.check_radio()?;
+        self.check_schedule()?;
+        self.check_timing()?;
+        self.check_gains()?;
+        self.check_association()?;
+        self.check_spawn()
+    }
+
+    /// Stated size limits ([`limits`]), each with its own error.
+    fn check_sizes(&self) -> Result<(), FormationError> {
+        let n = self.formation.len();
+        if n > limits::MAX_ROBOTS {
+            return bad("formation.robots", n as f64, limits::ROBOTS_REASON);
+        }
+        if self.lidar.beams > limits::MAX_BEAMS {
+            return bad(
+                "lidar.beams",
+                self.lidar.beams as f64,
+                "must be at most 10000 (the stated limit)",
+            );
+        }
+        if self.steps.saturating_mul(n as u64) > limits::MAX_ROBOT_STEPS {
+            return bad(
+                "steps",
+                self.steps as f64,
+                "steps × robots must be at most 40000000 (the stated limit)",
+            );
+        }
+        if self.schedule.len() > limits::MAX_ORDERS {
+            return bad(
+                "schedule",
+                self.schedule.len() as f64,
+                "must hold at most 1000 orders (the stated limit)",
+            );
+        }
+        Ok(())
+    }
+
+    /// Hull, drive and turret.
+    fn check_bodies(&self) -> Result<(), FormationError> {
+        metres("hull.length", self.hull.length)?;
+        metres("hull.width", self.hull.width)?;
         positive("drive.max_speed", self.drive.max_speed)?;
         positive("drive.max_accel", self.drive.max_accel)?;
         positive("drive.max_yaw_rate", self.drive.max_yaw_rate)?;
         positive("drive.heading_gain", self.drive.heading_gain)?;
+        non_negative("drive.turn_speed", self.drive.turn_speed)?;
         positive("drive.max_turret_rate", self.drive.max_turret_rate)?;
-        if self.lidar.beams == 0 {
-            return Err(BadParameter {
-                field: "lidar.beams",
-                value: 0.0,
-                reason: "must be at least 1",
-            });
+        positive("turret.gain", self.turret.gain)
+    }
+
+    fn check_lidar(&self) -> Result<(), FormationError> {
+        let l = &self.lidar;
+        if l.beams == 0 {
+            return bad("lidar.beams", 0.0, "must be at least 1");
         }
-        positive("lidar.fov", self.lidar.fov)?;
-        if self.lidar.fov > std::f64::consts::TAU + 1e-9 {
-            return Err(BadParameter {
-                field: "lidar.fov",
-                value: self.lidar.fov,
-                reason: "must be at most 2π",
-            });
+        units::check::<units::FieldOfView>("lidar.fov", l.fov, units::FieldOfView::RULE)?;
+        metres("lidar.range_max", l.range_max)?;
+        non_negative("lidar.noise_sigma", l.noise_sigma)?;
+        probability("lidar.dropout", l.dropout)?;
+        finite("lidar.bias", l.bias)?;
+        if let Some(b) = l.bias_per_robot.iter().find(|b| !b.is_finite()) {
+            return bad("lidar.bias_per_robot", *b, "must be finite");
         }
-        positive("lidar.range_max", self.lidar.range_max)?;
-        if !(self.lidar.noise_sigma.is_finite() && self.lidar.noise_sigma >= 0.0) {
-            return Err(BadParameter {
-                field: "lidar.noise_sigma",
-                value: self.lidar.noise_sigma,
-                reason: "must be >= 0",
-            });
+        if l.bias_per_robot.len() > self.formation.len() {
+            return bad(
+                "lidar.bias_per_robot",
+                l.bias_per_robot.len() as f64,
+                "has more entries than the formation has robots",
+            );
         }
-        probability("lidar.dropout", self.lidar.dropout)?;
-        if !self.lidar.bias.is_finite() {
-            return Err(BadParameter {
-                field: "lidar.bias",
-                value: self.lidar.bias,
-                reason: "must be finite",
-            });
+        finite("lidar.mount_x", l.mount_x)?;
+        finite("lidar.mount_y", l.mount_y)
+    }
+
+    fn check_radio(&self) -> Result<(), FormationError> {
+        probability("radio.loss", self.radio.loss)?;
+        if self.radio.delay_ticks == 0 {
+            return bad("radio.delay_ticks", 0.0, "must be at least 1");
         }
-        if let Some(bad) = self.lidar.bias_per_robot.iter().find(|b| !b.is_finite()) {
-            return Err(BadParameter {
-                field: "lidar.bias_per_robot",
-                value: *bad,
-                reason: "must be finite",
-            });
+        if let Some(range) = self.radio.range {
+            metres("radio.range", range)?;
         }
-        if self.lidar.bias_per_robot.len() > self.formation.len() {
-            return Err(BadParameter {
-                field: "lidar.bias_per_robot",
-                value: self.lidar.bias_per_robot.len() as f64,
-                reason: "has more entries than the formation has robots",
-            });
-        }
-        let bad = |field: &'static str, value: f64, reason: &'static str| {
-            Err(BadParameter {
-                field,
-                value,
-                reason,
-            })
-        };
+        Ok(())
+    }
+
+    fn check_schedule(&self) -> Result<(), FormationError> {
         for (k, o) in self.schedule.iter().enumerate() {
             if !(o.at_s.is_finite() && o.at_s >= 0.0) {
                 return bad("schedule.at_s", o.at_s, "must be a finite time >= 0");
@@ -389,48 +426,66 @@ impl Scenario {
                     "must have as many robots as the team",
                 );
             }
-            if !o.order.patrol_rate.is_finite() {
-                return bad(
-                    "schedule.patrol_rate",
-                    o.order.patrol_rate,
-                    "must be finite",
-                );
-            }
+            finite("schedule.patrol_rate", o.order.patrol_rate)?;
         }
-        if !self.patrol_rate.is_finite() {
-            return Err(BadParameter {
-                field: "patrol_rate",
-                value: self.patrol_rate,
-                reason: "must be finite",
-            });
-        }
-        probability("radio.loss", self.radio.loss)?;
-        if let Some(range) = self.radio.range {
-            positive("radio.range", range)?;
-        }
-        if self.radio.delay_ticks == 0 {
-            return Err(BadParameter {
-                field: "radio.delay_ticks",
-                value: 0.0,
-                reason: "must be at least 1",
-            });
-        }
+        Ok(())
+    }
+
+    /// Control period, run length, robot timeout, patrol rate, convergence criterion.
+    fn check_timing(&self) -> Result<(), FormationError> {
         positive("dt", self.dt)?;
-        if self.steps == 0 {
-            return Err(BadParameter {
-                field: "steps",
-                value: 0.0,
-                reason: "must be at least 1",
-            });
+        if !(limits::MIN_DT_S..=limits::MAX_DT_S).contains(&self.dt) {
+            return bad("dt", self.dt, "must be between 0.001 s and 1 s");
         }
+        if self.steps == 0 {
+            return bad("steps", 0.0, "must be at least 1");
+        }
+        if self.robot_timeout_ms == 0 {
+            return bad("robot_timeout_ms", 0.0, "must be at least 1");
+        }
+        finite("patrol_rate", self.patrol_rate)?;
         positive("convergence.max_error_rel", self.convergence.max_error_rel)?;
         positive("convergence.hold_s", self.convergence.hold_s)?;
         positive(
             "convergence.wrong_shape_rel",
             self.convergence.wrong_shape_rel,
-        )?;
-        positive("turret.gain", self.turret.gain)?;
-        self.gains.validate()?;
+        )
+    }
+
+    /// The `[gains]` table (formation-core names its fields `law.…`; the file says
+    /// `gains.…`).
+    fn check_gains(&self) -> Result<(), FormationError> {
+        self.gains.validate().map_err(|e| match e {
+            FormationError::BadParameter {
+                field,
+                value,
+                reason,
+            } => FormationError::BadParameter {
+                field: gains_field(field),
+                value,
+                reason: match reason {
+                    "must be below law.repulsion_distance" => {
+                        "must be below gains.repulsion_distance"
+                    }
+                    other => other,
+                },
+            },
+            other => other,
+        })
+    }
+
+    fn check_association(&self) -> Result<(), FormationError> {
+        let a = &self.association;
+        positive("association.gate", a.gate)?;
+        positive("association.range_tolerance", a.range_tolerance)?;
+        non_negative("association.ambiguity_margin", a.ambiguity_margin)?;
+        non_negative("association.occlusion_radius", a.occlusion_radius)
+    }
+
+    /// Spawn: finite and bounded coordinates; a box the team fits in (by area, then by
+    /// the seeded sampler itself); explicit poses one per robot, hulls clear of each other.
+    fn check_spawn(&self) -> Result<(), FormationError> {
+        let n = self.formation.len();
         match &self.spawn {
             SpawnSpec::Box {
                 min,
@@ -438,47 +493,92 @@ impl Scenario {
                 clearance,
             } => {
                 for (field, v) in [("spawn.box.min", min), ("spawn.box.max", max)] {
-                    if let Some(bad) = v.iter().find(|x| !x.is_finite()) {
-                        return Err(BadParameter {
-                            field,
-                            value: *bad,
-                            reason: "must be finite",
-                        });
+                    for x in v {
+                        finite(field, *x)?;
+                        if x.abs() > limits::MAX_COORDINATE_M {
+                            return bad(field, *x, "must be within ±1e6 m");
+                        }
                     }
                 }
                 if max[0] <= min[0] || max[1] <= min[1] {
-                    return Err(BadParameter {
-                        field: "spawn.box.max",
-                        value: max[0].min(max[1]),
-                        reason: "must exceed spawn.box.min on both axes",
-                    });
+                    return bad(
+                        "spawn.box.max",
+                        max[0].min(max[1]),
+                        "must exceed spawn.box.min on both axes",
+                    );
                 }
-                if !(clearance.is_finite() && *clearance >= 0.0) {
-                    return Err(BadParameter {
-                        field: "spawn.box.clearance",
-                        value: *clearance,
-                        reason: "must be >= 0",
-                    });
+                non_negative("spawn.box.clearance", *clearance)?;
+                if *clearance > limits::MAX_LENGTH_M {
+                    return bad("spawn.box.clearance", *clearance, units::Metres::RULE);
+                }
+                let d = self.hull.length.hypot(self.hull.width) + clearance;
+                let area = (max[0] - min[0]) * (max[1] - min[1]);
+                if area < n as f64 * d * d {
+                    return bad(
+                        "spawn.box.max",
+                        area,
+                        "box area (m²) too small for the team: needs robots × (hull diagonal + clearance)²",
+                    );
+                }
+                if let Err(crate::run::RunError::Spawn { robot, .. }) =
+                    crate::run::spawn_poses(self)
+                {
+                    return bad(
+                        "spawn.box",
+                        robot as f64,
+                        "the seeded sampler could not place this robot: enlarge the box or lower the clearance",
+                    );
                 }
             }
             SpawnSpec::Poses(poses) => {
-                if poses.len() != self.formation.len() {
-                    return Err(BadParameter {
-                        field: "spawn.poses",
-                        value: poses.len() as f64,
-                        reason: "must give one pose per robot of the formation",
-                    });
+                if poses.len() != n {
+                    return bad(
+                        "spawn.poses",
+                        poses.len() as f64,
+                        "must give one pose per robot of the formation",
+                    );
                 }
-                if let Some(bad) = poses.iter().flatten().find(|x| !x.is_finite()) {
-                    return Err(BadParameter {
-                        field: "spawn.poses",
-                        value: *bad,
-                        reason: "must be finite",
-                    });
+                for x in poses.iter().flatten() {
+                    finite("spawn.poses", *x)?;
+                    if x.abs() > limits::MAX_COORDINATE_M {
+                        return bad("spawn.poses", *x, "must be within ±1e6 m");
+                    }
+                }
+                if let Some((i, j)) = self.overlapping_poses(poses) {
+                    return bad(
+                        "spawn.poses",
+                        j as f64,
+                        if i == 0 {
+                            "this robot's hull overlaps robot 0's"
+                        } else {
+                            "this robot's hull overlaps an earlier robot's"
+                        },
+                    );
                 }
             }
         }
         Ok(())
+    }
+
+    /// The first pair of explicit poses whose hull rectangles intersect.
+    pub(crate) fn overlapping_poses(&self, poses: &[[f64; 3]]) -> Option<(usize, usize)> {
+        use parry2d::math::{Pose, Vector};
+        use parry2d::shape::Cuboid;
+        let hull = Cuboid::new(Vector::new(
+            (self.hull.length / 2.0) as f32,
+            (self.hull.width / 2.0) as f32,
+        ));
+        let at = |p: &[f64; 3]| Pose::new(Vector::new(p[0] as f32, p[1] as f32), p[2] as f32);
+        for j in 1..poses.len() {
+            for i in 0..j {
+                let hit =
+                    parry2d::query::intersection_test(&at(&poses[i]), &hull, &at(&poses[j]), &hull);
+                if hit.is_ok_and(|h| h.intersecting) {
+                    return Some((i, j));
+                }
+            }
+        }
+        None
     }
 
     /// Perception settings a robot of this scenario uses (hull size, lidar mount).
@@ -495,5 +595,107 @@ impl Scenario {
                 .max(PerceptionParams::default().max_extent),
             ..PerceptionParams::default()
         }
+    }
+}
+
+/// Stated size limits of a scenario (documented in `scenarios/README.md`), each checked
+/// with its own error before anything of that size is built or walked.
+pub mod limits {
+    /// Robots in a team (one OS thread each; `formation bench` measured 240 MB of peak
+    /// RSS for 1024).
+    pub const MAX_ROBOTS: usize = 1024;
+    /// Why a team is too large for a run.
+    pub const ROBOTS_REASON: &str = "must be at most 1024 robots (the stated limit)";
+    /// Robots in a team of a scenario file: the rigidity test every file passes (a dense
+    /// eigen-decomposition of 2n × 2n) takes about 1 s at 256 robots and 60 s at 1024.
+    pub const MAX_FILE_ROBOTS: usize = 256;
+    /// Why a file's team is too large.
+    pub const FILE_ROBOTS_REASON: &str =
+        "must be at most 256 robots in a scenario file (the stated limit)";
+    /// Robots of a formation on the complete graph (vertices or distances without
+    /// `edges`): `check` of a complete graph of 128 takes about 4 s (the rigidity matrix
+    /// has n(n − 1)/2 rows of 2n); larger teams give a sparse graph or use a family.
+    pub const MAX_COMPLETE_ROBOTS: usize = 128;
+    /// Beams per scan.
+    pub const MAX_BEAMS: usize = 10_000;
+    /// Ticks × robots of one run (a 4-robot run of 10 million ticks).
+    pub const MAX_ROBOT_STEPS: u64 = 40_000_000;
+    /// Scheduled orders.
+    pub const MAX_ORDERS: usize = 1000;
+    /// Scenario file size, bytes.
+    pub const MAX_FILE_BYTES: usize = 1 << 20;
+    /// Any coordinate (spawn box, poses), m.
+    pub const MAX_COORDINATE_M: f64 = 1e6;
+    /// Any length (hull, lidar range, clearance), m.
+    pub const MAX_LENGTH_M: f64 = 1e4;
+    /// Control period bounds, s.
+    pub const MIN_DT_S: f64 = 1e-3;
+    /// Control period bounds, s.
+    pub const MAX_DT_S: f64 = 1.0;
+}
+
+type Checked = Result<(), FormationError>;
+
+fn bad(field: &'static str, value: f64, reason: &'static str) -> Checked {
+    Err(FormationError::BadParameter {
+        field,
+        value,
+        reason,
+    })
+}
+
+fn finite(field: &'static str, value: f64) -> Checked {
+    units::check::<units::Finite>(field, value, units::Finite::RULE)
+}
+
+fn positive(field: &'static str, value: f64) -> Checked {
+    units::check::<units::Positive>(field, value, units::Positive::RULE)
+}
+
+fn non_negative(field: &'static str, value: f64) -> Checked {
+    units::check::<units::NonNegative>(field, value, units::NonNegative::RULE)
+}
+
+fn metres(field: &'static str, value: f64) -> Checked {
+    units::check::<units::Metres>(field, value, units::Metres::RULE)
+}
+
+fn probability(field: &'static str, value: f64) -> Checked {
+    units::check::<units::Probability>(field, value, units::Probability::RULE)
+}
+
+/// formation-core's name of a `[gains]` field → the file's.
+fn gains_field(core: &'static str) -> &'static str {
+    match core {
+        "law.k_v" => "gains.k_v",
+        "law.k_squared" => "gains.k_squared",
+        "law.k_aligned" => "gains.k_aligned",
+        "law.max_speed" => "gains.max_speed",
+        "law.repulsion_distance" => "gains.repulsion_distance",
+        "law.repulsion_gain" => "gains.repulsion_gain",
+        "law.safe_distance" => "gains.safe_distance",
+        "law.barrier_decel" => "gains.barrier_decel",
+        other => other,
+    }
+}
+
+/// A number as an error message shows it: short (`1e300`, not 301 digits).
+pub fn show(x: f64) -> String {
+    if x != 0.0 && x.is_finite() && !(1e-3..1e9).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
+/// A validation error as one line, its value shown short.
+pub fn describe(e: &FormationError) -> String {
+    match e {
+        FormationError::BadParameter {
+            field,
+            value,
+            reason,
+        } => format!("{field} = {} is invalid: {reason}", show(*value)),
+        other => other.to_string(),
     }
 }

@@ -13,7 +13,7 @@ use thiserror::Error;
 
 use crate::Scenario;
 use crate::scenario::{
-    ConvergenceSpec, DriveSpec, HullSpec, LidarSpec, RadioSpec, SpawnSpec, TurretSpec,
+    ConvergenceSpec, DriveSpec, HullSpec, LidarSpec, RadioSpec, SpawnSpec, TurretSpec, limits,
 };
 
 /// Why a scenario file was rejected. The message names the origin (file path or
@@ -27,6 +27,66 @@ pub struct ScenarioFileError {
     pub message: String,
 }
 
+/// Longest message an error carries, in characters: a value is quoted, not echoed whole.
+pub const MAX_MESSAGE_CHARS: usize = 300;
+
+impl ScenarioFileError {
+    /// An error about `origin`, made one line and at most [`MAX_MESSAGE_CHARS`] long (a
+    /// 1 MB string value must not come back as a 1 MB message).
+    pub fn new(origin: &str, message: impl AsRef<str>) -> Self {
+        Self {
+            origin: one_line(origin),
+            message: one_line(message.as_ref()),
+        }
+    }
+}
+
+/// `text` on one line (newlines and tabs become spaces) and cut to
+/// [`MAX_MESSAGE_CHARS`] with "…".
+fn one_line(text: &str) -> String {
+    let mut out = String::new();
+    for (k, c) in text.chars().enumerate() {
+        if k == MAX_MESSAGE_CHARS {
+            out.push('…');
+            break;
+        }
+        out.push(if c.is_control() { ' ' } else { c });
+    }
+    out
+}
+
+/// Line and column (from 1) of byte `offset` of `text`.
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = text.get(..offset).unwrap_or(text);
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
+/// The `table.key` whose line holds byte `offset` of `text`, if that line is a
+/// `key = value` line: the parser's own messages name the type, not the field.
+fn field_at(text: &str, offset: usize) -> Option<String> {
+    let start = text.get(..offset)?.rfind('\n').map_or(0, |k| k + 1);
+    let line = text[start..].lines().next()?.trim();
+    if line.starts_with('[') {
+        let table = line.trim_matches(|c| c == '[' || c == ']').trim();
+        return (!table.is_empty()).then(|| table.to_owned());
+    }
+    let key = line.split_once('=')?.0.trim();
+    if key.is_empty() || key.starts_with('#') {
+        return None;
+    }
+    let table = text[..start].lines().rev().find_map(|l| {
+        let l = l.trim();
+        l.starts_with('[')
+            .then(|| l.trim_matches(|c| c == '[' || c == ']').trim().to_owned())
+    });
+    Some(match table {
+        Some(t) if !t.is_empty() => format!("{t}.{key}"),
+        _ => key.to_owned(),
+    })
+}
+
 /// The `[formation]` table: exactly one of `builtin`, `vertices`, `distances`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -35,6 +95,7 @@ pub struct FormationSpec {
     /// (with `robots`): `polygon`, `ring`, `grid`, `wedge`, `line`.
     pub builtin: Option<String>,
     /// Unit-scale vertices `[[x, y], …]`.
+    #[serde(default, deserialize_with = "crate::units::some_exact_each")]
     pub vertices: Option<Vec<[f64; 2]>>,
     /// Unit-scale distance matrix.
     pub distances: Option<Vec<Vec<f64>>>,
@@ -42,8 +103,10 @@ pub struct FormationSpec {
     /// n-gon of the same side (a ring graph beyond [`COMPLETE_POLYGON_MAX_ROBOTS`]).
     pub robots: Option<usize>,
     /// S, metres per unit (default 8).
+    #[serde(default, deserialize_with = "crate::units::some_metres")]
     pub scale: Option<f64>,
     /// Sensing/control graph `[[i, j], …]` (default: complete).
+    #[serde(default, deserialize_with = "crate::units::some_exact_each")]
     pub edges: Option<Vec<[usize; 2]>>,
 }
 
@@ -53,11 +116,12 @@ pub struct FormationSpec {
 #[serde(deny_unknown_fields)]
 pub struct ScheduleSpec {
     /// When, s of simulated time.
+    #[serde(deserialize_with = "crate::units::non_negative")]
     pub at_s: f64,
     /// Built-in formation name.
     pub formation: String,
     /// Patrol rate, rad/s (default 0).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "crate::units::finite")]
     pub patrol_rate: f64,
     /// Turret mode (default: the scenario's).
     pub turret: Option<formation_core::orientation::TurretMode>,
@@ -74,6 +138,7 @@ pub struct ScenarioFile {
     /// `own` or `shared` edge lengths.
     pub edge_estimate: Option<EdgeEstimate>,
     /// Patrol rate, rad/s.
+    #[serde(default, deserialize_with = "crate::units::some_finite")]
     pub patrol_rate: Option<f64>,
     /// Orders during the run.
     #[serde(default)]
@@ -106,6 +171,7 @@ pub struct ScenarioFile {
     #[serde(default)]
     pub convergence: ConvergenceSpec,
     /// Control period, s.
+    #[serde(default, deserialize_with = "crate::units::some_positive")]
     pub dt: Option<f64>,
     /// Ticks.
     pub steps: Option<u64>,
@@ -121,18 +187,52 @@ pub const DEFAULT_SCALE: f64 = 8.0;
 impl ScenarioFile {
     /// Parse TOML text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, ScenarioFileError> {
-        toml::from_str(text).map_err(|e| ScenarioFileError {
-            origin: origin.to_owned(),
-            message: e.to_string(),
+        if text.len() > limits::MAX_FILE_BYTES {
+            return Err(ScenarioFileError::new(
+                origin,
+                format!(
+                    "the file is {} bytes; a scenario file may have at most {} (the stated limit)",
+                    text.len(),
+                    limits::MAX_FILE_BYTES
+                ),
+            ));
+        }
+        toml::from_str(text).map_err(|e| {
+            let Some(span) = e.span() else {
+                return ScenarioFileError::new(
+                    origin,
+                    format!("TOML parse error: {}", e.message()),
+                );
+            };
+            let (line, column) = line_column(text, span.start);
+            let parser_says = e.message();
+            // serde's words for an enum table with two variants given.
+            let parser_says = if parser_says.starts_with("wanted exactly 1 element") {
+                "give one way only (e.g. `[spawn.box]` or `spawn.poses`, not both)"
+            } else {
+                parser_says
+            };
+            let message = match field_at(text, span.start) {
+                // A typed value refused its value (crate::units): say it as validation does.
+                Some(field) if parser_says.contains(" is invalid: ") => {
+                    format!("line {line}, column {column}: {field} = {}", parser_says)
+                }
+                Some(field) => format!(
+                    "TOML parse error at line {line}, column {column} (`{field}`): {}",
+                    parser_says
+                ),
+                None => format!(
+                    "TOML parse error at line {line}, column {column}: {}",
+                    parser_says
+                ),
+            };
+            ScenarioFileError::new(origin, message)
         })
     }
 
     /// Build and validate the scenario.
     pub fn into_scenario(self, origin: &str) -> Result<Scenario, ScenarioFileError> {
-        let err = |message: String| ScenarioFileError {
-            origin: origin.to_owned(),
-            message,
-        };
+        let err = |message: String| ScenarioFileError::new(origin, message);
         let formation = self.formation.build().map_err(err)?;
         let mut s = Scenario::new(formation);
         s.law = self.law.unwrap_or(s.law);
@@ -170,7 +270,7 @@ impl ScenarioFile {
         s.steps = self.steps.unwrap_or(s.steps);
         s.seed = self.seed.unwrap_or(s.seed);
         s.robot_timeout_ms = self.robot_timeout_ms.unwrap_or(s.robot_timeout_ms);
-        s.validate().map_err(|e| err(e.to_string()))?;
+        s.validate().map_err(|e| err(with_index(&s, &e)))?;
         let rigidity = s.formation.rigidity();
         if !rigidity.infinitesimally_rigid {
             return Err(err(format!(
@@ -197,6 +297,80 @@ fn team_polygon(n: usize, scale: f64) -> Result<Formation, formation_core::Forma
 }
 
 impl FormationSpec {
+    /// Team and edge-list sizes against [`limits`], before anything is built.
+    fn check_sizes(&self) -> Result<(), String> {
+        let too_many = |field: &str, n: usize| {
+            format!(
+                "{field} = {n} robots is too many: {}",
+                limits::FILE_ROBOTS_REASON
+            )
+        };
+        if let Some(n) = self.robots.filter(|&n| n > limits::MAX_FILE_ROBOTS) {
+            return Err(too_many("formation.robots", n));
+        }
+        if let Some(n) = self
+            .vertices
+            .as_ref()
+            .map(Vec::len)
+            .filter(|&n| n > limits::MAX_FILE_ROBOTS)
+        {
+            return Err(too_many("formation.vertices", n));
+        }
+        if let Some(n) = self
+            .distances
+            .as_ref()
+            .map(Vec::len)
+            .filter(|&n| n > limits::MAX_FILE_ROBOTS)
+        {
+            return Err(too_many("formation.distances", n));
+        }
+        if let Some(n) = self.robots.filter(|&n| {
+            self.builtin.as_deref() == Some("polygon") && n > limits::MAX_COMPLETE_ROBOTS
+        }) {
+            return Err(format!(
+                "formation.robots = {n} robots on the complete graph (builtin = \"polygon\") is too many: use \"ring\" or at most {} robots",
+                limits::MAX_COMPLETE_ROBOTS
+            ));
+        }
+        let given = self
+            .vertices
+            .as_ref()
+            .map(|v| ("formation.vertices", v.len()))
+            .or_else(|| {
+                self.distances
+                    .as_ref()
+                    .map(|d| ("formation.distances", d.len()))
+            });
+        if let Some((field, n)) =
+            given.filter(|&(_, n)| self.edges.is_none() && n > limits::MAX_COMPLETE_ROBOTS)
+        {
+            return Err(format!(
+                "{field} = {n} robots on the complete graph is too many: give `formation.edges` (a sparse graph) or at most {} robots",
+                limits::MAX_COMPLETE_ROBOTS
+            ));
+        }
+        for (k, v) in self.vertices.iter().flatten().enumerate() {
+            if let Some(x) = v
+                .iter()
+                .find(|x| !x.is_finite() || x.abs() > limits::MAX_COORDINATE_M)
+            {
+                return Err(format!(
+                    "formation.vertices[{k}] has coordinate {}: must be finite and within ±{} units",
+                    crate::scenario::show(*x),
+                    limits::MAX_COORDINATE_M
+                ));
+            }
+        }
+        let max_edges = limits::MAX_FILE_ROBOTS * (limits::MAX_FILE_ROBOTS - 1) / 2;
+        if let Some(n) = self.edges.as_ref().map(Vec::len).filter(|&n| n > max_edges) {
+            return Err(format!(
+                "formation.edges has {n} edges, more than any team of at most {} robots has pairs",
+                limits::MAX_FILE_ROBOTS
+            ));
+        }
+        Ok(())
+    }
+
     /// The formation this table describes.
     pub fn build(&self) -> Result<Formation, String> {
         let scale = self.scale.unwrap_or(DEFAULT_SCALE);
@@ -205,6 +379,7 @@ impl FormationSpec {
             self.vertices.is_some(),
             self.distances.is_some(),
         ];
+        self.check_sizes()?;
         if given.iter().filter(|g| **g).count() != 1 {
             return Err(
                 "formation: give exactly one of `builtin`, `vertices`, `distances`".to_owned(),
@@ -260,4 +435,48 @@ impl FormationSpec {
         }
         Ok(f)
     }
+}
+
+/// A validation error as one line; for a schedule entry or a spawn pose, naming which one
+/// (validation's own errors name the field only).
+fn with_index(s: &Scenario, e: &formation_core::FormationError) -> String {
+    use crate::scenario::{SpawnSpec, show};
+    let formation_core::FormationError::BadParameter { field, reason, .. } = e else {
+        return crate::scenario::describe(e);
+    };
+    let schedule = &s.schedule;
+    match *field {
+        "schedule.at_s" if reason.contains("time order") => {
+            if let Some(k) = (1..schedule.len()).find(|&k| schedule[k - 1].at_s > schedule[k].at_s)
+            {
+                return format!(
+                    "schedule[{k}].at_s = {} is invalid: earlier than schedule[{}].at_s = {}; orders must be in time order",
+                    show(schedule[k].at_s),
+                    k - 1,
+                    show(schedule[k - 1].at_s)
+                );
+            }
+        }
+        "schedule.formation" => {
+            let n = s.formation.len();
+            if let Some(k) = schedule.iter().position(|o| o.order.formation.len() != n) {
+                return format!(
+                    "schedule[{k}].formation = {} robots is invalid: the team has {n}",
+                    schedule[k].order.formation.len()
+                );
+            }
+        }
+        "spawn.poses" if reason.contains("overlaps") => {
+            if let SpawnSpec::Poses(poses) = &s.spawn {
+                if let Some((i, j)) = s.overlapping_poses(poses) {
+                    return format!(
+                        "spawn.poses[{j}] = {:?} is invalid: its hull overlaps that of spawn.poses[{i}] = {:?}",
+                        poses[j], poses[i]
+                    );
+                }
+            }
+        }
+        _ => {}
+    }
+    crate::scenario::describe(e)
 }
