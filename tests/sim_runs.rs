@@ -870,7 +870,7 @@ mod large_teams {
         }
     }
 
-    /// Robots 0..8 on a patch of a formation; a second team of 8 stands 2 km away,
+    /// Robots 0..8 on a patch of a formation; 16 more stand 2 km away,
     /// beyond every lidar and radio. The near robots' every pose and command must be
     /// the same, bit for bit, with and without the far team: a robot's decisions and
     /// work depend only on what is in its range.
@@ -879,7 +879,13 @@ mod large_teams {
         let near: Vec<Vector2<f64>> = (0..8)
             .map(|k| Vector2::new((k % 4) as f64, -((k / 4) as f64)))
             .collect();
-        let far: Vec<Vector2<f64>> = near.iter().map(|v| v + Vector2::new(250.0, 0.0)).collect();
+        // The far team, 250 units either side, leaves the formation's centroid where it
+        // was to the bit (integer coordinates), so that the near robots' vertices are the
+        // same numbers in both runs.
+        let far: Vec<Vector2<f64>> = [250.0, -250.0]
+            .iter()
+            .flat_map(|dx| near.iter().map(move |v| v + Vector2::new(*dx, 0.0)))
+            .collect();
         let chain = |n: usize| -> Vec<(usize, usize)> {
             (0..n)
                 .flat_map(|i| [(i, i + 1), (i, i + 2)])
@@ -891,13 +897,13 @@ mod large_teams {
             .expect("valid");
         let both: Vec<Vector2<f64>> = near.iter().chain(&far).copied().collect();
         let big = Formation::from_vertices("patch", &both, 8.0)
-            .and_then(|f| f.with_edges(&chain(16)))
+            .and_then(|f| f.with_edges(&chain(24)))
             .expect("valid");
         let poses = |n: usize| -> SpawnSpec {
             SpawnSpec::Poses(
                 (0..n)
                     .map(|i| {
-                        let base = if i < 8 { 0.0 } else { 2000.0 };
+                        let base = 2000.0 * (i / 8) as f64;
                         [
                             base + 12.0 * (i % 8 % 3) as f64,
                             11.0 * (i % 8 / 3) as f64,
@@ -956,14 +962,22 @@ mod large_teams {
 
     #[test]
     fn a_box_spawn_is_redrawn_until_its_sensing_graph_is_connected() {
-        let s = realistic(Formation::ring(16, 8.0).expect("valid"), 3, 1);
-        let mut sparse = s.clone();
-        sparse.lidar.range_max = 12.0;
-        let (poses, resamples) = formation_sim::run::spawn_poses(&sparse).expect("spawns");
-        assert!(formation_sim::run::sensing_graph_connected(&poses, 12.0));
+        // 16 tanks in 60 m × 60 m with a 20 m lidar: about a third of uniform draws are
+        // connected, so most seeds need a redraw.
+        let mut redrawn = 0;
+        for seed in 0..10 {
+            let mut s = realistic(Formation::ring(16, 8.0).expect("valid"), seed, 1);
+            s.lidar.range_max = 20.0;
+            let (poses, resamples) = formation_sim::run::spawn_poses(&s).expect("spawns");
+            assert!(
+                formation_sim::run::sensing_graph_connected(&poses, 20.0),
+                "seed {seed}"
+            );
+            redrawn += usize::from(resamples > 0);
+        }
         assert!(
-            resamples > 0,
-            "at 12 m a first draw of 16 in 60 m × 60 m is rarely connected"
+            redrawn > 0,
+            "no seed needed a redraw: the connectivity test did nothing"
         );
     }
 }
