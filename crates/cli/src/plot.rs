@@ -125,11 +125,21 @@ fn draw(
         Swatch::Ring(RGBColor(120, 120, 120)),
         "target shape (aligned)".to_owned(),
     )];
-    entries.extend((0..rec.tracks.len()).map(|i| {
-        (
-            Swatch::Line(COLOURS[i % COLOURS.len()]),
-            format!("robot {i}"),
-        )
+    // A large team shares the colours: one entry per colour then, or the legend would
+    // take the trajectories' room.
+    let robots = rec.tracks.len();
+    let colours = COLOURS.len();
+    entries.extend((0..robots.min(colours)).map(|i| {
+        let same: Vec<String> = (i..robots)
+            .step_by(colours)
+            .map(|k| k.to_string())
+            .collect();
+        let label = match same.len() {
+            1 => format!("robot {i}"),
+            2 | 3 => format!("robots {}", same.join(", ")),
+            _ => format!("robots {}, …", same[..3].join(", ")),
+        };
+        (Swatch::Line(COLOURS[i % colours]), label)
     }));
     entries.push((Swatch::Cross, "start".to_owned()));
     entries.push((Swatch::Triangle, "final pose, hull heading".to_owned()));
