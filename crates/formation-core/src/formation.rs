@@ -274,6 +274,12 @@ impl Formation {
         self.scale * (self.unit_vertices[i] - self.unit_vertices[j]).norm()
     }
 
+    /// Robot `i`'s target position in the formation frame (metres), or None past the
+    /// end; the same value as `target_positions()[i]`, without building the whole list.
+    pub fn target_position(&self, i: RobotId) -> Option<Vector2<f64>> {
+        self.unit_vertices.get(i).map(|u| u * self.scale)
+    }
+
     /// Target positions in a formation frame (metres, centroid at the origin).
     pub fn target_positions(&self) -> Vec<Vector2<f64>> {
         self.unit_vertices.iter().map(|u| u * self.scale).collect()

@@ -122,27 +122,24 @@ pub fn slot(
     neighbours: &[NeighbourView],
     (c, s): (f64, f64),
 ) -> Option<Vector2<f64>> {
-    let targets = formation.target_positions();
+    // Per neighbour, not per robot of the team: a robot's work must not grow with
+    // robots it does not see.
     let rotate = |q: Vector2<f64>| Vector2::new(c * q.x - s * q.y, s * q.x + c * q.y);
-    let q_me = rotate(*targets.get(me)?);
-    let mut seen = vec![false; targets.len()];
-    seen[me] = true;
+    let q_i = formation.target_position(me)?;
+    let q_me = rotate(q_i);
     // Offsets p_j − R q_j, weighted, mine first (p = 0, weight 1). A neighbour's offset
     // is off by about (frame error) × |q_j − q_i|, so neighbours far apart in the shape
     // weigh less: 1 / max(1, |q_j − q_i| / S)². Weights keep it a consensus on a
-    // (weighted) connected graph.
+    // (weighted) connected graph. A robot named twice counts once (its first view).
     let scale = formation.scale();
-    let q_i = targets[me];
     let mut offsets: Vec<(Vector2<f64>, f64)> = vec![(-q_me, 1.0)];
-    for n in neighbours {
-        if n.id < targets.len() && !seen[n.id] {
-            seen[n.id] = true;
-            let apart = ((targets[n.id] - q_i).norm() / scale).max(1.0);
-            offsets.push((
-                n.position_in_body - rotate(targets[n.id]),
-                1.0 / (apart * apart),
-            ));
-        }
+    for (k, n) in neighbours.iter().enumerate() {
+        let repeated = n.id == me || neighbours[..k].iter().any(|m| m.id == n.id);
+        let Some(q_j) = formation.target_position(n.id).filter(|_| !repeated) else {
+            continue;
+        };
+        let apart = ((q_j - q_i).norm() / scale).max(1.0);
+        offsets.push((n.position_in_body - rotate(q_j), 1.0 / (apart * apart)));
     }
     if offsets.len() < 2 {
         // Nobody named: no offset to agree with.
