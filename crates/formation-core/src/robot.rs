@@ -376,8 +376,31 @@ fn neighbour_frames(
         .collect()
 }
 
+/// The parts of a robot's tick, reported in order to the probe of
+/// [`Robot::step_probed`] as each one ends (a profiler reads a clock there; this crate
+/// reads none).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Stage {
+    /// Orders applied and the radio inbox filed; at the end, the report to broadcast built.
+    Radio,
+    /// Scan → detections ([`detect`]).
+    Perception,
+    /// Detections named ([`Associator::update`]).
+    Association,
+    /// Frame, slot, law, safety layers, drive and turret: the command.
+    Law,
+}
+
 impl Controller for Robot {
     fn step(&mut self, input: RobotInput) -> RobotOutput {
+        self.step_probed(input, |_| {})
+    }
+}
+
+impl Robot {
+    /// [`Controller::step`], calling `probe` as each [`Stage`] ends (`Radio` twice: the
+    /// inbox at the start, the report at the end). The output does not depend on the probe.
+    pub fn step_probed(&mut self, input: RobotInput, mut probe: impl FnMut(Stage)) -> RobotOutput {
         for order in input.orders {
             if order.formation.len() == self.config.formation.len() {
                 if needs_common_frame(&order.formation) && self.frame.is_none() {
@@ -389,11 +412,14 @@ impl Controller for Robot {
             }
         }
         self.hear(input.tick, input.inbox);
+        probe(Stage::Radio);
         let detections = detect(&input.scan, &self.config.perception);
+        probe(Stage::Perception);
         let reports: Vec<&PeerReport> = self.latest.values().map(|h| &*h.report).collect();
         let identities = self
             .associator
             .update(&detections, input.odometry, &reports);
+        probe(Stage::Association);
         let neighbours: Vec<NeighbourView> = detections
             .iter()
             .zip(&identities)
@@ -496,6 +522,7 @@ impl Controller for Robot {
         }
         // Feed the hull's own turn forward so the turret holds its world direction.
         let turret_rate = self.turret_rate(&neighbours, input.turret_in_body) - command.yaw_rate;
+        probe(Stage::Law);
         let broadcast = PeerReport {
             from: self.config.id,
             sender_tick: input.tick,
@@ -505,6 +532,7 @@ impl Controller for Robot {
             turret_in_body: input.turret_in_body,
             frame_in_body: self.frame.map(|f| [f.x_axis_in_body.x, f.x_axis_in_body.y]),
         };
+        probe(Stage::Radio);
         RobotOutput {
             command,
             turret_rate,

@@ -11,6 +11,7 @@
 //! - [`log`]: MCAP logging with Foxglove schemas, written on a logger thread.
 //! - [`live`]: the same messages served live over the Foxglove WebSocket protocol.
 //! - [`mcap_walk`]: walking an MCAP file's records, trusting nothing in it.
+//! - [`profile`]: where a tick's time goes, and the floor (`formation bench`).
 //! - [`log_reader`]: reading a log back (topics, counts, errors recomputed).
 //! - [`recover`]: rewriting the complete chunks of a damaged log into a finished file.
 //! - [`run`](mod@run): the runner, its [`run::Observer`] hook and the [`run::RunSummary`].
@@ -28,6 +29,7 @@ pub mod live;
 pub mod log;
 pub mod log_reader;
 pub mod mcap_walk;
+pub mod profile;
 pub mod radio;
 pub mod recover;
 pub mod run;

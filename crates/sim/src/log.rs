@@ -120,11 +120,56 @@ struct Channels {
     command: Vec<u16>,
 }
 
+/// What the logger thread spent its time on (for `formation bench`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LogStats {
+    /// Messages written.
+    pub messages: u64,
+    /// Message bytes before compression.
+    pub message_bytes: u64,
+    /// Time the logger thread was busy (not waiting for records): MCAP framing,
+    /// compression and writing, s.
+    pub busy_s: f64,
+    /// Of `busy_s`, time in the file's write, seek and flush calls, s.
+    pub write_s: f64,
+}
+
+/// A file that counts the time spent in its own calls.
+struct TimedFile {
+    file: File,
+    spent: std::time::Duration,
+}
+
+impl TimedFile {
+    fn timed<T>(&mut self, f: impl FnOnce(&mut File) -> T) -> T {
+        let started = std::time::Instant::now();
+        let out = f(&mut self.file);
+        self.spent += started.elapsed();
+        out
+    }
+}
+
+impl std::io::Write for TimedFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.timed(|f| f.write(buf))
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.timed(|f| f.flush())
+    }
+}
+
+impl std::io::Seek for TimedFile {
+    fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+        self.timed(|f| f.seek(pos))
+    }
+}
+
 /// An observer that writes the run to an MCAP file.
 pub struct McapLogger {
     path: PathBuf,
     tx: Option<Sender<Record>>,
-    thread: Option<JoinHandle<Result<(), LogError>>>,
+    thread: Option<JoinHandle<Result<LogStats, LogError>>>,
+    stats: LogStats,
     channels: Channels,
     flush_every_ticks: u64,
     specs: Vec<ChannelSpec>,
@@ -207,7 +252,10 @@ impl McapLogger {
             // A chunk ends at 4 MiB or at the next flush, whichever comes first: fewer
             // chunks, so a smaller chunk index held until the summary is written.
             .chunk_size(Some(4 << 20))
-            .create(BufWriter::new(file))
+            .create(BufWriter::new(TimedFile {
+                file,
+                spent: std::time::Duration::ZERO,
+            }))
             .map_err(mc)?;
         let n = scenario.formation.len();
         let no_meta = BTreeMap::new();
@@ -296,14 +344,21 @@ impl McapLogger {
         let thread_path = path.clone();
         let thread = std::thread::Builder::new()
             .name("mcap-logger".to_owned())
-            .spawn(move || -> Result<(), LogError> {
+            .spawn(move || -> Result<LogStats, LogError> {
                 let mc = |source| LogError::Mcap {
                     path: thread_path.clone(),
                     source,
                 };
                 let mut sequence = 0u32;
                 let mut result = Ok(());
+                let mut stats = LogStats::default();
+                let mut busy = std::time::Duration::ZERO;
                 for record in rx {
+                    let started = std::time::Instant::now();
+                    if let Record::Message { data, .. } = &record {
+                        stats.messages += 1;
+                        stats.message_bytes += data.len() as u64;
+                    }
                     let step = match record {
                         Record::Message {
                             channel,
@@ -322,20 +377,26 @@ impl McapLogger {
                         Record::Flush => writer.flush(),
                         Record::Metadata(m) => writer.write_metadata(&m),
                     };
+                    busy += started.elapsed();
                     if let Err(e) = step {
                         result = Err(mc(e));
                         break;
                     }
                 }
                 // Finish even after an error: whatever chunks were complete stay readable.
+                let started = std::time::Instant::now();
                 let finished = writer.finish().map(|_| ()).map_err(mc);
-                result.and(finished)
+                busy += started.elapsed();
+                stats.busy_s = busy.as_secs_f64();
+                stats.write_s = writer.into_inner().get_ref().spent.as_secs_f64();
+                result.and(finished).map(|()| stats)
             })
             .map_err(io)?;
         Ok(Self {
             path,
             tx: Some(tx),
             thread: Some(thread),
+            stats: LogStats::default(),
             channels: Channels {
                 tf,
                 scene,
@@ -369,9 +430,14 @@ impl McapLogger {
     }
 
     /// Write the summary section, close the file and join the logger thread.
-    pub fn finish(mut self) -> Result<PathBuf, LogError> {
+    pub fn finish(self) -> Result<PathBuf, LogError> {
+        self.finish_with_stats().map(|(path, _)| path)
+    }
+
+    /// [`McapLogger::finish`], also saying what the logger thread spent its time on.
+    pub fn finish_with_stats(mut self) -> Result<(PathBuf, LogStats), LogError> {
         self.close()?;
-        Ok(self.path.clone())
+        Ok((self.path.clone(), self.stats))
     }
 
     fn close(&mut self) -> Result<(), LogError> {
@@ -379,12 +445,12 @@ impl McapLogger {
             live.stop();
         }
         self.tx = None;
-        match self.thread.take() {
-            Some(handle) => handle
+        if let Some(handle) = self.thread.take() {
+            self.stats = handle
                 .join()
-                .map_err(|_| LogError::Thread(self.path.clone()))?,
-            None => Ok(()),
+                .map_err(|_| LogError::Thread(self.path.clone()))??;
         }
+        Ok(())
     }
 
     fn send(&self, channel: u16, time_ns: u64, data: Vec<u8>) {

@@ -159,6 +159,19 @@ pub struct Timing {
     pub actor_round_trip_us: f64,
     /// Time spent casting lidar rays, s.
     pub lidar_s: f64,
+    /// Time in the simulator's side of the radio (delivery, placement, broadcast), s.
+    pub radio_s: f64,
+    /// Time waiting for the robots: sending inputs and collecting answers, the robots'
+    /// own work included, the metrics computed meanwhile excluded, s.
+    pub exchange_s: f64,
+    /// Time computing ground-truth metrics (distance and shape errors, clearance, turret
+    /// error), s.
+    pub metrics_s: f64,
+    /// Time in the observers (for the MCAP logger: encoding each tick's messages and
+    /// queueing them), s.
+    pub observer_s: f64,
+    /// Time applying commands and stepping rapier (contacts and odometry included), s.
+    pub physics_s: f64,
 }
 
 /// The outcome of a run. Distances in metres; `_rel` = divided by the formation scale.
@@ -465,7 +478,7 @@ pub fn run_with(
             break;
         }
         let poses = world.poses();
-        let lidar_started = Instant::now();
+        let mut clock = Instant::now();
         let mut scans = Vec::with_capacity(n);
         for (i, lidar) in lidars.iter_mut().enumerate() {
             let (scan, stats) = lidar.scan(&world, i, &poses[i]);
@@ -473,8 +486,9 @@ pub fn run_with(
             beams += stats.beams;
             scans.push(scan);
         }
-        timing.lidar_s += lidar_started.elapsed().as_secs_f64();
+        timing.lidar_s += lap(&mut clock);
         let inboxes = radio.deliver(tick, n);
+        timing.radio_s += lap(&mut clock);
         let mut orders = Vec::new();
         while let Some(due) = scenario
             .schedule
@@ -508,15 +522,18 @@ pub fn run_with(
             .collect();
         let exchange_started = Instant::now();
         let mut newly_failed = team.send(tick, inputs);
+        timing.exchange_s += lap(&mut clock);
         // Ground-truth metrics while the robots think.
         let positions: Vec<Vector2<f64>> = poses.iter().map(Pose2D::position).collect();
         let errors = metrics::distance_errors(&formation, &positions);
         let shape_error = (n <= PER_TICK_SHAPE_ERROR_MAX_ROBOTS)
             .then(|| metrics::shape_error(&formation, &positions));
         let clearance = world.min_clearance();
+        timing.metrics_s += lap(&mut clock);
         let (outputs, late_failures) = team.collect(tick, timeout);
         newly_failed.extend(late_failures);
         round_trip_total += exchange_started.elapsed();
+        timing.exchange_s += lap(&mut clock);
         for (robot, why) in newly_failed {
             let reason = match why {
                 RobotFailure::Died => "robot thread ended (panicked)".to_owned(),
@@ -537,6 +554,7 @@ pub fn run_with(
                 radio.broadcast(tick, i, &out.broadcast);
             }
         }
+        timing.radio_s += lap(&mut clock);
 
         if tick == 0 {
             lyapunov_initial = errors.lyapunov;
@@ -545,6 +563,7 @@ pub fn run_with(
         let turrets: Vec<f64> = (0..n).map(|i| world.turret(i)).collect();
         let turret_error = turret_error(scenario.turret.mode, &poses, &turrets);
         last_turret_error = turret_error;
+        timing.metrics_s += lap(&mut clock);
         observer.on_tick(&TickRecord {
             tick,
             time_ns: tick * dt_ns,
@@ -574,6 +593,7 @@ pub fn run_with(
             window_start = None;
             converged_step = None;
         }
+        timing.observer_s += lap(&mut clock);
 
         let commands: Vec<DriveCommand> = outputs
             .iter()
@@ -598,6 +618,7 @@ pub fn run_with(
                 rotation: crate::world::wrap_angle(after[i].heading - poses[i].heading),
             };
         }
+        timing.physics_s += lap(&mut clock);
         last_errors = errors;
         final_poses = poses;
         steps_run = tick + 1;
@@ -649,6 +670,15 @@ pub fn run_with(
         interrupted,
         timing,
     })
+}
+
+/// Seconds since `*clock`, which moves on to now: consecutive laps time consecutive
+/// phases of a tick.
+fn lap(clock: &mut Instant) -> f64 {
+    let now = Instant::now();
+    let s = now.duration_since(*clock).as_secs_f64();
+    *clock = now;
+    s
 }
 
 /// Worst turret error, rad, from ground truth (None in `hold` mode).
