@@ -255,7 +255,7 @@ fn paper_run(repeat: usize, pin: bool) -> anyhow::Result<()> {
     print_breakdown(&[(4, phases(&with_log, ticks))]);
     if let Some(log) = &with_log.log {
         println!(
-            "logger thread (overlaps the loop): {} messages, {:.1} MB; busy {:.1} us per tick, of which file writes {:.1} us (the rest: MCAP framing and zstd)",
+            "logger thread (overlaps the loop): {} messages, {:.1} MB; busy {:.1} us per tick, of which file writes {:.1} us (the rest: encoding, MCAP framing, zstd)",
             log.messages,
             log.message_bytes as f64 / 1e6,
             log.busy_s * 1e6 / ticks,

@@ -1,8 +1,9 @@
 //! MCAP logging with Foxglove's well-known schemas, written off the control loop.
 //!
-//! [`McapLogger`] is an [`Observer`]: on the sim thread it encodes each tick into
-//! protobuf/JSON messages (cheap) and hands them over a channel to a logger thread that
-//! compresses and writes them (the slow part). Every `flush_every_ticks` the logger ends
+//! [`McapLogger`] is an [`Observer`]: on the sim thread it copies what the log needs of
+//! each tick and hands it over a bounded channel to a logger thread that encodes it into
+//! protobuf/JSON messages, compresses and writes them, overlapping the control loop (with
+//! `--live` the messages are encoded on the sim thread, which feeds the viewer). Every `flush_every_ticks` the logger ends
 //! the current chunk and flushes the file, so a killed process leaves every completed
 //! chunk recoverable. [`McapLogger::finish`] writes the summary; dropping the logger
 //! without calling it finishes the file too (on error paths), so what was logged is
@@ -44,10 +45,23 @@ use crate::Scenario;
 use crate::live::{ChannelSpec, LiveError, LiveOptions, LiveServer};
 use crate::run::{Event, Observer, TickRecord};
 
-/// Records the queue to the logger thread holds at most (about 250 ticks of a 4-robot
-/// run, a few MB). When the writer falls behind, the simulation loop waits for it: a log
-/// never loses a message, and memory stays bounded whatever the run's length.
-pub const QUEUE_RECORDS: usize = 4096;
+/// Messages the queue to the logger thread holds at most, counted as the messages its
+/// ticks will be encoded into (about 240 ticks of a 4-robot run, a few MB). When the writer
+/// falls behind, the simulation loop waits for it: a log never loses a message, and memory
+/// stays bounded whatever the run's length.
+pub const QUEUE_MESSAGES: usize = 4096;
+
+/// Messages one tick of `robots` robots is logged as: `/tf`, `/scene`, `/metrics`,
+/// `/ground_truth`, and each robot's scan, detections and command.
+pub fn messages_per_tick(robots: usize) -> usize {
+    3 * robots + 4
+}
+
+/// Records (a tick, an event or a flush each) the queue to the logger thread holds for a
+/// run of `robots` robots: [`QUEUE_MESSAGES`] worth of ticks, at least 2.
+pub fn queue_capacity(robots: usize) -> usize {
+    (QUEUE_MESSAGES / messages_per_tick(robots)).max(2)
+}
 
 /// Why logging failed.
 #[derive(Debug, Error)]
@@ -105,10 +119,13 @@ enum Record {
         time_ns: u64,
         data: Vec<u8>,
     },
+    /// A tick to encode (on the logger thread) into its messages.
+    Tick(Box<TickData>),
     Flush,
     Metadata(mcap::records::Metadata),
 }
 
+#[derive(Clone)]
 struct Channels {
     tf: u16,
     scene: u16,
@@ -127,8 +144,8 @@ pub struct LogStats {
     pub messages: u64,
     /// Message bytes before compression.
     pub message_bytes: u64,
-    /// Time the logger thread was busy (not waiting for records): MCAP framing,
-    /// compression and writing, s.
+    /// Time the logger thread was busy (not waiting for records): encoding ticks into
+    /// messages, MCAP framing, compression and writing, s.
     pub busy_s: f64,
     /// Of `busy_s`, time in the file's write, seek and flush calls, s.
     pub write_s: f64,
@@ -170,16 +187,108 @@ pub struct McapLogger {
     tx: Option<Sender<Record>>,
     thread: Option<JoinHandle<Result<LogStats, LogError>>>,
     stats: LogStats,
-    channels: Channels,
+    encoder: TickEncoder,
     flush_every_ticks: u64,
     specs: Vec<ChannelSpec>,
     live: Option<LiveServer>,
     /// The run's constant metadata (law, seed, dt, threshold), repeated with each
     /// formation record.
     run_metadata: BTreeMap<String, String>,
-    hull: (f64, f64),
-    mount: (f64, f64),
     dt_ns: u64,
+}
+
+/// What encoding a tick needs besides the tick: channel ids and the drawn sizes.
+#[derive(Clone)]
+struct TickEncoder {
+    channels: Channels,
+    /// Hull length and width, m.
+    hull: (f64, f64),
+    /// Lidar mount on the hull, m.
+    mount: (f64, f64),
+}
+
+/// What the log needs of a robot's output.
+struct OutputData {
+    detections: Vec<formation_core::perception::Detection>,
+    identities: Vec<Option<formation_core::RobotId>>,
+    command: formation_core::law::DriveCommand,
+    velocity_in_body: [f64; 2],
+}
+
+/// A tick as the log needs it, owned, so that it can be encoded on the logger thread.
+struct TickData {
+    tick: u64,
+    time_ns: u64,
+    poses: Vec<crate::world::Pose2D>,
+    turrets: Vec<f64>,
+    scans: Vec<formation_core::perception::LidarScan>,
+    outputs: Vec<Option<OutputData>>,
+    /// The commanded formation's edges `(i, j, target distance)`, m.
+    edges: Vec<(usize, usize, f64)>,
+    /// Its scale S, m.
+    scale: f64,
+    errors: formation_core::metrics::DistanceErrors,
+    shape_error: Option<f64>,
+    contacts: u64,
+    clearance: f64,
+}
+
+impl TickData {
+    fn from_record(r: &TickRecord<'_>) -> Self {
+        let f = r.formation;
+        Self {
+            tick: r.tick,
+            time_ns: r.time_ns,
+            poses: r.poses.to_vec(),
+            turrets: r.turrets.to_vec(),
+            scans: r.scans.to_vec(),
+            outputs: r
+                .outputs
+                .iter()
+                .map(|o| {
+                    o.as_ref().map(|o| OutputData {
+                        detections: o.detections.clone(),
+                        identities: o.identities.clone(),
+                        command: o.command,
+                        velocity_in_body: o.velocity_in_body,
+                    })
+                })
+                .collect(),
+            edges: f
+                .edges()
+                .iter()
+                .map(|&(i, j)| (i, j, f.target_distance(i, j)))
+                .collect(),
+            scale: f.scale(),
+            errors: r.errors,
+            shape_error: r.shape_error,
+            contacts: r.contacts,
+            clearance: r.clearance,
+        }
+    }
+}
+
+/// Encode `message` and hand it to `emit`.
+fn protobuf(
+    emit: &mut dyn FnMut(u16, u64, Vec<u8>),
+    channel: u16,
+    time_ns: u64,
+    message: &impl Encode,
+) {
+    let mut buf = Vec::with_capacity(message.encoded_len().unwrap_or(256));
+    if message.encode(&mut buf).is_ok() {
+        emit(channel, time_ns, buf);
+    }
+}
+
+/// Serialize `value` and hand it to `emit`.
+fn json_message(
+    emit: &mut dyn FnMut(u16, u64, Vec<u8>),
+    channel: u16,
+    time_ns: u64,
+    value: &serde_json::Value,
+) {
+    emit(channel, time_ns, value.to_string().into_bytes());
 }
 
 // JSON schemas, in the subset Foxglove and Lichtblick parse (their parser is the same
@@ -340,7 +449,22 @@ impl McapLogger {
             })
             .map_err(mc)?;
 
-        let (tx, rx) = bounded::<Record>(QUEUE_RECORDS);
+        let encoder = TickEncoder {
+            channels: Channels {
+                tf,
+                scene,
+                metrics,
+                ground_truth,
+                log,
+                scan,
+                detections,
+                command,
+            },
+            hull: (scenario.hull.length, scenario.hull.width),
+            mount: (scenario.lidar.mount_x, scenario.lidar.mount_y),
+        };
+        let thread_encoder = encoder.clone();
+        let (tx, rx) = bounded::<Record>(queue_capacity(n));
         let thread_path = path.clone();
         let thread = std::thread::Builder::new()
             .name("mcap-logger".to_owned())
@@ -359,12 +483,8 @@ impl McapLogger {
                         stats.messages += 1;
                         stats.message_bytes += data.len() as u64;
                     }
-                    let step = match record {
-                        Record::Message {
-                            channel,
-                            time_ns,
-                            data,
-                        } => {
+                    let mut write =
+                        |writer: &mut mcap::Writer<_>, channel, time_ns, data: &[u8]| {
                             sequence = sequence.wrapping_add(1);
                             let header = mcap::records::MessageHeader {
                                 channel_id: channel,
@@ -372,7 +492,24 @@ impl McapLogger {
                                 log_time: time_ns,
                                 publish_time: time_ns,
                             };
-                            writer.write_to_known_channel(&header, &data)
+                            writer.write_to_known_channel(&header, data)
+                        };
+                    let step = match record {
+                        Record::Message {
+                            channel,
+                            time_ns,
+                            data,
+                        } => write(&mut writer, channel, time_ns, &data),
+                        Record::Tick(tick) => {
+                            let mut written = Ok(());
+                            encode_tick(&thread_encoder, &tick, &mut |channel, time_ns, data| {
+                                stats.messages += 1;
+                                stats.message_bytes += data.len() as u64;
+                                if written.is_ok() {
+                                    written = write(&mut writer, channel, time_ns, &data);
+                                }
+                            });
+                            written
                         }
                         Record::Flush => writer.flush(),
                         Record::Metadata(m) => writer.write_metadata(&m),
@@ -397,22 +534,11 @@ impl McapLogger {
             tx: Some(tx),
             thread: Some(thread),
             stats: LogStats::default(),
-            channels: Channels {
-                tf,
-                scene,
-                metrics,
-                ground_truth,
-                log,
-                scan,
-                detections,
-                command,
-            },
+            encoder,
             flush_every_ticks: 200,
             specs,
             live: None,
             run_metadata,
-            hull: (scenario.hull.length, scenario.hull.width),
-            mount: (scenario.lidar.mount_x, scenario.lidar.mount_y),
             dt_ns: (scenario.dt * 1e9).round() as u64,
         })
     }
@@ -468,14 +594,12 @@ impl McapLogger {
     }
 
     fn send_protobuf(&self, channel: u16, time_ns: u64, message: &impl Encode) {
-        let mut buf = Vec::with_capacity(message.encoded_len().unwrap_or(256));
-        if message.encode(&mut buf).is_ok() {
-            self.send(channel, time_ns, buf);
-        }
-    }
-
-    fn send_json(&self, channel: u16, time_ns: u64, value: &serde_json::Value) {
-        self.send(channel, time_ns, value.to_string().into_bytes());
+        protobuf(
+            &mut |c, t, data| self.send(c, t, data),
+            channel,
+            time_ns,
+            message,
+        );
     }
 }
 
@@ -546,272 +670,288 @@ fn error_colour(error_rel: f64) -> Color {
     }
 }
 
-impl Observer for McapLogger {
-    fn on_tick(&mut self, r: &TickRecord<'_>) {
-        let t = r.time_ns;
-        if let Some(live) = &mut self.live {
-            live.pace(t);
-            live.set_time(t);
-        }
-        let ch = &self.channels;
-        let n = r.poses.len();
-        let mut transforms = Vec::with_capacity(2 * n + 1);
-        // The `formation` frame sits at the team's centroid, axes along the world's, so a
-        // viewer that follows it keeps a moving (patrolling, switching) formation in view.
-        let (cx, cy) = centroid(r.poses);
+/// Encode one tick's messages, in the file's order, handing each to `emit`.
+fn encode_tick(enc: &TickEncoder, r: &TickData, emit: &mut dyn FnMut(u16, u64, Vec<u8>)) {
+    let t = r.time_ns;
+    let ch = &enc.channels;
+    let n = r.poses.len();
+    let mut transforms = Vec::with_capacity(2 * n + 1);
+    // The `formation` frame sits at the team's centroid, axes along the world's, so a
+    // viewer that follows it keeps a moving (patrolling, switching) formation in view.
+    let (cx, cy) = centroid(&r.poses);
+    transforms.push(FrameTransform {
+        timestamp: timestamp(t),
+        parent_frame_id: "world".to_owned(),
+        child_frame_id: FORMATION_FRAME.to_owned(),
+        translation: Some(Vector3 {
+            x: cx,
+            y: cy,
+            z: 0.0,
+        }),
+        rotation: yaw_quaternion(0.0),
+    });
+    for (i, p) in r.poses.iter().enumerate() {
         transforms.push(FrameTransform {
             timestamp: timestamp(t),
             parent_frame_id: "world".to_owned(),
-            child_frame_id: FORMATION_FRAME.to_owned(),
+            child_frame_id: format!("robot_{i}/base_link"),
             translation: Some(Vector3 {
-                x: cx,
-                y: cy,
+                x: p.x,
+                y: p.y,
                 z: 0.0,
             }),
-            rotation: yaw_quaternion(0.0),
+            rotation: yaw_quaternion(p.heading),
         });
-        for (i, p) in r.poses.iter().enumerate() {
-            transforms.push(FrameTransform {
-                timestamp: timestamp(t),
-                parent_frame_id: "world".to_owned(),
-                child_frame_id: format!("robot_{i}/base_link"),
-                translation: Some(Vector3 {
-                    x: p.x,
-                    y: p.y,
-                    z: 0.0,
-                }),
-                rotation: yaw_quaternion(p.heading),
-            });
-            transforms.push(FrameTransform {
-                timestamp: timestamp(t),
-                parent_frame_id: format!("robot_{i}/base_link"),
-                child_frame_id: format!("robot_{i}/turret"),
-                translation: Some(Vector3 {
-                    x: 0.0,
-                    y: 0.0,
-                    z: height::TURRET,
-                }),
-                rotation: yaw_quaternion(r.turrets.get(i).copied().unwrap_or(0.0)),
-            });
-        }
-        self.send_protobuf(ch.tf, t, &FrameTransforms { transforms });
-
-        for (i, scan) in r.scans.iter().enumerate() {
-            let last =
-                scan.angle_min + scan.angle_increment * scan.ranges.len().saturating_sub(1) as f64;
-            let msg = LaserScan {
-                timestamp: timestamp(t),
-                frame_id: format!("robot_{i}/base_link"),
-                pose: pose(self.mount.0, self.mount.1, height::SCAN, 0.0),
-                start_angle: scan.angle_min,
-                end_angle: last,
-                ranges: scan.ranges.clone(),
-                intensities: Vec::new(),
-            };
-            self.send_protobuf(ch.scan[i], t, &msg);
-        }
-
-        for (i, out) in r.outputs.iter().enumerate() {
-            let Some(out) = out else { continue };
-            let spheres = out
-                .detections
-                .iter()
-                .zip(&out.identities)
-                .map(|(d, id)| SpherePrimitive {
-                    pose: pose(
-                        d.centre_in_body.x,
-                        d.centre_in_body.y,
-                        height::DETECTION,
-                        0.0,
-                    ),
-                    size: Some(Vector3 {
-                        x: DETECTION_SIZE,
-                        y: DETECTION_SIZE,
-                        z: DETECTION_SIZE,
-                    }),
-                    color: if id.is_some() {
-                        rgba(0.2, 0.5, 1.0, 0.9)
-                    } else {
-                        rgba(1.0, 0.6, 0.0, 0.9)
-                    },
-                })
-                .collect();
-            // The label goes just south of the detection on a north-up view, the hull's
-            // own id label just north, so neither hides the other or the sphere: a wrong
-            // name reads as "saw 2" under hull 3.
-            let heading = r.poses.get(i).map_or(0.0, |p| p.heading);
-            let (dx, dy) = world_offset_in_body(heading, 0.0, -LABEL_OFFSET);
-            let texts = out
-                .detections
-                .iter()
-                .zip(&out.identities)
-                .map(|(d, id)| TextPrimitive {
-                    pose: pose(
-                        d.centre_in_body.x + dx,
-                        d.centre_in_body.y + dy,
-                        height::LABEL,
-                        0.0,
-                    ),
-                    billboard: true,
-                    font_size: 13.0,
-                    scale_invariant: true,
-                    color: if id.is_some() {
-                        rgba(0.55, 0.75, 1.0, 1.0)
-                    } else {
-                        rgba(1.0, 0.7, 0.2, 1.0)
-                    },
-                    text: id.map_or_else(|| "saw ?".to_owned(), |id| format!("saw {id}")),
-                })
-                .collect();
-            let entity = SceneEntity {
-                timestamp: timestamp(t),
-                frame_id: format!("robot_{i}/base_link"),
-                id: format!("robot_{i}/detections"),
-                spheres,
-                texts,
-                ..Default::default()
-            };
-            self.send_protobuf(
-                ch.detections[i],
-                t,
-                &SceneUpdate {
-                    deletions: vec![],
-                    entities: vec![entity],
-                },
-            );
-            let cmd = json!({
-                "forward": out.command.forward,
-                "lateral": out.command.lateral,
-                "yaw_rate": out.command.yaw_rate,
-                "velocity_in_body": {
-                    "x": out.velocity_in_body[0],
-                    "y": out.velocity_in_body[1],
-                },
-                // -1 for "not named": the viewers' schema subset has no nullable integer.
-                "identities": out
-                    .identities
-                    .iter()
-                    .map(|id| id.map_or(-1, |id| id as i64))
-                    .collect::<Vec<_>>(),
-            });
-            self.send_json(ch.command[i], t, &cmd);
-        }
-
-        // Scene: hulls and turrets per robot, formation edges in the world frame.
-        let mut entities = Vec::with_capacity(n + 1);
-        for i in 0..n {
-            let heading = r.poses.get(i).map_or(0.0, |p| p.heading);
-            let (label_x, label_y) = world_offset_in_body(heading, 0.0, LABEL_OFFSET);
-            entities.push(SceneEntity {
-                timestamp: timestamp(t),
-                frame_id: format!("robot_{i}/base_link"),
-                id: format!("robot_{i}/hull"),
-                cubes: vec![CubePrimitive {
-                    pose: pose(0.0, 0.0, height::HULL / 2.0, 0.0),
-                    size: Some(Vector3 {
-                        x: self.hull.0,
-                        y: self.hull.1,
-                        z: height::HULL,
-                    }),
-                    color: rgba(0.45, 0.5, 0.35, 1.0),
-                }],
-                texts: vec![TextPrimitive {
-                    pose: pose(label_x, label_y, height::LABEL, 0.0),
-                    billboard: true,
-                    font_size: 16.0,
-                    scale_invariant: true,
-                    color: rgba(1.0, 1.0, 1.0, 1.0),
-                    text: format!("{i}"),
-                }],
-                ..Default::default()
-            });
-            entities.push(SceneEntity {
-                timestamp: timestamp(t),
-                frame_id: format!("robot_{i}/turret"),
-                id: format!("robot_{i}/turret"),
-                cubes: vec![CubePrimitive {
-                    pose: pose(0.6, 0.0, 0.0, 0.0),
-                    size: Some(Vector3 {
-                        x: 1.6,
-                        y: 0.2,
-                        z: 0.2,
-                    }),
-                    color: rgba(0.2, 0.2, 0.2, 1.0),
-                }],
-                ..Default::default()
-            });
-        }
-        let f = r.formation;
-        let mut points = Vec::with_capacity(2 * f.edges().len());
-        let mut colors = Vec::with_capacity(2 * f.edges().len());
-        for &(i, j) in f.edges() {
-            let target = f.target_distance(i, j);
-            let (a, b) = (r.poses[i], r.poses[j]);
-            let d = (a.position() - b.position()).norm();
-            let c = error_colour((d - target) / f.scale());
-            points.push(Point3 {
-                x: a.x,
-                y: a.y,
-                z: height::EDGES,
-            });
-            points.push(Point3 {
-                x: b.x,
-                y: b.y,
-                z: height::EDGES,
-            });
-            colors.push(c);
-            colors.push(c);
-        }
-        entities.push(SceneEntity {
+        transforms.push(FrameTransform {
             timestamp: timestamp(t),
-            frame_id: "world".to_owned(),
-            id: "formation/edges".to_owned(),
-            lines: vec![LinePrimitive {
-                r#type: line_primitive::Type::LineList as i32,
-                pose: pose(0.0, 0.0, 0.0, 0.0),
-                thickness: 0.15,
-                scale_invariant: false,
-                points,
-                color: rgba(1.0, 1.0, 1.0, 1.0),
-                colors,
-                indices: vec![],
-            }],
-            ..Default::default()
+            parent_frame_id: format!("robot_{i}/base_link"),
+            child_frame_id: format!("robot_{i}/turret"),
+            translation: Some(Vector3 {
+                x: 0.0,
+                y: 0.0,
+                z: height::TURRET,
+            }),
+            rotation: yaw_quaternion(r.turrets.get(i).copied().unwrap_or(0.0)),
         });
-        self.send_protobuf(
-            ch.scene,
+    }
+    protobuf(emit, ch.tf, t, &FrameTransforms { transforms });
+
+    for (i, scan) in r.scans.iter().enumerate() {
+        let last =
+            scan.angle_min + scan.angle_increment * scan.ranges.len().saturating_sub(1) as f64;
+        let msg = LaserScan {
+            timestamp: timestamp(t),
+            frame_id: format!("robot_{i}/base_link"),
+            pose: pose(enc.mount.0, enc.mount.1, height::SCAN, 0.0),
+            start_angle: scan.angle_min,
+            end_angle: last,
+            ranges: scan.ranges.clone(),
+            intensities: Vec::new(),
+        };
+        protobuf(emit, ch.scan[i], t, &msg);
+    }
+
+    for (i, out) in r.outputs.iter().enumerate() {
+        let Some(out) = out else { continue };
+        let spheres = out
+            .detections
+            .iter()
+            .zip(&out.identities)
+            .map(|(d, id)| SpherePrimitive {
+                pose: pose(
+                    d.centre_in_body.x,
+                    d.centre_in_body.y,
+                    height::DETECTION,
+                    0.0,
+                ),
+                size: Some(Vector3 {
+                    x: DETECTION_SIZE,
+                    y: DETECTION_SIZE,
+                    z: DETECTION_SIZE,
+                }),
+                color: if id.is_some() {
+                    rgba(0.2, 0.5, 1.0, 0.9)
+                } else {
+                    rgba(1.0, 0.6, 0.0, 0.9)
+                },
+            })
+            .collect();
+        // The label goes just south of the detection on a north-up view, the hull's
+        // own id label just north, so neither hides the other or the sphere: a wrong
+        // name reads as "saw 2" under hull 3.
+        let heading = r.poses.get(i).map_or(0.0, |p| p.heading);
+        let (dx, dy) = world_offset_in_body(heading, 0.0, -LABEL_OFFSET);
+        let texts = out
+            .detections
+            .iter()
+            .zip(&out.identities)
+            .map(|(d, id)| TextPrimitive {
+                pose: pose(
+                    d.centre_in_body.x + dx,
+                    d.centre_in_body.y + dy,
+                    height::LABEL,
+                    0.0,
+                ),
+                billboard: true,
+                font_size: 13.0,
+                scale_invariant: true,
+                color: if id.is_some() {
+                    rgba(0.55, 0.75, 1.0, 1.0)
+                } else {
+                    rgba(1.0, 0.7, 0.2, 1.0)
+                },
+                text: id.map_or_else(|| "saw ?".to_owned(), |id| format!("saw {id}")),
+            })
+            .collect();
+        let entity = SceneEntity {
+            timestamp: timestamp(t),
+            frame_id: format!("robot_{i}/base_link"),
+            id: format!("robot_{i}/detections"),
+            spheres,
+            texts,
+            ..Default::default()
+        };
+        protobuf(
+            emit,
+            ch.detections[i],
             t,
             &SceneUpdate {
                 deletions: vec![],
-                entities,
+                entities: vec![entity],
             },
         );
-
-        let mut metrics = json!({
-            "time_s": t as f64 * 1e-9,
-            "lyapunov": r.errors.lyapunov,
-            "max_error": r.errors.max_error,
-            "max_error_rel": r.errors.max_error_rel,
-            "rms_error": r.errors.rms_error,
-            "contacts": r.contacts,
-            "clearance": r.clearance,
-        });
-        // Absent rather than null when not computed: the schema's number has no null.
-        if let Some(shape) = r.shape_error {
-            metrics["shape_error"] = json!(shape);
-        }
-        self.send_json(ch.metrics, t, &metrics);
-        let truth = json!({
-            "tick": r.tick,
-            "poses": r
-                .poses
+        let cmd = json!({
+            "forward": out.command.forward,
+            "lateral": out.command.lateral,
+            "yaw_rate": out.command.yaw_rate,
+            "velocity_in_body": {
+                "x": out.velocity_in_body[0],
+                "y": out.velocity_in_body[1],
+            },
+            // -1 for "not named": the viewers' schema subset has no nullable integer.
+            "identities": out
+                .identities
                 .iter()
-                .map(|p| json!({"x": p.x, "y": p.y, "heading": p.heading}))
+                .map(|id| id.map_or(-1, |id| id as i64))
                 .collect::<Vec<_>>(),
-            "turrets": r.turrets,
         });
-        self.send_json(ch.ground_truth, t, &truth);
+        json_message(emit, ch.command[i], t, &cmd);
+    }
 
+    // Scene: hulls and turrets per robot, formation edges in the world frame.
+    let mut entities = Vec::with_capacity(n + 1);
+    for i in 0..n {
+        let heading = r.poses.get(i).map_or(0.0, |p| p.heading);
+        let (label_x, label_y) = world_offset_in_body(heading, 0.0, LABEL_OFFSET);
+        entities.push(SceneEntity {
+            timestamp: timestamp(t),
+            frame_id: format!("robot_{i}/base_link"),
+            id: format!("robot_{i}/hull"),
+            cubes: vec![CubePrimitive {
+                pose: pose(0.0, 0.0, height::HULL / 2.0, 0.0),
+                size: Some(Vector3 {
+                    x: enc.hull.0,
+                    y: enc.hull.1,
+                    z: height::HULL,
+                }),
+                color: rgba(0.45, 0.5, 0.35, 1.0),
+            }],
+            texts: vec![TextPrimitive {
+                pose: pose(label_x, label_y, height::LABEL, 0.0),
+                billboard: true,
+                font_size: 16.0,
+                scale_invariant: true,
+                color: rgba(1.0, 1.0, 1.0, 1.0),
+                text: format!("{i}"),
+            }],
+            ..Default::default()
+        });
+        entities.push(SceneEntity {
+            timestamp: timestamp(t),
+            frame_id: format!("robot_{i}/turret"),
+            id: format!("robot_{i}/turret"),
+            cubes: vec![CubePrimitive {
+                pose: pose(0.6, 0.0, 0.0, 0.0),
+                size: Some(Vector3 {
+                    x: 1.6,
+                    y: 0.2,
+                    z: 0.2,
+                }),
+                color: rgba(0.2, 0.2, 0.2, 1.0),
+            }],
+            ..Default::default()
+        });
+    }
+    let mut points = Vec::with_capacity(2 * r.edges.len());
+    let mut colors = Vec::with_capacity(2 * r.edges.len());
+    for &(i, j, target) in &r.edges {
+        let (a, b) = (r.poses[i], r.poses[j]);
+        let d = (a.position() - b.position()).norm();
+        let c = error_colour((d - target) / r.scale);
+        points.push(Point3 {
+            x: a.x,
+            y: a.y,
+            z: height::EDGES,
+        });
+        points.push(Point3 {
+            x: b.x,
+            y: b.y,
+            z: height::EDGES,
+        });
+        colors.push(c);
+        colors.push(c);
+    }
+    entities.push(SceneEntity {
+        timestamp: timestamp(t),
+        frame_id: "world".to_owned(),
+        id: "formation/edges".to_owned(),
+        lines: vec![LinePrimitive {
+            r#type: line_primitive::Type::LineList as i32,
+            pose: pose(0.0, 0.0, 0.0, 0.0),
+            thickness: 0.15,
+            scale_invariant: false,
+            points,
+            color: rgba(1.0, 1.0, 1.0, 1.0),
+            colors,
+            indices: vec![],
+        }],
+        ..Default::default()
+    });
+    protobuf(
+        emit,
+        ch.scene,
+        t,
+        &SceneUpdate {
+            deletions: vec![],
+            entities,
+        },
+    );
+
+    let mut metrics = json!({
+        "time_s": t as f64 * 1e-9,
+        "lyapunov": r.errors.lyapunov,
+        "max_error": r.errors.max_error,
+        "max_error_rel": r.errors.max_error_rel,
+        "rms_error": r.errors.rms_error,
+        "contacts": r.contacts,
+        "clearance": r.clearance,
+    });
+    // Absent rather than null when not computed: the schema's number has no null.
+    if let Some(shape) = r.shape_error {
+        metrics["shape_error"] = json!(shape);
+    }
+    json_message(emit, ch.metrics, t, &metrics);
+    let truth = json!({
+        "tick": r.tick,
+        "poses": r
+            .poses
+            .iter()
+            .map(|p| json!({"x": p.x, "y": p.y, "heading": p.heading}))
+            .collect::<Vec<_>>(),
+        "turrets": r.turrets,
+    });
+    json_message(emit, ch.ground_truth, t, &truth);
+}
+
+impl Observer for McapLogger {
+    fn on_tick(&mut self, r: &TickRecord<'_>) {
+        let t = r.time_ns;
+        let data = TickData::from_record(r);
+        if let Some(live) = &mut self.live {
+            live.pace(t);
+            live.set_time(t);
+            // Live: encoded here, where the viewer is fed and paced.
+            let mut messages = Vec::new();
+            encode_tick(&self.encoder, &data, &mut |channel, time_ns, bytes| {
+                messages.push((channel, time_ns, bytes));
+            });
+            for (channel, time_ns, bytes) in messages {
+                self.send(channel, time_ns, bytes);
+            }
+        } else if let Some(tx) = &self.tx {
+            // Encoded on the logger thread, off the control loop.
+            let _ = tx.send(Record::Tick(Box::new(data)));
+        }
         if r.tick % self.flush_every_ticks == self.flush_every_ticks - 1 {
             if let Some(tx) = &self.tx {
                 let _ = tx.send(Record::Flush);
@@ -870,7 +1010,7 @@ impl Observer for McapLogger {
             file: String::new(),
             line: 0,
         };
-        self.send_protobuf(self.channels.log, time_ns, &msg);
+        self.send_protobuf(self.encoder.channels.log, time_ns, &msg);
     }
 }
 
@@ -905,7 +1045,9 @@ mod tests {
         let s = Scenario::new(formation_core::Formation::defensive(8.0).expect("the square"));
         let logger = McapLogger::create(&path, &s).expect("temp file");
         let capacity = logger.tx.as_ref().and_then(|tx| tx.capacity());
-        assert_eq!(capacity, Some(QUEUE_RECORDS));
+        assert_eq!(capacity, Some(queue_capacity(4)));
+        assert!(queue_capacity(4) * messages_per_tick(4) <= QUEUE_MESSAGES);
+        assert_eq!(queue_capacity(1024), 2);
         logger.finish().expect("finished");
         let _ = std::fs::remove_file(&path);
     }
