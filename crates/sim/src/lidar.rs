@@ -1,11 +1,16 @@
 //! Ray-cast lidar with parry, against the *other* hulls only.
 //!
-//! Broad phase: each other hull's bounding circle covers an angular sector as seen from
-//! the sensor; only beams inside some sector are cast (with parry's exact ray–cuboid
+//! Broad phase: a [`HullGrid`] of cells as wide as the lidar's reach, built once per tick,
+//! hands each scan only the hulls in the 3 × 3 cells around its sensor (work per robot
+//! grows with the hulls near it, not with the team); each of those within range covers
+//! an angular sector, its bounding circle, as seen from the sensor; only beams inside some
+//! sector are cast (with parry's exact ray–cuboid
 //! test, against just the hulls whose sector holds the beam). Beams outside every sector
 //! cannot hit and return "no return" without a cast. The robot's own hull is never in
 //! the candidate list. Noise (Gaussian σ), bias and dropout are drawn from the robot's own
 //! seeded stream in beam order, for every beam that hits, so a run replays bit for bit.
+
+use std::collections::HashMap;
 
 use formation_core::perception::LidarScan;
 use rand::Rng;
@@ -21,6 +26,51 @@ pub struct Lidar {
     spec: LidarSpec,
     rng: ChaCha8Rng,
     noise: Normal<f64>,
+}
+
+/// Hull centres by square grid cell, for the lidars' broad phase.
+///
+/// Cells are a little wider than `reach`, so every hull centre within `reach` of a point
+/// lies in the 3 × 3 cells around that point's cell.
+pub struct HullGrid {
+    cell: f64,
+    cells: HashMap<(i64, i64), Vec<usize>>,
+}
+
+impl HullGrid {
+    /// The grid of `world`'s hulls for lidars that see hulls whose centre is within
+    /// `reach` of the sensor (range plus a hull's bounding radius), m.
+    pub fn new(world: &World, reach: f64) -> Self {
+        // The margin keeps rounding in the cell index from losing a hull at the edge.
+        let cell = (reach * (1.0 + 1e-9) + 1e-6).max(1e-3);
+        let mut cells: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
+        for (j, (_, pose)) in world.collider_shape_poses().enumerate() {
+            let key = cell_of(pose.translation.x as f64, pose.translation.y as f64, cell);
+            cells.entry(key).or_default().push(j);
+        }
+        Self { cell, cells }
+    }
+
+    /// The hulls in the 3 × 3 cells around `(x, y)`, in id order, into `out`.
+    fn near(&self, x: f64, y: f64, out: &mut Vec<usize>) {
+        out.clear();
+        let (cx, cy) = cell_of(x, y, self.cell);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                if let Some(members) = self
+                    .cells
+                    .get(&(cx.saturating_add(dx), cy.saturating_add(dy)))
+                {
+                    out.extend_from_slice(members);
+                }
+            }
+        }
+        out.sort_unstable();
+    }
+}
+
+fn cell_of(x: f64, y: f64, cell: f64) -> (i64, i64) {
+    ((x / cell).floor() as i64, (y / cell).floor() as i64)
 }
 
 /// Counters of the work a scan did.
@@ -54,8 +104,55 @@ impl Lidar {
         }
     }
 
-    /// Scan from robot `me` at `pose` in `world`.
+    /// How far from the sensor a hull centre can be and still be seen: the range plus
+    /// the largest hull's bounding radius, m (what [`HullGrid::new`] needs).
+    pub fn reach(&self, world: &World) -> f64 {
+        let radius = world
+            .collider_shape_poses()
+            .map(|(shape, _)| shape.compute_local_bounding_sphere().radius() as f64)
+            .fold(0.0, f64::max);
+        self.spec.range_max + radius
+    }
+
+    /// Scan from robot `me` at `pose` in `world`, every other hull a candidate.
     pub fn scan(&mut self, world: &World, me: usize, pose: &Pose2D) -> (LidarScan, ScanStats) {
+        let all: Vec<usize> = (0..world.len()).collect();
+        self.scan_among(world, &all, me, pose)
+    }
+
+    /// [`Lidar::scan`] with the hulls near the sensor taken from `grid` (built for this
+    /// world with at least this lidar's [`Lidar::reach`]): the same scan, for work that
+    /// grows with the hulls near the sensor.
+    pub fn scan_in(
+        &mut self,
+        world: &World,
+        grid: &HullGrid,
+        me: usize,
+        pose: &Pose2D,
+    ) -> (LidarScan, ScanStats) {
+        let (x, y) = self.origin(pose);
+        let mut near = Vec::new();
+        grid.near(x, y, &mut near);
+        self.scan_among(world, &near, me, pose)
+    }
+
+    /// The sensor's origin in the world for a hull at `pose`, m.
+    fn origin(&self, pose: &Pose2D) -> (f64, f64) {
+        let (sin, cos) = pose.heading.sin_cos();
+        (
+            pose.x + cos * self.spec.mount_x - sin * self.spec.mount_y,
+            pose.y + sin * self.spec.mount_x + cos * self.spec.mount_y,
+        )
+    }
+
+    /// Scan with `hulls` (ids in increasing order) as the only candidates.
+    fn scan_among(
+        &mut self,
+        world: &World,
+        hulls: &[usize],
+        me: usize,
+        pose: &Pose2D,
+    ) -> (LidarScan, ScanStats) {
         let (sin, cos) = pose.heading.sin_cos();
         let origin = (
             pose.x + cos * self.spec.mount_x - sin * self.spec.mount_y,
@@ -66,10 +163,13 @@ impl Lidar {
         let beams = self.spec.beams;
         // Sectors [lo, hi] in sensor angles (relative to angle_min, unwrapped) per hull.
         let mut candidates: Vec<(f64, f64, &dyn Shape, Pose)> = Vec::new();
-        for (j, (shape, hull_pose)) in world.collider_shape_poses().enumerate() {
+        for &j in hulls {
             if j == me {
                 continue;
             }
+            let Some((shape, hull_pose)) = world.collider_shape_pose(j) else {
+                continue;
+            };
             let dx = hull_pose.translation.x as f64 - origin.0;
             let dy = hull_pose.translation.y as f64 - origin.1;
             let dist = dx.hypot(dy);

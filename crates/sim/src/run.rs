@@ -24,7 +24,7 @@ use thiserror::Error;
 
 use crate::{
     actor::{RobotFailure, Team},
-    lidar::Lidar,
+    lidar::{HullGrid, Lidar},
     radio::Radio,
     scenario::{DriveKind, Scenario, SpawnSpec},
     seeds::{Purpose, stream},
@@ -447,6 +447,8 @@ pub fn run_with(
             Lidar::new(&spec, stream(scenario.seed, Purpose::Lidar(i)))
         })
         .collect();
+    // Every lidar has the scenario's range (only biases differ).
+    let reach = lidars.first().map_or(0.0, |l| l.reach(&world));
     let mut radio = Radio::new(&scenario.radio, stream(scenario.seed, Purpose::Radio));
     let mut team = Team::spawn(controllers)?;
     let timeout = Duration::from_millis(scenario.robot_timeout_ms);
@@ -480,8 +482,9 @@ pub fn run_with(
         let poses = world.poses();
         let mut clock = Instant::now();
         let mut scans = Vec::with_capacity(n);
+        let grid = HullGrid::new(&world, reach);
         for (i, lidar) in lidars.iter_mut().enumerate() {
-            let (scan, stats) = lidar.scan(&world, i, &poses[i]);
+            let (scan, stats) = lidar.scan_in(&world, &grid, i, &poses[i]);
             rays_cast += stats.rays_cast;
             beams += stats.beams;
             scans.push(scan);

@@ -46,7 +46,8 @@ pub struct World {
     drive: Vec<DriveState>,
     spec: DriveSpec,
     hull: HullSpec,
-    touching: Vec<bool>,
+    /// Pairs `(i, j)`, `i < j`, touching after the last step, in increasing order.
+    touching: Vec<(usize, usize)>,
     contacts: u64,
     dt: f64,
 }
@@ -69,7 +70,9 @@ impl World {
             let collider =
                 ColliderBuilder::cuboid((hull.length / 2.0) as f32, (hull.width / 2.0) as f32)
                     .density(1000.0)
-                    .friction(0.5);
+                    .friction(0.5)
+                    // The tank's id, so a contact pair names its tanks without a search.
+                    .user_data(bodies.len() as u128);
             let (b, c) = physics.insert(body, collider);
             bodies.push(b);
             colliders.push(c);
@@ -82,7 +85,7 @@ impl World {
             drive: vec![DriveState::default(); n],
             spec: drive.clone(),
             hull: hull.clone(),
-            touching: vec![false; n * n],
+            touching: Vec::new(),
             contacts: 0,
             dt,
         }
@@ -133,6 +136,12 @@ impl World {
         })
     }
 
+    /// Hull collider `j`, for the lidar (None past the last tank).
+    pub(crate) fn collider_shape_pose(&self, j: usize) -> Option<(&dyn Shape, Pose)> {
+        let col = &self.physics.colliders[*self.colliders.get(j)?];
+        Some((col.shape(), *col.position()))
+    }
+
     /// Apply one tick of commands (with limits) and turret rates, then step rapier.
     pub fn step(&mut self, commands: &[DriveCommand], turret_rates: &[f64]) {
         let dv = self.spec.max_accel * self.dt;
@@ -180,7 +189,7 @@ impl World {
 
     fn count_contacts(&mut self) {
         let n = self.len();
-        let mut now = vec![false; n * n];
+        let mut now = Vec::new();
         for (i, &c) in self.colliders.iter().enumerate() {
             for pair in self.physics.narrow_phase.contact_pairs_with(c) {
                 if !pair.has_any_active_contact() {
@@ -191,13 +200,22 @@ impl World {
                 } else {
                     pair.collider1
                 };
-                if let Some(j) = self.colliders.iter().position(|&h| h == other) {
-                    now[i.min(j) * n + i.max(j)] = true;
-                }
+                let Some(j) = self
+                    .physics
+                    .colliders
+                    .get(other)
+                    .map(|o| o.user_data as usize)
+                    .filter(|&j| j < n)
+                else {
+                    continue;
+                };
+                now.push((i.min(j), i.max(j)));
             }
         }
-        for k in 0..n * n {
-            if now[k] && !self.touching[k] {
+        now.sort_unstable();
+        now.dedup();
+        for pair in &now {
+            if self.touching.binary_search(pair).is_err() {
                 self.contacts += 1;
             }
         }
@@ -211,20 +229,35 @@ impl World {
 
     /// Pairs `(i, j)` touching now.
     pub fn touching_pairs(&self) -> Vec<(usize, usize)> {
-        let n = self.len();
-        (0..n)
-            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
-            .filter(|&(i, j)| self.touching[i * n + j])
-            .collect()
+        self.touching.clone()
     }
 
     /// Smallest gap between any two hulls now, m (0 when touching or overlapping).
+    ///
+    /// A sweep along x: hulls in order of x, each paired only with those after it whose x
+    /// is within the best gap so far plus two bounding radii (and a millimetre, against
+    /// rounding); a pair further apart along x cannot be the closest. The gap of each pair
+    /// is computed as before, so the minimum is the same as over all pairs.
     pub fn min_clearance(&self) -> f64 {
         let poses: Vec<(&dyn Shape, Pose)> = self.collider_shape_poses().collect();
         let bound = 0.5 * self.hull.length.hypot(self.hull.width);
+        let mut by_x: Vec<usize> = (0..poses.len()).collect();
+        by_x.sort_by(|&a, &b| {
+            poses[a]
+                .1
+                .translation
+                .x
+                .total_cmp(&poses[b].1.translation.x)
+        });
         let mut best = f64::INFINITY;
-        for i in 0..poses.len() {
-            for j in i + 1..poses.len() {
+        for (rank, &a) in by_x.iter().enumerate() {
+            for &b in &by_x[rank + 1..] {
+                let along_x = (poses[b].1.translation.x - poses[a].1.translation.x) as f64;
+                if along_x - 2.0 * bound >= best + 1e-3 {
+                    break;
+                }
+                // Each pair is measured lower id first, as when every pair was visited.
+                let (i, j) = (a.min(b), a.max(b));
                 let centre_gap = (poses[i].1.translation - poses[j].1.translation).length() as f64;
                 // Bounding circles give a lower bound on the gap; skip pairs that cannot win.
                 if centre_gap - 2.0 * bound >= best {

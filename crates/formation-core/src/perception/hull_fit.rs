@@ -40,31 +40,47 @@ pub fn fit(points: &[Vector2<f64>], length: f64, width: f64, beam_spacing: f64) 
         width,
         beam_spacing,
         line_of_sight,
-        projected: Vec::with_capacity(points.len()),
+        projected: vec![(0.0, 0.0); points.len()],
     };
     // Candidate axes are reached by rotating a unit vector step by step (no sin/cos per
     // candidate), and a candidate stops being scored once its partial cost exceeds the
     // best so far: the result is the same as scoring every candidate in full.
     let x_axis = Vector2::new(1.0, 0.0);
-    let unscored = |yaw, axis| Candidate {
-        centre: points.iter().sum::<Vector2<f64>>() / points.len().max(1) as f64,
-        yaw,
-        axis,
-        cost: f64::INFINITY,
-    };
-    // Unbounded, so only non-finite input (which no scan produces) scores None.
-    let mut best = fitter
-        .place(0.0, x_axis, f64::INFINITY)
-        .unwrap_or(unscored(0.0, x_axis));
     let mut step = pi / COARSE as f64;
     let coarse = rotation(step);
-    let mut axis = x_axis;
+    let mut axes = [x_axis; COARSE];
     for k in 1..COARSE {
-        axis = rotate(coarse, axis);
-        if let Some(candidate) = fitter.place(k as f64 * step, axis, best.cost) {
-            best = candidate;
+        axes[k] = rotate(coarse, axes[k - 1]);
+    }
+    // The coarse search is an argmin over the candidates, the lowest index winning a
+    // tie. Scoring first the two candidates nearest the segment's own direction (a face's
+    // direction is the hull's length or width axis) makes the bound tight early, so the
+    // others stop being scored sooner; the tie rule keeps the winner the one the search in
+    // index order finds.
+    let first = first_guess(points, step);
+    let mut best: Option<(usize, Candidate)> = None;
+    let order = [first, (first + COARSE / 2) % COARSE]
+        .into_iter()
+        .chain((0..COARSE).filter(|&k| k != first && k != (first + COARSE / 2) % COARSE));
+    for k in order {
+        let (bound, tie_wins) = match &best {
+            None => (f64::INFINITY, false),
+            Some((best_k, b)) => (b.cost, k < *best_k),
+        };
+        if let Some(candidate) = fitter.place(k as f64 * step, axes[k], bound, tie_wins) {
+            best = Some((k, candidate));
         }
     }
+    // Unbounded at first, so only non-finite input (which no scan produces) scores None.
+    let mut best = best.map_or_else(
+        || Candidate {
+            centre: points.iter().sum::<Vector2<f64>>() / points.len().max(1) as f64,
+            yaw: 0.0,
+            axis: x_axis,
+            cost: f64::INFINITY,
+        },
+        |(_, b)| b,
+    );
     for _ in 0..REFINEMENTS {
         let (centre, centre_axis) = (best.yaw, best.axis);
         step /= 4.0;
@@ -75,7 +91,7 @@ pub fn fit(points: &[Vector2<f64>], length: f64, width: f64, beam_spacing: f64) 
             down = rotate((fine.0, -fine.1), down);
             let kf = k as f64 * step;
             for (yaw, axis) in [(centre + kf, up), (centre - kf, down)] {
-                if let Some(candidate) = fitter.place(yaw, axis, best.cost) {
+                if let Some(candidate) = fitter.place(yaw, axis, best.cost, false) {
                     best = candidate;
                 }
             }
@@ -85,6 +101,21 @@ pub fn fit(points: &[Vector2<f64>], length: f64, width: f64, beam_spacing: f64) 
         centre: best.centre,
         yaw: best.yaw.rem_euclid(pi),
         cost: best.cost,
+    }
+}
+
+/// The coarse candidate nearest the direction from the first return to the last.
+fn first_guess(points: &[Vector2<f64>], step: f64) -> usize {
+    let (Some(a), Some(b)) = (points.first(), points.last()) else {
+        return 0;
+    };
+    let d = b - a;
+    let yaw = d.y.atan2(d.x).rem_euclid(std::f64::consts::PI);
+    let k = (yaw / step).round();
+    if k.is_finite() {
+        (k as usize) % COARSE
+    } else {
+        0
     }
 }
 
@@ -130,24 +161,46 @@ struct Fitter<'a> {
 
 impl Fitter<'_> {
     /// Place the rectangle with its length along `e1` (the unit vector at `yaw`) and score
-    /// it; None as soon as its cost reaches `bound`.
-    fn place(&mut self, yaw: f64, e1: Vector2<f64>, bound: f64) -> Option<Candidate> {
+    /// it; None as soon as its cost reaches `bound` (passes it, when `tie_wins`).
+    fn place(
+        &mut self,
+        yaw: f64,
+        e1: Vector2<f64>,
+        bound: f64,
+        tie_wins: bool,
+    ) -> Option<Candidate> {
         let e2 = Vector2::new(-e1.y, e1.x);
-        self.projected.clear();
         let (mut min1, mut max1, mut min2, mut max2) = (
             f64::INFINITY,
             f64::NEG_INFINITY,
             f64::INFINITY,
             f64::NEG_INFINITY,
         );
-        for p in self.points {
+        // Comparisons rather than f64::min/max: the same values for finite returns (the
+        // only kind a segment holds), and cheaper in this, the robot's hottest loop.
+        for (p, slot) in self.points.iter().zip(self.projected.iter_mut()) {
             let (a, b) = (p.dot(&e1), p.dot(&e2));
-            self.projected.push((a, b));
-            min1 = min1.min(a);
-            max1 = max1.max(a);
-            min2 = min2.min(b);
-            max2 = max2.max(b);
+            *slot = (a, b);
+            if a < min1 {
+                min1 = a;
+            }
+            if a > max1 {
+                max1 = a;
+            }
+            if b < min2 {
+                min2 = b;
+            }
+            if b > max2 {
+                max2 = b;
+            }
         }
+        let over = |cost: f64| {
+            if tie_wins {
+                cost > bound
+            } else {
+                cost >= bound
+            }
+        };
         // The sensor sits at coordinate 0 on both axes: along an axis whose span of
         // returns contains 0 the face is seen broadside and centred on its returns;
         // otherwise the near corner anchors it.
@@ -174,7 +227,7 @@ impl Fitter<'_> {
         let free = deficit(max1 - min1, self.length, e2) + deficit(max2 - min2, self.width, e1);
         let (ha, hb) = (0.5 * self.length, 0.5 * self.width);
         let mut cost = self.points.len() as f64 * free;
-        if cost >= bound {
+        if over(cost) {
             return None;
         }
         for &(a, b) in &self.projected {
@@ -188,7 +241,7 @@ impl Fitter<'_> {
                 let inside = dx.max(dy);
                 inside * inside
             };
-            if cost >= bound {
+            if over(cost) {
                 return None;
             }
         }
