@@ -162,9 +162,10 @@ pub fn bench(repeat: usize, pin: bool) -> anyhow::Result<()> {
 fn sizes(repeat: usize, pin: bool) -> anyhow::Result<()> {
     println!("sizes: medians of {repeat} runs, 360 beams, noise on, no log, one core");
     println!(
-        "robots  ticks  wall_s(med)  robot_steps/s  us/robot_step  robot_s/wall_s  rays/s      round_trip_us  lidar_s  peak_rss_mb"
+        "robots  ticks  wall_s(med)  robot_steps/s  us/robot_step  ticks_only  robot_s/wall_s  rays/s      round_trip_us  lidar_s  peak_rss_mb"
     );
     let mut per_step = Vec::new();
+    let mut per_step_ticks = Vec::new();
     let mut breakdowns = Vec::new();
     for (n, ticks) in SIZES {
         let s = sized(n, ticks)?;
@@ -173,12 +174,18 @@ fn sizes(repeat: usize, pin: bool) -> anyhow::Result<()> {
         let robot_steps = (n as u64 * r.steps) as f64;
         let us = r.timing.wall_s * 1e6 / robot_steps;
         per_step.push(us);
+        let t = &r.timing;
+        let ticks_s =
+            t.lidar_s + t.radio_s + t.exchange_s + t.metrics_s + t.observer_s + t.physics_s;
+        let us_ticks = ticks_s * 1e6 / robot_steps;
+        per_step_ticks.push(us_ticks);
         println!(
-            "{n:>6}  {:>5}  {:>11.3}  {:>13.0}  {:>13.2}  {:>14.0}  {:>10.3e}  {:>13.1}  {:>7.3}  {:>11}",
+            "{n:>6}  {:>5}  {:>11.3}  {:>13.0}  {:>13.2}  {:>10.2}  {:>14.0}  {:>10.3e}  {:>13.1}  {:>7.3}  {:>11}",
             r.steps,
             r.timing.wall_s,
             robot_steps / r.timing.wall_s,
             us,
+            us_ticks,
             robot_steps * s.dt / r.timing.wall_s,
             r.rays_cast as f64 / r.timing.wall_s,
             r.timing.actor_round_trip_us,
@@ -187,13 +194,18 @@ fn sizes(repeat: usize, pin: bool) -> anyhow::Result<()> {
         );
         breakdowns.push((n, phases(&m, robot_steps)));
     }
-    if let [_, sixteen, sixty_four, two_fifty_six, ..] = per_step[..] {
-        println!(
-            "cost per robot-step vs 16 robots: 64 robots {:.2}×, 256 robots {:.2}× (1.00: each robot's work independent of the team size)",
-            sixty_four / sixteen,
-            two_fifty_six / sixteen
-        );
+    for (what, figures) in [("whole run", &per_step), ("ticks only", &per_step_ticks)] {
+        if let [_, sixteen, sixty_four, two_fifty_six, ..] = figures[..] {
+            println!(
+                "cost per robot-step vs 16 robots ({what}): 64 robots {:.2}×, 256 robots {:.2}× (1.00: each robot's work independent of the team size)",
+                sixty_four / sixteen,
+                two_fifty_six / sixteen
+            );
+        }
     }
+    println!(
+        "ticks_only: the tick loop alone (lidar, radio, exchange with the robots' work, metrics, observers, physics), without the run's setup (spawn, threads) and final summary (the label-free shape error)"
+    );
     println!();
     println!("the same runs by phase, us per robot-step");
     print_breakdown(&breakdowns);

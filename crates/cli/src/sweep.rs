@@ -41,6 +41,10 @@ pub struct SweepReport {
     pub wrong_shape_seeds: Vec<u64>,
     /// Wall time of the sweep, s.
     pub wall_s: f64,
+    /// Runs per wall-clock second.
+    pub runs_per_s: f64,
+    /// Worker threads (jobs), each running one seed at a time.
+    pub jobs: usize,
 }
 
 /// Run seeds `base..base + n` of `scenario` on `jobs` threads; with `pin`, worker `k` and
@@ -129,6 +133,8 @@ pub fn sweep(
             .map(|r| r.seed)
             .collect(),
         wall_s: started.elapsed().as_secs_f64(),
+        runs_per_s: results.len() as f64 / started.elapsed().as_secs_f64().max(1e-9),
+        jobs,
     })
 }
 
@@ -146,13 +152,15 @@ pub fn print(r: &SweepReport) {
         r.not_converged
     );
     println!(
-        "  convergence time p50 {} p99 {}; contacts {} in {} runs; worst clearance {:.2} m; {:.1} s wall",
+        "  convergence time p50 {} p99 {}; contacts {} in {} runs; worst clearance {:.2} m; {:.1} s wall, {:.1} runs/s on {} jobs",
         t(r.converged_step_p50),
         t(r.converged_step_p99),
         r.contacts,
         r.runs_with_contacts,
         r.min_clearance,
-        r.wall_s
+        r.wall_s,
+        r.runs_per_s,
+        r.jobs
     );
     if !r.failed_seeds.is_empty() {
         let shown: Vec<String> = r.failed_seeds.iter().take(20).map(u64::to_string).collect();

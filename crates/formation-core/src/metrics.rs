@@ -125,6 +125,7 @@ fn iterative_labelling(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> f64 {
                     Vector2::new(c * p.x - s * p.y, s * p.x + c * p.y)
                 })
                 .collect();
+            let mut last: Option<Vec<usize>> = None;
             for _ in 0..20 {
                 let costs: Vec<f64> = moved
                     .iter()
@@ -135,6 +136,12 @@ fn iterative_labelling(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> f64 {
                     .enumerate()
                     .map(|(k, c)| c.unwrap_or(k))
                     .collect();
+                // A labelling found twice in a row is a fixed point: the points are already
+                // aligned for it, so every later iteration would find it again (and its
+                // residual, which depends on the labelling alone, is counted).
+                if last.as_ref() == Some(&perm) {
+                    break;
+                }
                 best = best.min(procrustes_residual(a, b, &perm));
                 // Re-align with the optimal proper rotation for this labelling.
                 let (mut dot, mut cross) = (0.0, 0.0);
@@ -148,6 +155,7 @@ fn iterative_labelling(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> f64 {
                     .iter()
                     .map(|p| Vector2::new(c * p.x - s * p.y, s * p.x + c * p.y))
                     .collect();
+                last = Some(perm);
             }
         }
     }

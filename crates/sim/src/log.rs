@@ -357,6 +357,10 @@ impl McapLogger {
         let file = File::create(&path).map_err(io)?;
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
+            // zstd level 1 rather than the default 3: on a 4-tank log about twice as fast
+            // (`zstd -b1` against `-b3` on the chunks of `run defensive --steps 4000`: 338
+            // against 169 MB/s on the loaded VM); that run's file came out no larger.
+            .compression_level(1)
             .profile("")
             // A chunk ends at 4 MiB or at the next flush, whichever comes first: fewer
             // chunks, so a smaller chunk index held until the summary is written.
