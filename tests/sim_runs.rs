@@ -471,6 +471,47 @@ mod determinism {
     }
 }
 
+mod profiling {
+    use super::*;
+
+    /// Profiled robots (the bench's) decide exactly as the plain ones, bit for bit, and
+    /// account for every robot-step with time in every stage.
+    #[test]
+    fn profiled_robots_replay_plain_ones_and_time_every_stage() {
+        let mut s = defensive(Law::Aligned, 3);
+        s.steps = 300;
+        let (mut plain, mut profiled) = (Recorder::default(), Recorder::default());
+        let mut a = run(&s, &mut plain).unwrap();
+        let (controllers, stages) = formation_sim::profile::profiled_controllers(&s).unwrap();
+        let never = AtomicBool::new(false);
+        let mut b = run_with(&s, &mut profiled, &never, Some(controllers)).unwrap();
+        a.timing = Default::default();
+        b.timing = Default::default();
+        assert_eq!(a, b);
+        assert_eq!(plain.fingerprint, profiled.fingerprint);
+        let t = *stages.lock().unwrap();
+        assert_eq!(t.steps, 4 * 300);
+        for (stage, d) in [
+            ("radio", t.radio),
+            ("perception", t.perception),
+            ("association", t.association),
+            ("law", t.law),
+        ] {
+            assert!(d > std::time::Duration::ZERO, "{stage} was never timed");
+        }
+    }
+
+    /// The floor measurements measure something: an idle lockstep tick and a ray cast
+    /// take a positive, finite time.
+    #[test]
+    fn floor_measurements_are_positive() {
+        let us = formation_sim::profile::exchange_floor_us(4, 360, 200).unwrap();
+        assert!(us.is_finite() && us > 0.0, "{us}");
+        let ns = formation_sim::profile::ray_floor_ns(&Default::default(), 10_000);
+        assert!(ns.is_finite() && ns > 0.0, "{ns}");
+    }
+}
+
 mod isolation {
     use super::*;
 
@@ -727,6 +768,53 @@ mod lidar {
         let (scan, stats) = lidar.scan(&w, 0, &me);
         assert!(scan.ranges.iter().all(|r| !r.is_finite()));
         assert_eq!(stats.rays_cast, 0);
+    }
+}
+
+mod lidar_grid {
+    use formation_sim::{
+        lidar::{HullGrid, Lidar},
+        scenario::{DriveSpec, HullSpec, LidarSpec},
+        seeds::{Purpose, stream},
+        world::{Pose2D, World},
+    };
+    use rand::{Rng, SeedableRng};
+
+    /// A scan through the grid broad phase is the scan that considers every hull, bit for
+    /// bit (ranges and work counted), for hulls scattered at and around the lidar range,
+    /// so that cell edges and the range limit are both crossed.
+    #[test]
+    fn grid_scan_equals_the_scan_of_every_hull() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let spec = LidarSpec {
+            range_max: 12.0,
+            ..LidarSpec::default()
+        };
+        for trial in 0..20 {
+            let poses: Vec<Pose2D> = (0..30)
+                .map(|k| Pose2D {
+                    x: (k % 6) as f64 * 7.0 + rng.random_range(-1.0..1.0),
+                    y: (k / 6) as f64 * 7.0 + rng.random_range(-1.0..1.0),
+                    heading: rng.random_range(-3.0..3.0),
+                })
+                .collect();
+            let w = World::new(&poses, &HullSpec::default(), &DriveSpec::default(), 0.05);
+            let probe = Lidar::new(&spec, stream(trial, Purpose::Lidar(0)));
+            let grid = HullGrid::new(&w, probe.reach(&w));
+            for me in 0..poses.len() {
+                let mut all = Lidar::new(&spec, stream(trial, Purpose::Lidar(me)));
+                let mut near = Lidar::new(&spec, stream(trial, Purpose::Lidar(me)));
+                let (a, sa) = all.scan(&w, me, &poses[me]);
+                let (b, sb) = near.scan_in(&w, &grid, me, &poses[me]);
+                assert_eq!(sa, sb, "trial {trial}, robot {me}");
+                let bits = |v: &[f64]| v.iter().map(|r| r.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(&a.ranges),
+                    bits(&b.ranges),
+                    "trial {trial}, robot {me}"
+                );
+            }
+        }
     }
 }
 

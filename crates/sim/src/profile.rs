@@ -90,12 +90,15 @@ impl Drop for ProfiledRobot {
     }
 }
 
+/// Stage totals the profiled robots of a run add to when their threads end.
+pub type SharedStageTimes = Arc<Mutex<StageTimes>>;
+
 /// The scenario's robots, each timing its own stages, and the totals they fill in once
 /// their threads have ended (after the run returns). Their outputs are those of the
 /// plain robots: a profiled run replays a plain one.
 pub fn profiled_controllers(
     scenario: &Scenario,
-) -> Result<(Vec<Box<dyn Controller>>, Arc<Mutex<StageTimes>>), FormationError> {
+) -> Result<(Vec<Box<dyn Controller>>, SharedStageTimes), FormationError> {
     let shared = Arc::new(Mutex::new(StageTimes::default()));
     let mut controllers: Vec<Box<dyn Controller>> = Vec::new();
     for id in 0..scenario.formation.len() {

@@ -281,3 +281,46 @@ pub fn wrap_angle(a: f64) -> f64 {
         w
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The sweep along x finds the gap the search over every pair finds, on crowded and
+    /// sparse random worlds.
+    #[test]
+    fn min_clearance_sweep_equals_every_pair() {
+        let mut state = 99u64;
+        let mut uniform = |lo: f64, hi: f64| {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            lo + (hi - lo) * ((state >> 11) as f64 / (1u64 << 53) as f64)
+        };
+        for (n, side) in [(2, 5.0), (5, 8.0), (40, 30.0), (120, 400.0)] {
+            let poses: Vec<Pose2D> = (0..n)
+                .map(|_| Pose2D {
+                    x: uniform(0.0, side),
+                    y: uniform(0.0, side),
+                    heading: uniform(-3.0, 3.0),
+                })
+                .collect();
+            let w = World::new(&poses, &HullSpec::default(), &DriveSpec::default(), 0.05);
+            let shapes: Vec<(&dyn Shape, Pose)> = w.collider_shape_poses().collect();
+            let mut every = f64::INFINITY;
+            for i in 0..n {
+                for j in i + 1..n {
+                    let d = parry2d::query::distance(
+                        &shapes[i].1,
+                        shapes[i].0,
+                        &shapes[j].1,
+                        shapes[j].0,
+                    )
+                    .map_or(f64::INFINITY, |d| d.distance as f64);
+                    every = every.min(d.max(0.0));
+                }
+            }
+            assert_eq!(w.min_clearance().to_bits(), every.to_bits(), "{n} hulls");
+        }
+    }
+}
