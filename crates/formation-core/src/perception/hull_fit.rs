@@ -40,7 +40,6 @@ pub fn fit(points: &[Vector2<f64>], length: f64, width: f64, beam_spacing: f64) 
         width,
         beam_spacing,
         line_of_sight,
-        projected: vec![(0.0, 0.0); points.len()],
     };
     // Candidate axes are reached by rotating a unit vector step by step (no sin/cos per
     // candidate), and a candidate stops being scored once its partial cost exceeds the
@@ -58,6 +57,7 @@ pub fn fit(points: &[Vector2<f64>], length: f64, width: f64, beam_spacing: f64) 
     // others stop being scored sooner; the tie rule keeps the winner the one the search in
     // index order finds.
     let first = first_guess(points, step);
+    let extremes = coarse_extremes(points, &axes);
     let mut best: Option<(usize, Candidate)> = None;
     let order = [first, (first + COARSE / 2) % COARSE]
         .into_iter()
@@ -67,7 +67,9 @@ pub fn fit(points: &[Vector2<f64>], length: f64, width: f64, beam_spacing: f64) 
             None => (f64::INFINITY, false),
             Some((best_k, b)) => (b.cost, k < *best_k),
         };
-        if let Some(candidate) = fitter.place(k as f64 * step, axes[k], bound, tie_wins) {
+        if let Some(candidate) =
+            fitter.score(k as f64 * step, axes[k], &extremes[k], bound, tie_wins)
+        {
             best = Some((k, candidate));
         }
     }
@@ -102,6 +104,79 @@ pub fn fit(points: &[Vector2<f64>], length: f64, width: f64, beam_spacing: f64) 
         yaw: best.yaw.rem_euclid(pi),
         cost: best.cost,
     }
+}
+
+/// The extremes of the returns' coordinates along a candidate's axes `e1` (length) and
+/// `e2` (`e1` turned a quarter turn counter-clockwise).
+#[derive(Clone, Copy)]
+struct Extremes {
+    min1: f64,
+    max1: f64,
+    min2: f64,
+    max2: f64,
+}
+
+impl Extremes {
+    const EMPTY: Extremes = Extremes {
+        min1: f64::INFINITY,
+        max1: f64::NEG_INFINITY,
+        min2: f64::INFINITY,
+        max2: f64::NEG_INFINITY,
+    };
+
+    /// Widen to hold coordinates `(a, b)`. Comparisons rather than f64::min/max: the same
+    /// values for finite returns (the only kind a segment holds), and cheaper.
+    fn add(&mut self, a: f64, b: f64) {
+        if a < self.min1 {
+            self.min1 = a;
+        }
+        if a > self.max1 {
+            self.max1 = a;
+        }
+        if b < self.min2 {
+            self.min2 = b;
+        }
+        if b > self.max2 {
+            self.max2 = b;
+        }
+    }
+
+    /// Over `points` along `e1` and `e2`.
+    fn of(points: &[Vector2<f64>], e1: Vector2<f64>) -> Self {
+        let e2 = Vector2::new(-e1.y, e1.x);
+        let mut ext = Extremes::EMPTY;
+        for p in points {
+            ext.add(p.dot(&e1), p.dot(&e2));
+        }
+        ext
+    }
+}
+
+/// [`Extremes::of`] for every coarse axis, in one pass over the points: the products are
+/// those of `p.dot(e1)` and `p.dot(e2)`, laid out so that the axes vectorize.
+fn coarse_extremes(points: &[Vector2<f64>], axes: &[Vector2<f64>; COARSE]) -> [Extremes; COARSE] {
+    let cos: [f64; COARSE] = std::array::from_fn(|k| axes[k].x);
+    let sin: [f64; COARSE] = std::array::from_fn(|k| axes[k].y);
+    let (mut min1, mut max1) = ([f64::INFINITY; COARSE], [f64::NEG_INFINITY; COARSE]);
+    let (mut min2, mut max2) = ([f64::INFINITY; COARSE], [f64::NEG_INFINITY; COARSE]);
+    for p in points {
+        for k in 0..COARSE {
+            // p · e1 and p · e2 with e1 = (cos, sin), e2 = (−sin, cos), as nalgebra's dot.
+            let a = p.x * cos[k] + p.y * sin[k];
+            let b = p.x * -sin[k] + p.y * cos[k];
+            // As in Extremes::add.
+            min1[k] = if a < min1[k] { a } else { min1[k] };
+            max1[k] = if a > max1[k] { a } else { max1[k] };
+            min2[k] = if b < min2[k] { b } else { min2[k] };
+            max2[k] = if b > max2[k] { b } else { max2[k] };
+        }
+    }
+    std::array::from_fn(|k| Extremes {
+        min1: min1[k],
+        max1: max1[k],
+        min2: min2[k],
+        max2: max2[k],
+    })
 }
 
 /// The coarse candidate nearest the direction from the first return to the last.
@@ -155,8 +230,6 @@ struct Fitter<'a> {
     beam_spacing: f64,
     /// Unit vector from the sensor towards the returns' centroid.
     line_of_sight: Vector2<f64>,
-    /// The returns' coordinates along the candidate axes.
-    projected: Vec<(f64, f64)>,
 }
 
 impl Fitter<'_> {
@@ -169,31 +242,26 @@ impl Fitter<'_> {
         bound: f64,
         tie_wins: bool,
     ) -> Option<Candidate> {
+        let extremes = Extremes::of(self.points, e1);
+        self.score(yaw, e1, &extremes, bound, tie_wins)
+    }
+
+    /// [`Fitter::place`] with the extremes along the axes already found.
+    fn score(
+        &mut self,
+        yaw: f64,
+        e1: Vector2<f64>,
+        extremes: &Extremes,
+        bound: f64,
+        tie_wins: bool,
+    ) -> Option<Candidate> {
         let e2 = Vector2::new(-e1.y, e1.x);
-        let (mut min1, mut max1, mut min2, mut max2) = (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        );
-        // Comparisons rather than f64::min/max: the same values for finite returns (the
-        // only kind a segment holds), and cheaper in this, the robot's hottest loop.
-        for (p, slot) in self.points.iter().zip(self.projected.iter_mut()) {
-            let (a, b) = (p.dot(&e1), p.dot(&e2));
-            *slot = (a, b);
-            if a < min1 {
-                min1 = a;
-            }
-            if a > max1 {
-                max1 = a;
-            }
-            if b < min2 {
-                min2 = b;
-            }
-            if b > max2 {
-                max2 = b;
-            }
-        }
+        let Extremes {
+            min1,
+            max1,
+            min2,
+            max2,
+        } = *extremes;
         let over = |cost: f64| {
             if tie_wins {
                 cost > bound
@@ -230,7 +298,8 @@ impl Fitter<'_> {
         if over(cost) {
             return None;
         }
-        for &(a, b) in &self.projected {
+        for p in self.points {
+            let (a, b) = (p.dot(&e1), p.dot(&e2));
             let dx = (a - c1).abs() - ha;
             let dy = (b - c2).abs() - hb;
             cost += if dx > 0.0 || dy > 0.0 {
