@@ -87,10 +87,20 @@ fn measure_here(
     })
 }
 
-/// `repeat` runs of `s` (seeds from `s.seed`), the median by wall time.
+/// How the runs whose median is taken differ.
+#[derive(Clone, Copy)]
+enum Seeds {
+    /// The scenario's seed every time (one run, timed `repeat` times).
+    Same,
+    /// Seeds `s.seed`, `s.seed + 1`, …
+    Successive,
+}
+
+/// `repeat` runs of `s`, the median by wall time.
 fn median_of(
     s: &Scenario,
     repeat: usize,
+    seeds: Seeds,
     log: Option<&std::path::Path>,
     pin: bool,
 ) -> anyhow::Result<Measured> {
@@ -98,7 +108,9 @@ fn median_of(
     let mut s = s.clone();
     let first = s.seed;
     for k in 0..repeat {
-        s.seed = first + k as u64;
+        if let Seeds::Successive = seeds {
+            s.seed = first + k as u64;
+        }
         runs.push(measure(&s, log, pin)?);
     }
     runs.sort_by(|a, b| a.wall_s.total_cmp(&b.wall_s));
@@ -160,7 +172,9 @@ pub fn bench(repeat: usize, pin: bool) -> anyhow::Result<()> {
 
 /// Part 1: the size table and its breakdown.
 fn sizes(repeat: usize, pin: bool) -> anyhow::Result<()> {
-    println!("sizes: medians of {repeat} runs, 360 beams, noise on, no log, one core");
+    println!(
+        "sizes: medians of {repeat} runs (seeds 0..{repeat}), 360 beams, noise on, no log, one core"
+    );
     println!(
         "robots  ticks  wall_s(med)  robot_steps/s  us/robot_step  ticks_only  robot_s/wall_s  rays/s      round_trip_us  lidar_s  peak_rss_mb"
     );
@@ -169,7 +183,7 @@ fn sizes(repeat: usize, pin: bool) -> anyhow::Result<()> {
     let mut breakdowns = Vec::new();
     for (n, ticks) in SIZES {
         let s = sized(n, ticks)?;
-        let m = median_of(&s, repeat, None, pin)?;
+        let m = median_of(&s, repeat, Seeds::Successive, None, pin)?;
         let r = &m.summary;
         let robot_steps = (n as u64 * r.steps) as f64;
         let us = r.timing.wall_s * 1e6 / robot_steps;
@@ -244,8 +258,8 @@ fn paper_run(repeat: usize, pin: bool) -> anyhow::Result<()> {
     std::fs::create_dir_all(&dir)?;
     let path = dir.join("bench.mcap");
     let measured = (|| -> anyhow::Result<_> {
-        let with_log = median_of(&s, repeat, Some(&path), pin)?;
-        let without = median_of(&s, repeat, None, pin)?;
+        let with_log = median_of(&s, repeat, Seeds::Same, Some(&path), pin)?;
+        let without = median_of(&s, repeat, Seeds::Same, None, pin)?;
         let (exchange, rays) = std::thread::scope(|scope| {
             scope
                 .spawn(|| floor(pin, s.formation.len(), s.lidar.beams, &s.hull))
@@ -260,7 +274,7 @@ fn paper_run(repeat: usize, pin: bool) -> anyhow::Result<()> {
     let rays_per_tick = with_log.summary.rays_cast as f64 / ticks;
     let floor_us = exchange_us + rays_per_tick * ray_ns * 1e-3;
     println!(
-        "paper run: defensive, seed 1, {} ticks, 4 robots, 360 beams, MCAP log; medians of {repeat} runs (seeds 1..{repeat}), one core for the loop",
+        "paper run: defensive, seed 1, {} ticks, 4 robots, 360 beams, MCAP log; medians of {repeat} runs, one core for the loop",
         with_log.summary.steps
     );
     println!("by phase, us per tick (the loop thread; robot stages from the robots' threads)");
