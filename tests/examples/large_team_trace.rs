@@ -3,7 +3,8 @@
 //! name (checked against ground truth, which only this observer sees).
 //!
 //! `cargo run --release -p formation-tests --example large_team_trace -- scenarios/ring.toml 16 1 6000`
-//! (scenario file, robots, seed, steps).
+//! (scenario file, robots, seed, steps). With `TRACE_NAMES=1` it also prints every wrong
+//! name as it appears or goes.
 
 use formation_core::nalgebra::{Rotation2, Vector2};
 use formation_sim::{
@@ -11,14 +12,57 @@ use formation_sim::{
     scenario_file::ScenarioFile,
 };
 
-struct Trace;
+/// `names`: print every change of the name robot i gives robot j (set by `TRACE_NAMES=1`);
+/// `last`: the name each (observer, truth) pair had last tick.
+struct Trace {
+    names: bool,
+    last: std::collections::BTreeMap<(usize, usize), Option<usize>>,
+}
+
+impl Trace {
+    /// Per observer, the name it gives each robot it detects (nearest hull by ground truth).
+    fn name_changes(&mut self, r: &TickRecord<'_>) {
+        let mut now = std::collections::BTreeMap::new();
+        for (i, out) in r.outputs.iter().enumerate() {
+            let Some(out) = out else { continue };
+            let pose = &r.poses[i];
+            let to_world = Rotation2::new(pose.heading);
+            for (d, id) in out.detections.iter().zip(&out.identities) {
+                let at = pose.position() + to_world * d.centre_in_body;
+                let truth = (0..r.poses.len())
+                    .min_by(|&a, &b| {
+                        (r.poses[a].position() - at)
+                            .norm()
+                            .total_cmp(&(r.poses[b].position() - at).norm())
+                    })
+                    .unwrap_or(0);
+                now.insert((i, truth), *id);
+            }
+        }
+        for (&(i, j), id) in &now {
+            let before = self.last.get(&(i, j)).copied().flatten();
+            if *id != before && (id.is_some_and(|x| x != j) || before.is_some_and(|x| x != j)) {
+                println!(
+                    "  tick {} robot {i} sees {j} at {:.1} m: {before:?} -> {id:?}",
+                    r.tick,
+                    (r.poses[i].position() - r.poses[j].position()).norm()
+                );
+            }
+        }
+        self.last = now;
+    }
+}
 
 impl Observer for Trace {
     fn on_tick(&mut self, r: &TickRecord<'_>) {
+        if self.names {
+            self.name_changes(r);
+        }
         if r.tick % 100 != 0 {
             return;
         }
         let (mut wrong, mut unnamed, mut named) = (0, 0, 0);
+        let mut range_errors: Vec<f64> = Vec::new();
         let mut angles = Vec::new();
         for (i, out) in r.outputs.iter().enumerate() {
             let Some(out) = out else { continue };
@@ -33,6 +77,7 @@ impl Observer for Trace {
                             .total_cmp(&(r.poses[b].position() - at).norm())
                     })
                     .unwrap_or(0);
+                range_errors.push((r.poses[truth].position() - at).norm());
                 match id {
                     Some(id) if *id == truth => named += 1,
                     Some(_) => wrong += 1,
@@ -53,8 +98,23 @@ impl Observer for Trace {
                     .fold(0.0, f64::max)
             })
             .fold(0.0, f64::max);
+        range_errors.sort_by(f64::total_cmp);
+        let centre_p50 = range_errors
+            .get(range_errors.len() / 2)
+            .copied()
+            .unwrap_or(0.0);
+        let centre_p90 = range_errors
+            .get(range_errors.len() * 9 / 10)
+            .copied()
+            .unwrap_or(0.0);
+        let fastest = r
+            .outputs
+            .iter()
+            .flatten()
+            .map(|o| o.velocity_in_body[0].hypot(o.velocity_in_body[1]))
+            .fold(0.0, f64::max);
         println!(
-            "t={:6.1}s max_err={:.3}S rms={:.3}S frame_spread={:.1}deg named={} wrong={} unnamed={} clearance={:.2}",
+            "t={:6.1}s v_max={fastest:.3}m/s centre_err p50={centre_p50:.3} p90={centre_p90:.3}m max_err={:.3}S rms={:.3}S frame_spread={:.1}deg named={} wrong={} unnamed={} clearance={:.2}",
             r.time_ns as f64 * 1e-9,
             r.errors.max_error_rel,
             r.errors.rms_error_rel,
@@ -88,7 +148,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         file.steps = Some(steps.parse()?);
     }
     let scenario = file.into_scenario(path)?;
-    let summary = run(&scenario, &mut Trace)?;
+    let summary = run(
+        &scenario,
+        &mut Trace {
+            names: std::env::var_os("TRACE_NAMES").is_some(),
+            last: Default::default(),
+        },
+    )?;
     println!(
         "converged={} step={:?} final_max_err={:.3}S shape={:.3}S contacts={} resamples={} wall={:.1}s",
         summary.converged,

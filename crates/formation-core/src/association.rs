@@ -223,7 +223,56 @@ impl Associator {
         if free_detections.is_empty() || free_peers.is_empty() {
             return identities;
         }
-        // Signatures once per detection, peer views prepared once per peer (ranges sorted
+        // My named detections this tick, for the peers' names to be checked against.
+        let mine: Vec<(RobotId, Vector2<f64>)> = identities
+            .iter()
+            .zip(detections)
+            .filter_map(|(id, d)| id.map(|id| (id, d.centre_in_body)))
+            .collect();
+        // 2a. Names: a peer that names three robots I name too (me included) is placed
+        // in my frame by them, and so is the detection it stands on. This needs no
+        // shared edge (it may not see me) and is not fooled by symmetric patterns.
+        let located: Vec<(RobotId, usize)> = free_peers
+            .iter()
+            .filter_map(|(id, view)| {
+                let at = view.located_by_names(self.me, &mine, 2.0 * tolerance)?;
+                let k = free_detections
+                    .iter()
+                    .copied()
+                    .filter(|&k| (detections[k].centre_in_body - at).norm() <= self.params.gate)
+                    .min_by(|&a, &b| {
+                        let d = |k: usize| (detections[k].centre_in_body - at).norm();
+                        d(a).total_cmp(&d(b))
+                    })?;
+                Some((*id, k))
+            })
+            .collect();
+        for &(id, k) in &located {
+            // Two peers placed on one detection: one of them is wrong, name neither.
+            if located.iter().filter(|(_, other)| *other == k).count() > 1 {
+                continue;
+            }
+            identities[k] = Some(id);
+            self.tracks.push(Track {
+                id,
+                position_in_body: detections[k].centre_in_body,
+                missed: 0,
+                conflicts: 0,
+            });
+        }
+        let free_detections: Vec<usize> = free_detections
+            .into_iter()
+            .filter(|&k| identities[k].is_none())
+            .collect();
+        let free_peers: Vec<(RobotId, &PeerView)> = free_peers
+            .into_iter()
+            .filter(|(id, _)| !self.tracks.iter().any(|t| t.id == *id))
+            .collect();
+        if free_detections.is_empty() || free_peers.is_empty() {
+            return identities;
+        }
+
+        // 2b. Geometry. Signatures once per detection, peer views prepared once per peer (ranges sorted
         // for a binary search of the shared edge, which rejects most pairs before the
         // costlier geometric check): this match dominates the tick in large teams.
         let signatures: Vec<Signature> = free_detections
@@ -235,7 +284,7 @@ impl Associator {
             .flat_map(|sig| {
                 free_peers
                     .iter()
-                    .map(move |(_, view)| sig.disagreement(view, tolerance))
+                    .map(|(_, view)| sig.disagreement(view, tolerance, self.me, &mine))
             })
             .collect();
         let cols = free_peers.len();
@@ -315,6 +364,10 @@ struct PeerView {
     sorted_ranges: Vec<f64>,
     /// Its detections' centres in its body frame (empty when it radioed no bearings).
     points: Vec<Vector2<f64>>,
+    /// The detections it has named, with their names, in its body frame: what it says
+    /// the team looks like from where it stands (the observer itself included, under
+    /// the observer's id).
+    named: Vec<(RobotId, Vector2<f64>)>,
 }
 
 impl PeerView {
@@ -337,12 +390,109 @@ impl PeerView {
         } else {
             Vec::new()
         };
+        let named = if report.bearings.len() == report.ranges.len()
+            && report.identities.len() == report.ranges.len()
+        {
+            report
+                .identities
+                .iter()
+                .zip(report.ranges.iter().zip(&report.bearings))
+                .filter_map(|(id, (r, b))| {
+                    let id = (*id)?;
+                    (id != report.from && r.is_finite() && b.is_finite())
+                        .then(|| (id, *r * Vector2::new(b.cos(), b.sin())))
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         Self {
             sorted_ranges,
             points,
+            named,
         }
     }
+
+    /// Where this peer stands in my body frame, from the robots we have both named:
+    /// the rigid motion that carries its named points onto mine (me at the origin)
+    /// gives its own origin. None with fewer than [`NAMES_TO_LOCATE`] shared names, or
+    /// when the shared names do not fit one rigid motion within `tolerance` (a wrong
+    /// name on either side).
+    fn located_by_names(
+        &self,
+        me: RobotId,
+        mine: &[(RobotId, Vector2<f64>)],
+        tolerance: f64,
+    ) -> Option<Vector2<f64>> {
+        // Pairs (its frame, my frame).
+        let pairs: Vec<(Vector2<f64>, Vector2<f64>)> = self
+            .named
+            .iter()
+            .filter_map(|(id, theirs)| {
+                if *id == me {
+                    return Some((*theirs, Vector2::zeros()));
+                }
+                mine.iter()
+                    .find(|(m, _)| m == id)
+                    .map(|(_, ours)| (*theirs, *ours))
+            })
+            .collect();
+        if pairs.len() < NAMES_TO_LOCATE {
+            return None;
+        }
+        let count = pairs.len() as f64;
+        let (a0, b0) = pairs
+            .iter()
+            .fold((Vector2::zeros(), Vector2::zeros()), |(a, b), (x, y)| {
+                (a + x, b + y)
+            });
+        let (a0, b0) = (a0 / count, b0 / count);
+        // 2-D Kabsch: the rotation angle maximizing Σ (b − b0) · R (a − a0).
+        let (dot, cross) = pairs.iter().fold((0.0, 0.0), |(d, c), (x, y)| {
+            let (x, y) = (x - a0, y - b0);
+            (d + x.dot(&y), c + x.perp(&y))
+        });
+        let rotation = Rotation2::new(cross.atan2(dot));
+        let fits = pairs
+            .iter()
+            .all(|(x, y)| (rotation * (x - a0) + b0 - y).norm() <= tolerance);
+        fits.then(|| b0 - rotation * a0)
+    }
+
+    /// Whether the names this peer gives contradict mine when its frame is placed on
+    /// mine by `placement` (its point `r` is at `placement(r)` in my frame): a robot we
+    /// both named that is not where I see it (within `tolerance`), or its name for
+    /// what stands where I am is not mine.
+    fn names_contradict(
+        &self,
+        me: RobotId,
+        mine: &[(RobotId, Vector2<f64>)],
+        placement: impl Fn(&Vector2<f64>) -> Vector2<f64>,
+        tolerance: f64,
+    ) -> bool {
+        let (mut agree, mut disagree) = (0usize, 0usize);
+        for (id, theirs) in &self.named {
+            let at = placement(theirs);
+            let ours = if *id == me {
+                Some(Vector2::zeros())
+            } else {
+                mine.iter().find(|(m, _)| m == id).map(|(_, p)| *p)
+            };
+            match ours {
+                Some(p) if (p - at).norm() <= tolerance => agree += 1,
+                Some(_) => disagree += 1,
+                // Named by it, not by me: if it stands where I stand, it is wrong.
+                None if at.norm() <= tolerance => disagree += 1,
+                None => {}
+            }
+        }
+        disagree > agree
+    }
 }
+
+/// Shared names needed to place a peer by names alone (two points fix a rigid motion;
+/// a third checks it).
+const NAMES_TO_LOCATE: usize = 3;
 
 /// What peer j should have measured if my detection k is j: the shared edge |p_k|, me
 /// at −p_k from it, and my nearest other detections at p_m − p_k that j can see (not
@@ -404,8 +554,25 @@ impl Signature {
     /// which accidental range coincidences in random spawns do not fool; what remains
     /// ambiguous is a pattern congruent from several robots, as in the exact square.
     /// A peer that radioed no bearings is matched on its ranges alone.
-    fn disagreement(&self, peer: &PeerView, tolerance: f64) -> f64 {
-        self.best_match(peer, tolerance).cost
+    ///
+    /// A placement under which the peer's names contradict mine (see
+    /// [`PeerView::names_contradict`]) is no match: in a symmetric pattern (a ring, a
+    /// grid) many peers' views fit the same detection, and only names tell them apart.
+    fn disagreement(
+        &self,
+        peer: &PeerView,
+        tolerance: f64,
+        me: RobotId,
+        mine: &[(RobotId, Vector2<f64>)],
+    ) -> f64 {
+        let m = self.best_match(peer, tolerance);
+        let p_k = -self.me_from_k;
+        let contradicted = m.rotation.is_some_and(|(c, s)| {
+            let placement =
+                |r: &Vector2<f64>| p_k + Vector2::new(c * r.x - s * r.y, s * r.x + c * r.y);
+            peer.names_contradict(me, mine, placement, 2.0 * tolerance)
+        });
+        if contradicted { f64::INFINITY } else { m.cost }
     }
 
     /// Whether the peer's report rules out that my detection k is that peer: the shared
@@ -427,6 +594,7 @@ impl Signature {
             return Match {
                 cost: edge_error,
                 unmatched: 0,
+                rotation: None,
             };
         }
         // Scores of my other detections under one placement: (mean capped score, count
@@ -451,12 +619,14 @@ impl Signature {
             return Match {
                 cost: edge_error + mean,
                 unmatched,
+                rotation: None,
             };
         }
         let me_dir = self.me_from_k / self.edge.max(1e-12);
         let mut best = Match {
             cost: f64::INFINITY,
             unmatched: self.others.len(),
+            rotation: None,
         };
         for (a, r_a) in peer.points.iter().enumerate() {
             let candidate_edge_error = (r_a.norm() - self.edge).abs();
@@ -477,7 +647,11 @@ impl Signature {
             }));
             let cost = candidate_edge_error + mean;
             if cost < best.cost {
-                best = Match { cost, unmatched };
+                best = Match {
+                    cost,
+                    unmatched,
+                    rotation: Some((c, s)),
+                };
             }
         }
         best
@@ -490,6 +664,9 @@ struct Match {
     cost: f64,
     /// My other detections with nothing of the peer's within the tolerance.
     unmatched: usize,
+    /// The rotation (cos, sin) from the peer's frame to mine of that placement (the
+    /// peer's origin is then my detection k); None when matched on ranges alone.
+    rotation: Option<(f64, f64)>,
 }
 
 /// Distance from `x` to the nearest value of an ascending list (∞ when empty).

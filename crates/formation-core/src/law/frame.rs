@@ -146,11 +146,14 @@ pub fn slot(
         return None;
     }
     let centre = median(&offsets);
-    // A misnamed neighbour's offset is off by the distance between two vertices; once the
-    // offsets agree, such a stray lies far outside their spread and is left out.
+    // A misnamed neighbour's offset is off by the distance between two vertices, and a
+    // hull half hidden behind another is often fitted half a hull length off (a tenth of
+    // all detections in a converged 16-ring, by ground truth); once the offsets agree,
+    // such strays lie far outside their spread and are left out. The floor keeps
+    // ordinary lidar noise in when the offsets agree to the centimetre.
     let mut spread: Vec<f64> = offsets.iter().map(|(o, _)| (o - centre).norm()).collect();
     spread.sort_by(f64::total_cmp);
-    let limit = (3.0 * spread[spread.len() / 2]).max(0.25 * scale);
+    let limit = (3.0 * spread[spread.len() / 2]).max(OFFSET_FLOOR * scale);
     let (sum, total) = offsets
         .iter()
         .filter(|(o, _)| (o - centre).norm() <= limit)
@@ -159,6 +162,11 @@ pub fn slot(
         });
     (total > 0.0).then(|| q_me + sum / total)
 }
+
+/// Offsets within this fraction of S of the group's median are always kept (see
+/// [`slot`]). At 0.25 S, half-hidden hulls' offsets stayed in and held a converged
+/// 16-ring about 2 % of S out of shape; at 0.05 S the same run settles at 0.8 %.
+pub const OFFSET_FLOOR: f64 = 0.05;
 
 /// Coordinate-wise median of weighted points (weights ignored: a robust centre).
 fn median(points: &[(Vector2<f64>, f64)]) -> Vector2<f64> {
