@@ -687,6 +687,115 @@ mod association {
         }
     }
 
+    /// In a regular 12-gon every robot's view is the same up to rotation, so a
+    /// neighbour that reappears after being hidden fits several peers' reports equally
+    /// well and the geometry alone cannot name it. The names peers radio can: a peer
+    /// whose names put a robot I know where I do not see it is ruled out. Lidar sees 20
+    /// m (two neighbours each side); the radio reaches everyone.
+    #[test]
+    fn peers_names_rename_a_neighbour_in_a_symmetric_ring() {
+        let n = 12;
+        let radius = 8.0 / (2.0 * (std::f64::consts::PI / n as f64).sin());
+        let ring: Vec<Vector2<f64>> = (0..n)
+            .map(|k| {
+                Rotation2::new(std::f64::consts::TAU * k as f64 / n as f64)
+                    * Vector2::new(radius, 0.0)
+            })
+            .collect();
+        // An asymmetric start near the ring, where the geometry names everyone.
+        let offsets: Vec<Vector2<f64>> = {
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+            (0..n)
+                .map(|_| Vector2::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0)))
+                .collect()
+        };
+        let offset = |k: usize| offsets[k];
+        let yaw: Vec<f64> = (0..n).map(|k| 0.4 * k as f64).collect();
+        let scan = |p: &[Vector2<f64>], me: usize| {
+            let body_from_world = Rotation2::new(-yaw[me]);
+            let hulls: Vec<Hull> = (0..p.len())
+                .filter(|&j| j != me)
+                .map(|j| Hull {
+                    centre: body_from_world * (p[j] - p[me]),
+                    yaw: yaw[j] - yaw[me],
+                    length: 2.4,
+                    width: 1.4,
+                })
+                .collect();
+            detect(
+                &synthetic_scan(&hulls, 360, 20.0, |_| 0.0),
+                &PerceptionParams::default(),
+            )
+        };
+        let reports = |p: &[Vector2<f64>], with_names: bool| -> Vec<PeerReport> {
+            (1..n)
+                .map(|j| {
+                    let d = scan(p, j);
+                    PeerReport {
+                        from: j,
+                        ranges: d.iter().map(|x| x.range()).collect(),
+                        bearings: d.iter().map(|x| x.bearing()).collect(),
+                        identities: d
+                            .iter()
+                            .map(|x| with_names.then(|| truth(p, &yaw, j, x.centre_in_body)))
+                            .collect(),
+                        ..PeerReport::default()
+                    }
+                })
+                .collect()
+        };
+        let params = AssociationParams::default();
+        let renamed = |with_names: bool| -> Vec<(usize, Option<usize>)> {
+            let mut assoc = Associator::new(0, n, params.clone());
+            let mut ids = Vec::new();
+            // Five ticks at the asymmetric start, then a walk onto the exact ring in
+            // ten ticks (robot 2 comes into view on the way). No name given is wrong.
+            for tick in 0..15 {
+                let s = (tick.max(5) - 5) as f64 / 10.0;
+                let p: Vec<Vector2<f64>> =
+                    (0..n).map(|k| ring[k] + offset(k) * (1.0 - s)).collect();
+                let d = scan(&p, 0);
+                ids = assoc.update(&d, EgoMotion::default(), &reports(&p, with_names));
+                for (x, id) in d.iter().zip(&ids) {
+                    let truth = truth(&p, &yaw, 0, x.centre_in_body);
+                    assert!(
+                        id.is_none_or(|id| id == truth),
+                        "tick {tick}: {truth} named {id:?}"
+                    );
+                }
+            }
+            // Robot 2 hidden long enough for its track to go, then back.
+            let d = scan(&ring, 0);
+            let hidden: Vec<_> = d
+                .iter()
+                .copied()
+                .filter(|x| truth(&ring, &yaw, 0, x.centre_in_body) != 2)
+                .collect();
+            assert_eq!(hidden.len() + 1, d.len());
+            for _ in 0..params.max_coast_ticks + 2 {
+                assoc.update(&hidden, EgoMotion::default(), &reports(&ring, with_names));
+            }
+            ids = assoc.update(&d, EgoMotion::default(), &reports(&ring, with_names));
+            d.iter()
+                .zip(&ids)
+                .map(|(x, id)| (truth(&ring, &yaw, 0, x.centre_in_body), *id))
+                .collect()
+        };
+        let with_names = renamed(true);
+        assert!(
+            with_names.iter().all(|(truth, id)| *id == Some(*truth)),
+            "names rename robot 2: {with_names:?}"
+        );
+        let without = renamed(false);
+        assert!(
+            without
+                .iter()
+                .any(|(truth, id)| *truth == 2 && id.is_none()),
+            "without names the geometry cannot tell robot 2 from its rivals: {without:?}"
+        );
+    }
+
     /// A wrong name is not kept forever. Two neighbours swap places between two ticks
     /// (a stand-in for any tracking mistake), so that tracking hands each one the
     /// other's name; what they radio contradicts the names, which are dropped and

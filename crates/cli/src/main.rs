@@ -6,6 +6,7 @@
 
 mod bench;
 mod plot;
+mod scale;
 mod scenarios;
 mod sweep;
 
@@ -90,6 +91,31 @@ enum Command {
         #[arg(long)]
         jobs: Option<usize>,
         /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Sweep scenarios at several team sizes: success and convergence time against N,
+    /// as a table and an SVG.
+    Scale {
+        /// Scenarios (built-in names or TOML files), one curve each.
+        #[arg(required = true)]
+        scenarios: Vec<String>,
+        /// Team sizes, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "4,16,64")]
+        robots: Vec<usize>,
+        /// Seeds per scenario and size.
+        #[arg(long, default_value_t = 10)]
+        seeds: u64,
+        /// Ticks per run (default: the scenario's).
+        #[arg(long)]
+        steps: Option<u64>,
+        /// Parallel runs (default: available cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Write the SVG here.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print the points as JSON instead of the table.
         #[arg(long)]
         json: bool,
     },
@@ -299,6 +325,59 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                 );
             } else {
                 sweep::print(&report);
+            }
+            Ok(())
+        }
+        Command::Scale {
+            scenarios: names,
+            robots,
+            seeds,
+            steps,
+            jobs,
+            out,
+            json,
+        } => {
+            if seeds == 0 || robots.is_empty() {
+                return Err(Failure::BadInput(anyhow::anyhow!(
+                    "--seeds must be at least 1 and --robots must name a team size"
+                )));
+            }
+            // Every scenario is built before the first sweep, so a bad name fails at once.
+            let mut planned = Vec::new();
+            for name in &names {
+                for &n in &robots {
+                    let args = ScenarioArgs {
+                        scenario: name.clone(),
+                        seed: None,
+                        steps,
+                        law: None,
+                        robots: Some(n),
+                    };
+                    let s = scenarios::build(&args).map_err(Failure::BadInput)?;
+                    planned.push((name.clone(), n, s));
+                }
+            }
+            let mut points = Vec::new();
+            for (name, n, s) in planned {
+                eprintln!("scale: {name} with {n} robots, {seeds} seeds");
+                let report = sweep::sweep(&s, seeds, jobs, pin).map_err(Failure::Run)?;
+                points.push(scale::ScalePoint {
+                    scenario: name,
+                    robots: n,
+                    steps: s.steps,
+                    report,
+                });
+            }
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&points).map_err(|e| Failure::Run(e.into()))?
+                );
+            } else {
+                scale::print(&points);
+            }
+            if let Some(out) = out {
+                scale::plot(&points, &out).map_err(Failure::Run)?;
             }
             Ok(())
         }

@@ -9,6 +9,12 @@
 //!    detections where I see mine from p_k (except those a nearer hull hides from j).
 //!    The peer whose view agrees best is the candidate. A peer that radios no bearings
 //!    is matched on its ranges alone, as in the source.
+//!    Peers also radio the names they gave. A peer that names at least three robots I
+//!    name too (me included) is placed in my frame by them alone, with no shared edge
+//!    needed (it may not see me); and a geometric match under which a peer's names put
+//!    a robot I know somewhere I do not see it is no match. In a symmetric pattern (a
+//!    converged ring or grid) many peers' views fit the same detection; names tell
+//!    them apart.
 //! 2. **Tracking over time.** Once a detection has an identity, it keeps it by gated
 //!    nearest-neighbour optimal assignment against the tracks predicted with the robot's
 //!    own ego-motion (dead reckoning of its own commands, no ground truth). A name the

@@ -1,0 +1,169 @@
+//! `formation scale`: how success and convergence time grow with the team. One sweep per
+//! scenario and team size, a table, and an SVG of success rate and convergence time
+//! (median and 99th percentile) against the number of robots.
+
+use std::path::Path;
+
+use plotters::prelude::*;
+use serde::Serialize;
+
+use crate::sweep::SweepReport;
+
+/// One sweep of one scenario at one team size.
+#[derive(Debug, Serialize)]
+pub struct ScalePoint {
+    /// The scenario as given on the command line.
+    pub scenario: String,
+    /// Team size.
+    pub robots: usize,
+    /// Ticks per run.
+    pub steps: u64,
+    /// What the sweep found.
+    pub report: SweepReport,
+}
+
+/// The table, one line per sweep.
+pub fn print(points: &[ScalePoint]) {
+    println!(
+        "{:<12} {:>6} {:>6} {:>8} {:>10} {:>10} {:>6} {:>9} {:>8}",
+        "scenario",
+        "robots",
+        "seeds",
+        "success",
+        "t50 (s)",
+        "t99 (s)",
+        "wrong",
+        "contacts",
+        "wall (s)"
+    );
+    for p in points {
+        let r = &p.report;
+        let t = |s: Option<u64>| s.map_or("-".to_owned(), |s| format!("{:.1}", s as f64 * r.dt));
+        println!(
+            "{:<12} {:>6} {:>6} {:>7.1}% {:>10} {:>10} {:>6} {:>9} {:>8.1}",
+            p.scenario,
+            p.robots,
+            r.runs,
+            100.0 * r.success_rate,
+            t(r.converged_step_p50),
+            t(r.converged_step_p99),
+            r.wrong_shape,
+            r.contacts,
+            r.wall_s
+        );
+    }
+}
+
+/// Colours of the scenarios, in the order given.
+const COLOURS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
+
+/// Write the SVG: success rate (left) and convergence time (right, median solid, p99
+/// dashed) against team size on a log axis, one colour per scenario.
+pub fn plot(points: &[ScalePoint], path: &Path) -> anyhow::Result<()> {
+    let root = SVGBackend::new(path, (1100, 450)).into_drawing_area();
+    draw(&root, points).map_err(|e| anyhow::anyhow!("drawing {}: {e}", path.display()))?;
+    root.present()
+        .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+    Ok(())
+}
+
+type DrawResult = Result<(), Box<dyn std::error::Error>>;
+
+fn draw(
+    root: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+    points: &[ScalePoint],
+) -> DrawResult {
+    root.fill(&WHITE)?;
+    let (left, right) = root.split_horizontally(550);
+    let n_min = points.iter().map(|p| p.robots).min().unwrap_or(1) as f64;
+    let n_max = points.iter().map(|p| p.robots).max().unwrap_or(2) as f64;
+    let x_range = (n_min / 1.3)..(n_max * 1.3);
+    let mut sizes: Vec<f64> = points.iter().map(|p| p.robots as f64).collect();
+    sizes.sort_by(f64::total_cmp);
+    sizes.dedup();
+    let mut scenarios: Vec<&str> = Vec::new();
+    for p in points {
+        if !scenarios.contains(&p.scenario.as_str()) {
+            scenarios.push(&p.scenario);
+        }
+    }
+    let series = |name: &str| -> Vec<&ScalePoint> {
+        let mut v: Vec<&ScalePoint> = points.iter().filter(|p| p.scenario == name).collect();
+        v.sort_by_key(|p| p.robots);
+        v
+    };
+
+    let mut success = ChartBuilder::on(&left)
+        .caption("runs that converge", ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(
+            x_range.clone().log_scale().with_key_points(sizes.clone()),
+            0.0..105.0,
+        )?;
+    success
+        .configure_mesh()
+        .x_desc("robots")
+        .y_desc("success (%)")
+        .draw()?;
+    for (k, name) in scenarios.iter().enumerate() {
+        let colour = COLOURS[k % COLOURS.len()];
+        let xy: Vec<(f64, f64)> = series(name)
+            .iter()
+            .map(|p| (p.robots as f64, 100.0 * p.report.success_rate))
+            .collect();
+        success
+            .draw_series(LineSeries::new(xy.clone(), colour.stroke_width(2)))?
+            .label(*name)
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2)));
+        success.draw_series(xy.iter().map(|&p| Circle::new(p, 4, colour.filled())))?;
+    }
+    success
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerLeft)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+
+    let seconds = |p: &ScalePoint, step: Option<u64>| step.map(|s| s as f64 * p.report.dt);
+    let t_max = points
+        .iter()
+        .filter_map(|p| seconds(p, p.report.converged_step_p99))
+        .fold(1.0, f64::max);
+    let mut time = ChartBuilder::on(&right)
+        .caption(
+            "convergence time (median solid, p99 dashed)",
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(x_range.log_scale().with_key_points(sizes), 0.0..t_max * 1.1)?;
+    time.configure_mesh()
+        .x_desc("robots")
+        .y_desc("simulated s")
+        .draw()?;
+    for (k, name) in scenarios.iter().enumerate() {
+        let colour = COLOURS[k % COLOURS.len()];
+        let median: Vec<(f64, f64)> = series(name)
+            .iter()
+            .filter_map(|p| Some((p.robots as f64, seconds(p, p.report.converged_step_p50)?)))
+            .collect();
+        let p99: Vec<(f64, f64)> = series(name)
+            .iter()
+            .filter_map(|p| Some((p.robots as f64, seconds(p, p.report.converged_step_p99)?)))
+            .collect();
+        time.draw_series(LineSeries::new(median.clone(), colour.stroke_width(2)))?;
+        time.draw_series(median.iter().map(|&p| Circle::new(p, 4, colour.filled())))?;
+        time.draw_series(DashedLineSeries::new(p99, 6, 4, colour.stroke_width(1)))?;
+    }
+    Ok(())
+}
