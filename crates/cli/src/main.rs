@@ -48,7 +48,9 @@ struct ScenarioArgs {
     /// Control law: aligned (default), squared, or seed (the source report's).
     #[arg(long, value_parser = parse_law)]
     law: Option<Law>,
-    /// Robots: replaces the built-in shape by a regular n-gon of the same side.
+    /// Robots: the scenario's family (ring, grid, wedge, line, polygon) with N robots; on
+    /// a 4-tank built-in, the regular N-gon of the same side (all pairs joined up to 8
+    /// robots, a ring beyond). The spawn box grows with √N to keep the density.
     #[arg(long)]
     robots: Option<usize>,
 }
