@@ -748,7 +748,6 @@ mod association {
         let params = AssociationParams::default();
         let renamed = |with_names: bool| -> Vec<(usize, Option<usize>)> {
             let mut assoc = Associator::new(0, n, params.clone());
-            let mut ids = Vec::new();
             // Five ticks at the asymmetric start, then a walk onto the exact ring in
             // ten ticks (robot 2 comes into view on the way). No name given is wrong.
             for tick in 0..15 {
@@ -756,7 +755,7 @@ mod association {
                 let p: Vec<Vector2<f64>> =
                     (0..n).map(|k| ring[k] + offset(k) * (1.0 - s)).collect();
                 let d = scan(&p, 0);
-                ids = assoc.update(&d, EgoMotion::default(), &reports(&p, with_names));
+                let ids = assoc.update(&d, EgoMotion::default(), &reports(&p, with_names));
                 for (x, id) in d.iter().zip(&ids) {
                     let truth = truth(&p, &yaw, 0, x.centre_in_body);
                     assert!(
@@ -776,7 +775,7 @@ mod association {
             for _ in 0..params.max_coast_ticks + 2 {
                 assoc.update(&hidden, EgoMotion::default(), &reports(&ring, with_names));
             }
-            ids = assoc.update(&d, EgoMotion::default(), &reports(&ring, with_names));
+            let ids = assoc.update(&d, EgoMotion::default(), &reports(&ring, with_names));
             d.iter()
                 .zip(&ids)
                 .map(|(x, id)| (truth(&ring, &yaw, 0, x.centre_in_body), *id))
