@@ -708,6 +708,65 @@ mod lidar {
         );
     }
 
+    /// Regression (issue 10): the hull's bearing atan2 − heading was compared with a
+    /// partial field of view unwrapped, so a hull 0.3 rad left of a robot heading 3.0 rad
+    /// (world bearing 3.3 rad, which atan2 gives as 3.3 − 2π) fell outside the fov and
+    /// was never cast at. Every beam the analytic ray says hits must return, and a hull
+    /// behind the sensor must stay unseen.
+    #[test]
+    fn partial_fov_sees_a_hull_in_view_across_the_wrap() {
+        let spec = LidarSpec {
+            fov: std::f64::consts::PI,
+            beams: 181,
+            noise_sigma: 0.0,
+            dropout: 0.0,
+            ..LidarSpec::default()
+        };
+        for heading in [3.0, -3.0, 0.2, 2.0, -1.7] {
+            for offset in [0.3, -0.3, 1.2, 2.8] {
+                let me = Pose2D {
+                    x: 1.0,
+                    y: -2.0,
+                    heading,
+                };
+                let a = heading + offset;
+                let other = Pose2D {
+                    x: me.x + 10.0 * a.cos(),
+                    y: me.y + 10.0 * a.sin(),
+                    heading: 0.4,
+                };
+                let w = world(&[me, other]);
+                let mut lidar = Lidar::new(&spec, stream(4, Purpose::Lidar(0)));
+                let (scan, _) = lidar.scan(&w, 0, &me);
+                let hull = Hull {
+                    centre: Vector2::new(10.0 * offset.cos(), 10.0 * offset.sin()),
+                    yaw: other.heading - me.heading,
+                    length: 2.4,
+                    width: 1.4,
+                };
+                let mut expected = 0;
+                for (k, r) in scan.ranges.iter().enumerate() {
+                    match ray_hits(&hull, scan.beam_angle(k)) {
+                        Some(t) => {
+                            expected += 1;
+                            assert!(
+                                (r - t).abs() < 1e-3,
+                                "heading {heading}, offset {offset}, beam {k}: {r} vs {t}"
+                            );
+                        }
+                        None => assert!(!r.is_finite()),
+                    }
+                }
+                let in_view = offset.abs() < std::f64::consts::FRAC_PI_2 - 0.2;
+                assert_eq!(
+                    expected > 0,
+                    in_view,
+                    "heading {heading}, offset {offset}: {expected} beams should hit"
+                );
+            }
+        }
+    }
+
     /// A robot alone in the world sees nothing: its own hull is never hit (nor cast at).
     #[test]
     fn own_hull_is_never_hit() {

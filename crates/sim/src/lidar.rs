@@ -93,10 +93,32 @@ impl Lidar {
         let origin_v = Vector::new(origin.0 as f32, origin.1 as f32);
         let full_circle = (self.spec.fov - std::f64::consts::TAU).abs() < 1e-9;
         // Cast each candidate's sector: beam indices k with lo ≤ angle_min + k·inc ≤ hi
-        // (modulo 2π on a full circle), keeping the nearest hit per beam.
-        for (lo, hi, shape, hull_pose) in &candidates {
+        // (modulo 2π on a full circle), keeping the nearest hit per beam. A partial field
+        // of view covers part of (−π, π]: the sector's bearing (atan2 − heading, anywhere
+        // in (−3π, 3π)) is brought into that turn first, and a sector that crosses ±π is
+        // tried a turn either side too, so a hull in view is never culled.
+        let turns: &[f64] = if full_circle {
+            &[0.0]
+        } else {
+            &[-std::f64::consts::TAU, 0.0, std::f64::consts::TAU]
+        };
+        let sectors = candidates.iter().flat_map(|&(lo, hi, shape, hull_pose)| {
+            let centre = 0.5 * (lo + hi);
+            let shift = if full_circle {
+                0.0
+            } else {
+                crate::world::wrap_angle(centre) - centre
+            };
+            turns
+                .iter()
+                .map(move |turn| (lo + shift + turn, hi + shift + turn, shape, hull_pose))
+        });
+        for (lo, hi, shape, hull_pose) in sectors {
             let first = ((lo - angle_min) / increment).ceil() as i64;
             let last = ((hi - angle_min) / increment).floor() as i64;
+            if !full_circle && (last < 0 || first >= beams as i64) {
+                continue;
+            }
             for k in first..=last {
                 let k = if full_circle {
                     k.rem_euclid(beams as i64) as usize
@@ -111,7 +133,8 @@ impl Lidar {
                     Vector::new(world_angle.cos() as f32, world_angle.sin() as f32),
                 );
                 stats.rays_cast += 1;
-                if let Some(t) = shape.cast_ray(hull_pose, &ray, self.spec.range_max as f32, true) {
+                if let Some(t) = shape.cast_ray(&hull_pose, &ray, self.spec.range_max as f32, true)
+                {
                     ranges[k] = ranges[k].min(t as f64);
                 }
             }
