@@ -11,7 +11,7 @@
 //!    is matched on its ranges alone, as in the source.
 //! 2. **Tracking over time.** Once a detection has an identity, it keeps it by gated
 //!    nearest-neighbour optimal assignment against the tracks predicted with the robot's
-//!    own ego-motion (dead reckoning of its own commands, no ground truth). A name the
+//!    own ego-motion as its odometry measured it (never ground truth). A name the
 //!    named peer's own report keeps contradicting is dropped and found again.
 //!
 //! New identities are only given when the radio evidence is *unambiguous*: the best
@@ -54,8 +54,8 @@ pub struct PeerReport {
     pub frame_in_body: Option<[f64; 2]>,
 }
 
-/// How the robot moved during the last tick, in its previous body frame (dead reckoning
-/// of its own commands).
+/// How the robot moved during the last tick, in its previous body frame, as its own
+/// odometry measured it (whatever errors that odometry has).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct EgoMotion {
     /// Translation, m, in the previous body frame.

@@ -116,13 +116,16 @@ pub struct Order {
 /// What a robot receives each tick.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct RobotInput {
-    /// The robot's own tick counter (its local clock; no shared clock is implied).
+    /// The robot's own tick counter (its local clock; no shared clock is implied: in the
+    /// simulator each robot thread counts the ticks it was given).
     pub tick: u64,
     /// Its own lidar scan.
     pub scan: LidarScan,
     /// Radio reports received since the last tick (shared: one broadcast reaches many).
     pub inbox: Vec<std::sync::Arc<PeerReport>>,
-    /// Its own motion over the last tick from wheel odometry, in its previous body frame.
+    /// Its own motion over the last tick as its wheel odometry measured it, in its
+    /// previous body frame. The simulator gives the exact ground-truth change unless the
+    /// scenario's `[odometry]` adds scale error, per-tick noise and yaw drift.
     pub odometry: EgoMotion,
     /// Its own turret angle relative to its hull (turret encoder), rad.
     pub turret_in_body: f64,

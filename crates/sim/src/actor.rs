@@ -1,7 +1,9 @@
 //! One named OS thread per robot, driven in lockstep over channels.
 //!
 //! A robot thread owns its controller and two channel ends: it receives
-//! `(tick, RobotInput)` and answers `(tick, RobotOutput)`. Nothing else crosses: the
+//! `(tick, RobotInput)` and answers `(tick, RobotOutput)`; the runner's `tick` only pairs
+//! an answer with its question, and the thread sets `RobotInput::tick` from its own
+//! counter of the ticks it was given (no shared clock). Nothing else crosses: the
 //! thread closure captures only the controller and the channels, and `RobotInput` is a
 //! `formation-core` type (scan, radio inbox, odometry) that cannot name the simulator's
 //! ground truth. Dropping the input sender stops the thread; [`Team::shutdown`] joins
@@ -44,7 +46,12 @@ impl Team {
             let handle = std::thread::Builder::new()
                 .name(format!("robot-{id}"))
                 .spawn(move || {
-                    while let Ok((tick, input)) = in_rx.recv() {
+                    // The robot's own clock: it counts the ticks it has been given. The
+                    // runner's tick only pairs an answer with its question.
+                    let mut own_tick = 0u64;
+                    while let Ok((tick, mut input)) = in_rx.recv() {
+                        input.tick = own_tick;
+                        own_tick += 1;
                         let output = controller.step(input);
                         if out_tx.send((tick, output)).is_err() {
                             break;

@@ -7,6 +7,7 @@
 //! - [`lidar`]: parry ray casts against the *other* hulls, with noise, dropout, bias,
 //!   and an angular broad-phase so that only beams that can hit are cast.
 //! - [`radio`]: lossy, delayed broadcast of what robots measured.
+//! - [`odometry`]: each robot's wheel odometry, exact or with seeded errors.
 //! - [`actor`]: one named OS thread per robot, lockstep over channels.
 //! - [`log`]: MCAP logging with Foxglove schemas, written on a logger thread.
 //! - [`live`]: the same messages served live over the Foxglove WebSocket protocol.
@@ -28,6 +29,7 @@ pub mod live;
 pub mod log;
 pub mod log_reader;
 pub mod mcap_walk;
+pub mod odometry;
 pub mod radio;
 pub mod recover;
 pub mod run;

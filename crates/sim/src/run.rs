@@ -25,6 +25,7 @@ use thiserror::Error;
 use crate::{
     actor::{RobotFailure, Team},
     lidar::Lidar,
+    odometry::Odometer,
     radio::Radio,
     scenario::{DriveKind, Scenario, SpawnSpec},
     seeds::{Purpose, stream},
@@ -435,6 +436,14 @@ pub fn run_with(
         })
         .collect();
     let mut radio = Radio::new(&scenario.radio, stream(scenario.seed, Purpose::Radio));
+    let mut odometers: Vec<Odometer> = (0..n)
+        .map(|i| {
+            Odometer::new(
+                &scenario.odometry,
+                stream(scenario.seed, Purpose::Odometry(i)),
+            )
+        })
+        .collect();
     let mut team = Team::spawn(controllers)?;
     let timeout = Duration::from_millis(scenario.robot_timeout_ms);
     let dt_ns = (scenario.dt * 1e9).round() as u64;
@@ -498,7 +507,9 @@ pub fn run_with(
             .zip(&odometry)
             .enumerate()
             .map(|(i, ((scan, inbox), odo))| RobotInput {
-                tick,
+                // Not the runner's loop index: each robot thread numbers its own ticks
+                // (see `actor`), so no clock is shared.
+                tick: 0,
                 scan: scan.clone(),
                 inbox,
                 odometry: *odo,
@@ -592,11 +603,12 @@ pub fn run_with(
         }
         let after = world.poses();
         for i in 0..n {
-            odometry[i] = EgoMotion {
+            let truth = EgoMotion {
                 translation: Rotation2::new(-poses[i].heading)
                     * (after[i].position() - poses[i].position()),
                 rotation: crate::world::wrap_angle(after[i].heading - poses[i].heading),
             };
+            odometry[i] = odometers[i].measure(truth, scenario.dt);
         }
         last_errors = errors;
         final_poses = poses;

@@ -165,6 +165,37 @@ impl Default for RadioSpec {
     }
 }
 
+/// Wheel odometry errors, the same model for every robot (each with its own stream): see
+/// [`crate::odometry`]. The default is exact odometry (every field 0).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct OdometrySpec {
+    /// Constant error of the distance travelled, as a fraction (0.01: reads 1% long);
+    /// |scale_error| < 0.5.
+    #[serde(deserialize_with = "crate::units::finite")]
+    pub scale_error: f64,
+    /// Per-tick Gaussian error of the distance travelled, σ as a fraction of that tick's
+    /// distance.
+    #[serde(deserialize_with = "crate::units::non_negative")]
+    pub distance_sigma: f64,
+    /// Per-tick Gaussian error of the turn, σ as a fraction of that tick's turn.
+    #[serde(deserialize_with = "crate::units::non_negative")]
+    pub rotation_sigma: f64,
+    /// Constant yaw drift added to every measured turn, rad/s (a gyro bias).
+    #[serde(deserialize_with = "crate::units::finite")]
+    pub yaw_drift: f64,
+}
+
+impl OdometrySpec {
+    /// Whether the odometry is the exact ground-truth change (nothing drawn).
+    pub fn is_exact(&self) -> bool {
+        self.scale_error == 0.0
+            && self.distance_sigma == 0.0
+            && self.rotation_sigma == 0.0
+            && self.yaw_drift == 0.0
+    }
+}
+
 /// Where the tanks start.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
@@ -266,6 +297,8 @@ pub struct Scenario {
     pub lidar: LidarSpec,
     /// Radio.
     pub radio: RadioSpec,
+    /// Odometry errors.
+    pub odometry: OdometrySpec,
     /// Control law.
     pub law: Law,
     /// Own or shared edge lengths.
@@ -303,6 +336,7 @@ impl Scenario {
             drive: DriveSpec::default(),
             lidar: LidarSpec::default(),
             radio: RadioSpec::default(),
+            odometry: OdometrySpec::default(),
             law: Law::Aligned,
             edge_estimate: EdgeEstimate::Own,
             patrol_rate: 0.0,
@@ -326,6 +360,7 @@ impl Scenario {
         self.check_bodies()?;
         self.check_lidar()?;
         self.check_radio()?;
+        self.check_odometry()?;
         self.check_schedule()?;
         self.check_timing()?;
         self.check_gains()?;
@@ -409,6 +444,21 @@ impl Scenario {
             metres("radio.range", range)?;
         }
         Ok(())
+    }
+
+    fn check_odometry(&self) -> Result<(), FormationError> {
+        let o = &self.odometry;
+        finite("odometry.scale_error", o.scale_error)?;
+        if o.scale_error.abs() >= 0.5 {
+            return bad(
+                "odometry.scale_error",
+                o.scale_error,
+                "must be a fraction between -0.5 and 0.5",
+            );
+        }
+        non_negative("odometry.distance_sigma", o.distance_sigma)?;
+        non_negative("odometry.rotation_sigma", o.rotation_sigma)?;
+        finite("odometry.yaw_drift", o.yaw_drift)
     }
 
     fn check_schedule(&self) -> Result<(), FormationError> {

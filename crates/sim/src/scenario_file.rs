@@ -13,7 +13,8 @@ use thiserror::Error;
 
 use crate::Scenario;
 use crate::scenario::{
-    ConvergenceSpec, DriveSpec, HullSpec, LidarSpec, RadioSpec, SpawnSpec, TurretSpec, limits,
+    ConvergenceSpec, DriveSpec, HullSpec, LidarSpec, OdometrySpec, RadioSpec, SpawnSpec,
+    TurretSpec, limits,
 };
 
 /// Why a scenario file was rejected. The message names the origin (file path or
@@ -158,6 +159,9 @@ pub struct ScenarioFile {
     /// Radio.
     #[serde(default)]
     pub radio: RadioSpec,
+    /// `[odometry]`.
+    #[serde(default)]
+    pub odometry: OdometrySpec,
     /// Association.
     #[serde(default)]
     pub association: AssociationParams,
@@ -262,6 +266,7 @@ impl ScenarioFile {
         s.drive = self.drive;
         s.lidar = self.lidar;
         s.radio = self.radio;
+        s.odometry = self.odometry;
         s.association = self.association;
         s.turret = self.turret;
         s.spawn = self.spawn;

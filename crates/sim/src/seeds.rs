@@ -13,6 +13,10 @@ pub enum Purpose {
     Lidar(usize),
     /// Radio loss.
     Radio,
+    /// Odometry errors of one robot.
+    Odometry(usize),
+    /// The fault process (which tank is destroyed when).
+    Faults,
 }
 
 /// The random stream for `purpose` in the run with `seed`.
@@ -21,7 +25,9 @@ pub fn stream(seed: u64, purpose: Purpose) -> ChaCha8Rng {
     let id = match purpose {
         Purpose::Spawn => 0,
         Purpose::Radio => 1,
+        Purpose::Faults => 2,
         Purpose::Lidar(robot) => 1000 + robot as u64,
+        Purpose::Odometry(robot) => 1_000_000 + robot as u64,
     };
     rng.set_stream(id);
     rng
