@@ -52,6 +52,11 @@ pub struct PeerReport {
     /// [`crate::law::frame`]); None when its formation needs no common frame.
     #[cfg_attr(feature = "serde", serde(default))]
     pub frame_in_body: Option<[f64; 2]>,
+    /// Heartbeats by gossip (see [`crate::survivors`]): entry k is 1 + the highest tick
+    /// of robot k's own counter the sender has heard of (0: never); empty when the sender
+    /// keeps no survivor watch.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub heard: Vec<u64>,
 }
 
 /// How the robot moved during the last tick, in its previous body frame, as its own

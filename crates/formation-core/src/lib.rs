@@ -60,6 +60,7 @@ pub mod orientation;
 pub mod perception;
 pub mod rigidity;
 pub mod robot;
+pub mod survivors;
 
 pub use error::FormationError;
 pub use formation::{Formation, RobotId};

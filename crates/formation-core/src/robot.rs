@@ -69,6 +69,9 @@ pub struct RobotConfig {
     /// Patrol: turn the formation about its centroid at this rate, rad/s
     /// (counter-clockwise positive; 0 holds it still). See [`crate::law::patrol_velocity`].
     pub patrol_rate: f64,
+    /// Judge who is alive and hold the reduced formation when peers die (see
+    /// [`crate::survivors`]); None: every peer is taken to be alive, always.
+    pub survivors: Option<crate::survivors::SurvivorParams>,
 }
 
 impl RobotConfig {
@@ -148,6 +151,9 @@ pub struct RobotOutput {
     pub identities: Vec<Option<RobotId>>,
     /// Report to broadcast.
     pub broadcast: PeerReport,
+    /// The robots it holds alive (ascending, itself included), on the ticks that set
+    /// changed; None on every other tick.
+    pub survivors: Option<Vec<RobotId>>,
 }
 
 /// Forward creep of a robot that sees hulls but can name none of them, m/s (body frame).
@@ -194,6 +200,11 @@ pub struct Robot {
     jam: crate::jam::JamWatch,
     /// The last slot it had, kept fixed in the world by odometry (sparse formations).
     remembered: RememberedSlot,
+    /// Who it holds alive, and the reduced formation they hold (None: no one dead).
+    survivors: Option<(
+        crate::survivors::SurvivorWatch,
+        Option<crate::survivors::Reduced>,
+    )>,
 }
 
 /// Ticks a robot keeps driving to its last slot after losing sight of every named
@@ -245,6 +256,9 @@ impl Robot {
                 .then(crate::law::frame::CommonFrame::default),
             jam: crate::jam::JamWatch::default(),
             remembered: RememberedSlot::default(),
+            survivors: config
+                .survivors
+                .map(|p| (crate::survivors::SurvivorWatch::new(config.id, n, p), None)),
             config,
         })
     }
@@ -356,6 +370,73 @@ impl Robot {
     }
 }
 
+impl Robot {
+    /// Update who I hold alive from this tick's inbox, and the reduced formation when
+    /// that set or the commanded formation changed. The new set when it changed.
+    fn watch_survivors(
+        &mut self,
+        now: u64,
+        inbox: &[std::sync::Arc<PeerReport>],
+        ordered: bool,
+    ) -> Option<Vec<RobotId>> {
+        let (watch, reduced) = self.survivors.as_mut()?;
+        let changed = watch.update(now, inbox);
+        if changed || (ordered && watch.any_dead()) {
+            let shape = watch.params().reduced;
+            *reduced = crate::survivors::reduce(&self.config.formation, &watch.survivors(), shape);
+        }
+        changed.then(|| watch.survivors())
+    }
+
+    /// A detection my tracker names as a dead peer is a wreck: unnamed, an obstacle.
+    fn forget_the_dead(&self, identities: &mut [Option<RobotId>]) {
+        let Some((watch, _)) = &self.survivors else {
+            return;
+        };
+        for id in identities.iter_mut() {
+            if id.is_some_and(|k| watch.is_dead(k)) {
+                *id = None;
+            }
+        }
+    }
+}
+
+/// The formation the law holds, my vertex in it and my named neighbours by their
+/// vertices: the reduced formation once peers are dead, else the commanded one.
+fn law_view<'a>(
+    config: &'a RobotConfig,
+    survivors: Option<&'a (
+        crate::survivors::SurvivorWatch,
+        Option<crate::survivors::Reduced>,
+    )>,
+    neighbours: &'a [NeighbourView],
+) -> (
+    &'a Formation,
+    RobotId,
+    std::borrow::Cow<'a, [NeighbourView]>,
+) {
+    let reduced = survivors.and_then(|(_, r)| r.as_ref());
+    match reduced.and_then(|r| Some((r, r.index_of(config.id)?))) {
+        Some((r, me)) => {
+            let by_vertex = neighbours
+                .iter()
+                .filter_map(|n| {
+                    Some(NeighbourView {
+                        id: r.index_of(n.id)?,
+                        position_in_body: n.position_in_body,
+                    })
+                })
+                .collect();
+            (&r.formation, me, std::borrow::Cow::Owned(by_vertex))
+        }
+        None => (
+            &config.formation,
+            config.id,
+            std::borrow::Cow::Borrowed(neighbours),
+        ),
+    }
+}
+
 /// The frames of the named neighbours that named me back and radioed one (their
 /// relative heading from the bearings both ends measured).
 fn neighbour_frames(
@@ -381,6 +462,7 @@ fn neighbour_frames(
 
 impl Controller for Robot {
     fn step(&mut self, input: RobotInput) -> RobotOutput {
+        let ordered = !input.orders.is_empty();
         for order in input.orders {
             if order.formation.len() == self.config.formation.len() {
                 if needs_common_frame(&order.formation) && self.frame.is_none() {
@@ -391,12 +473,14 @@ impl Controller for Robot {
                 self.config.turret.mode = order.turret;
             }
         }
+        let survivors_changed = self.watch_survivors(input.tick, &input.inbox, ordered);
         self.hear(input.tick, input.inbox);
         let detections = detect(&input.scan, &self.config.perception);
         let reports: Vec<&PeerReport> = self.latest.values().map(|h| &*h.report).collect();
-        let identities = self
+        let mut identities = self
             .associator
             .update(&detections, input.odometry, &reports);
+        self.forget_the_dead(&mut identities);
         let neighbours: Vec<NeighbourView> = detections
             .iter()
             .zip(&identities)
@@ -407,8 +491,9 @@ impl Controller for Robot {
                 })
             })
             .collect();
-        let f = &self.config.formation;
         let me = self.config.id;
+        let (f, law_me, law_neighbours) =
+            law_view(&self.config, self.survivors.as_ref(), &neighbours);
         let params = &self.config.law_params;
         let aligned = self.config.law == Law::Aligned;
         // The aligned law's slot, computed once: the law drives to it and the jam watch
@@ -420,10 +505,10 @@ impl Controller for Robot {
             frame.update(input.odometry.rotation, &heard);
             let seen_slot = frame
                 .rotation()
-                .and_then(|r| crate::law::frame::slot(f, me, &neighbours, r));
+                .and_then(|r| crate::law::frame::slot(f, law_me, &law_neighbours, r));
             self.remembered.update(seen_slot, input.odometry)
         } else {
-            crate::law::aligned::slot(f, me, &neighbours)
+            crate::law::aligned::slot(f, law_me, &law_neighbours)
         };
         // A robot on a sparse formation that has lost sight of every named robot keeps
         // going to the slot it last had (see `RememberedSlot`); others creep to break a
@@ -432,9 +517,9 @@ impl Controller for Robot {
         let mut v = if lost && !detections.is_empty() {
             symmetry_breaking_velocity(me)
         } else if aligned {
-            crate::law::aligned::velocity_toward(slot, f, me, &neighbours, params)
+            crate::law::aligned::velocity_toward(slot, f, law_me, &law_neighbours, params)
         } else {
-            self.config.law.velocity(f, me, &neighbours, params)
+            self.config.law.velocity(f, law_me, &law_neighbours, params)
         };
         v += crate::law::patrol_velocity(&neighbours, self.config.patrol_rate);
         let seen: Vec<_> = detections.iter().map(|d| d.centre_in_body).collect();
@@ -507,6 +592,10 @@ impl Controller for Robot {
             identities: identities.clone(),
             turret_in_body: input.turret_in_body,
             frame_in_body: self.frame.map(|f| [f.x_axis_in_body.x, f.x_axis_in_body.y]),
+            heard: self
+                .survivors
+                .as_ref()
+                .map_or_else(Vec::new, |(w, _)| w.heartbeats()),
         };
         RobotOutput {
             command,
@@ -515,6 +604,7 @@ impl Controller for Robot {
             detections,
             identities,
             broadcast,
+            survivors: survivors_changed,
         }
     }
 }

@@ -22,6 +22,8 @@ pub enum RobotFailure {
     Died,
     /// It did not answer within the timeout.
     TimedOut,
+    /// It was destroyed (its thread was stopped and joined).
+    Destroyed,
 }
 
 struct Member {
@@ -123,6 +125,21 @@ impl Team {
             }
         }
         (outputs, newly_failed)
+    }
+
+    /// Destroy robot `id`: close its input channel and join its thread, which ends at
+    /// once (it waits on that channel between ticks). Returns whether the thread ended
+    /// (false for a robot already failed or destroyed, or a thread that had panicked).
+    pub fn destroy(&mut self, id: usize) -> bool {
+        let Some(m) = self.members.get_mut(id) else {
+            return false;
+        };
+        if m.failed.is_some() {
+            return false;
+        }
+        m.failed = Some(RobotFailure::Destroyed);
+        m.input = None;
+        m.handle.take().is_some_and(|h| h.join().is_ok())
     }
 
     /// Close every channel and join every thread. Returns `(id, panic message)` for each

@@ -54,6 +54,16 @@ impl Lidar {
         }
     }
 
+    /// The scan of a destroyed tank's lidar: every beam without a return, nothing cast.
+    pub fn silent(&self) -> LidarScan {
+        LidarScan {
+            angle_min: -self.spec.fov / 2.0,
+            angle_increment: self.increment(),
+            range_max: self.spec.range_max,
+            ranges: vec![f64::INFINITY; self.spec.beams],
+        }
+    }
+
     /// Scan from robot `me` at `pose` in `world`.
     pub fn scan(&mut self, world: &World, me: usize, pose: &Pose2D) -> (LidarScan, ScanStats) {
         let (sin, cos) = pose.heading.sin_cos();

@@ -20,7 +20,7 @@
 //! | `/scene` | `foxglove.SceneUpdate` | hulls, turrets, formation edges coloured by error |
 //! | `/metrics` | JSON | V, max/RMS distance error, shape error, contacts, clearance |
 //! | `/ground_truth` | JSON | poses of every robot (what `formation inspect` recomputes from) |
-//! | `/log` | `foxglove.Log` | events: converged, contact, robot failed |
+//! | `/log` | `foxglove.Log` | events: converged, contact, robot failed, order sent, tank destroyed, a robot's survivor set changed |
 //!
 //! The file's metadata record `formation` holds the target distances, edges and scale.
 
@@ -647,7 +647,12 @@ impl Observer for McapLogger {
                         y: self.hull.1,
                         z: height::HULL,
                     }),
-                    color: rgba(0.45, 0.5, 0.35, 1.0),
+                    // A wreck (a destroyed or failed robot) is drawn dark.
+                    color: if r.outputs.get(i).is_some_and(Option::is_none) {
+                        rgba(0.15, 0.12, 0.1, 1.0)
+                    } else {
+                        rgba(0.45, 0.5, 0.35, 1.0)
+                    },
                 }],
                 texts: vec![TextPrimitive {
                     pose: pose(label_x, label_y, height::LABEL, 0.0),
@@ -675,12 +680,18 @@ impl Observer for McapLogger {
                 ..Default::default()
             });
         }
-        let f = r.formation;
+        // Once tanks are destroyed, the survivors' reduced formation: its vertex k is
+        // robot `members[k]`.
+        let (f, members) = match r.reduced {
+            Some(reduced) => (&reduced.formation, Some(&reduced.members)),
+            None => (r.formation, None),
+        };
+        let robot = |k: usize| members.map_or(k, |m| m[k]);
         let mut points = Vec::with_capacity(2 * f.edges().len());
         let mut colors = Vec::with_capacity(2 * f.edges().len());
         for &(i, j) in f.edges() {
             let target = f.target_distance(i, j);
-            let (a, b) = (r.poses[i], r.poses[j]);
+            let (a, b) = (r.poses[robot(i)], r.poses[robot(j)]);
             let d = (a.position() - b.position()).norm();
             let c = error_colour((d - target) / f.scale());
             points.push(Point3 {
@@ -793,6 +804,32 @@ impl Observer for McapLogger {
                 *tick,
                 log::Level::Error,
                 format!("robot {robot} failed: {reason}"),
+            ),
+            Event::Destroyed {
+                tick,
+                robot,
+                cause,
+                thread_ended,
+            } => (
+                *tick,
+                log::Level::Warning,
+                format!(
+                    "robot {robot} destroyed ({cause}): its hull is a wreck{}",
+                    if *thread_ended {
+                        ", its thread ended"
+                    } else {
+                        ""
+                    }
+                ),
+            ),
+            Event::SurvivorsChanged {
+                tick,
+                robot,
+                survivors,
+            } => (
+                *tick,
+                log::Level::Info,
+                format!("robot {robot} holds alive: {survivors:?}"),
             ),
         };
         let time_ns = tick * self.dt_ns;

@@ -29,6 +29,8 @@ pub struct Radio {
     cells: HashMap<(i64, i64), Vec<usize>>,
     positions: Vec<Vector2<f64>>,
     receivers: Vec<usize>,
+    /// In a blackout: every copy is lost, with no draw.
+    jammed: bool,
 }
 
 impl Radio {
@@ -43,7 +45,15 @@ impl Radio {
             cells: HashMap::new(),
             positions: Vec::new(),
             receivers: Vec::new(),
+            jammed: false,
         }
+    }
+
+    /// Whether this tick's reports are sent in a blackout (`radio.blackout`): then every
+    /// copy is lost, counted as sent and lost, and nothing is drawn (the loss stream
+    /// resumes where it stopped).
+    pub fn jam(&mut self, jammed: bool) {
+        self.jammed = jammed;
     }
 
     /// Where the robots are when this tick's reports are sent (ground truth).
@@ -86,7 +96,7 @@ impl Radio {
         let report = Arc::new(report.clone());
         for &to in &receivers {
             self.sent += 1;
-            if self.rng.random::<f64>() < self.spec.loss {
+            if self.jammed || self.rng.random::<f64>() < self.spec.loss {
                 self.lost += 1;
                 continue;
             }

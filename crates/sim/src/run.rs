@@ -17,6 +17,7 @@ use formation_core::{
     orientation::TurretMode,
     perception::LidarScan,
     robot::{Controller, DriveMode, Robot, RobotConfig, RobotInput, RobotOutput},
+    survivors::{self, Reduced},
 };
 use rand::Rng;
 use serde::Serialize;
@@ -64,6 +65,9 @@ pub struct TickRecord<'a> {
     pub clearance: f64,
     /// Worst turret error now, rad (None when turrets are held).
     pub turret_error: Option<f64>,
+    /// The reduced formation the survivors should hold, from the true survivor set (None:
+    /// no one destroyed, or fewer than three left); `errors` are of it then.
+    pub reduced: Option<&'a Reduced>,
 }
 
 /// Something notable that happened.
@@ -91,6 +95,27 @@ pub enum Event {
         tick: u64,
         /// The order.
         order: formation_core::robot::Order,
+    },
+    /// A tank was destroyed (by order, by the fault process, or because its robot
+    /// failed): its hull is a wreck from now on.
+    Destroyed {
+        /// Tick.
+        tick: u64,
+        /// Robot id.
+        robot: usize,
+        /// Why.
+        cause: String,
+        /// Whether its robot thread was stopped and joined.
+        thread_ended: bool,
+    },
+    /// A robot's own view of who survives changed.
+    SurvivorsChanged {
+        /// Tick.
+        tick: u64,
+        /// Robot id.
+        robot: usize,
+        /// The robots it holds alive, ascending.
+        survivors: Vec<usize>,
     },
     /// A robot stopped answering.
     RobotFailed {
@@ -226,11 +251,34 @@ pub struct RunSummary {
     pub radio_lost: u64,
     /// Robots that failed, with the reason.
     pub failed_robots: Vec<(usize, String)>,
+    /// Tanks destroyed (failed robots included), in order.
+    pub destroyed: Vec<DestroyedTank>,
+    /// Robots alive at the end (ground truth), ascending.
+    pub survivors: Vec<usize>,
+    /// Whether every survivor's own survivor set equals `survivors` at the end (None when
+    /// no tank was destroyed or the robots keep no survivor watch).
+    pub survivors_agree: Option<bool>,
+    /// Time from the last destruction to the first tick of the held window after it, s
+    /// (None: nothing destroyed, or not re-formed).
+    pub reformed_s: Option<f64>,
     /// Whether the run was stopped early (Ctrl-C or the stop flag).
     pub interrupted: bool,
     /// Wall-clock figures.
     #[serde(flatten)]
     pub timing: Timing,
+}
+
+/// One destroyed tank, for the summary.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DestroyedTank {
+    /// Robot id.
+    pub robot: usize,
+    /// Simulated time, s.
+    pub at_s: f64,
+    /// Why (order, fault process, robot failure).
+    pub cause: String,
+    /// Whether its robot thread was stopped and joined.
+    pub thread_ended: bool,
 }
 
 /// Why a run could not start.
@@ -298,6 +346,7 @@ pub fn robot_config(scenario: &Scenario, id: usize) -> RobotConfig {
         },
         edge_estimate: scenario.edge_estimate,
         patrol_rate: scenario.patrol_rate,
+        survivors: scenario.survivor_params(),
     }
 }
 
@@ -467,16 +516,40 @@ pub fn run_with(
     let mut interrupted = false;
     let mut final_poses = poses0.clone();
     let mut last_turret_error = None;
+    let mut damage = Damage::new(scenario, n);
 
     for tick in 0..scenario.steps {
         if stop.load(Ordering::Relaxed) {
             interrupted = true;
             break;
         }
+        let t_s = tick as f64 * scenario.dt;
+        for (robot, cause) in damage.due(scenario, tick) {
+            let thread_ended = team.destroy(robot);
+            damage.wreck(
+                &mut world,
+                &formation,
+                robot,
+                t_s,
+                cause,
+                thread_ended,
+                tick,
+                observer,
+            );
+        }
+        if damage.reduced_changed() {
+            window_start = None;
+            converged_step = None;
+        }
+        radio.jam(scenario.radio.jammed_at(t_s));
         let poses = world.poses();
         let lidar_started = Instant::now();
         let mut scans = Vec::with_capacity(n);
         for (i, lidar) in lidars.iter_mut().enumerate() {
+            if !damage.alive[i] {
+                scans.push(lidar.silent());
+                continue;
+            }
             let (scan, stats) = lidar.scan(&world, i, &poses[i]);
             rays_cast += stats.rays_cast;
             beams += stats.beams;
@@ -491,6 +564,7 @@ pub fn run_with(
             .filter(|o| o.at_s <= tick as f64 * scenario.dt + 1e-9)
         {
             formation = due.order.formation.clone();
+            damage.reduce(&formation);
             // A new target: convergence is judged afresh.
             window_start = None;
             converged_step = None;
@@ -521,9 +595,7 @@ pub fn run_with(
         let mut newly_failed = team.send(tick, inputs);
         // Ground-truth metrics while the robots think.
         let positions: Vec<Vector2<f64>> = poses.iter().map(Pose2D::position).collect();
-        let errors = metrics::distance_errors(&formation, &positions);
-        let shape_error = (n <= PER_TICK_SHAPE_ERROR_MAX_ROBOTS)
-            .then(|| metrics::shape_error(&formation, &positions));
+        let (errors, shape_error) = judged(&formation, damage.reduced.as_ref(), &positions);
         let clearance = world.min_clearance();
         let (outputs, late_failures) = team.collect(tick, timeout);
         newly_failed.extend(late_failures);
@@ -534,14 +606,22 @@ pub fn run_with(
                 RobotFailure::TimedOut => {
                     format!("no answer within {} ms", scenario.robot_timeout_ms)
                 }
+                RobotFailure::Destroyed => "destroyed".to_owned(),
             };
             observer.on_event(&Event::RobotFailed {
                 tick,
                 robot,
                 reason: reason.clone(),
             });
+            // A robot that fails is a wreck from now on, like a destroyed one.
+            let cause = format!("robot failed: {reason}");
+            let ended = why == RobotFailure::Died;
+            damage.wreck(
+                &mut world, &formation, robot, t_s, cause, ended, tick, observer,
+            );
             failed.push((robot, reason));
         }
+        damage.hear_views(tick, &outputs, observer);
         radio.place(&positions);
         for (i, out) in outputs.iter().enumerate() {
             if let Some(out) = out {
@@ -569,6 +649,7 @@ pub fn run_with(
             contacts: world.contacts(),
             clearance,
             turret_error,
+            reduced: damage.reduced.as_ref(),
         });
 
         // Convergence: the criterion must hold for `hold_ticks` consecutive ticks.
@@ -622,8 +703,17 @@ pub fn run_with(
         }
     }
     let final_positions: Vec<Vector2<f64>> = final_poses.iter().map(Pose2D::position).collect();
-    let shape = metrics::shape_error(&formation, &final_positions);
+    let judged_formation = damage.reduced.as_ref().map_or(&formation, |r| &r.formation);
+    let shape = match &damage.reduced {
+        Some(r) => metrics::shape_error(&r.formation, &members_at(r, &final_positions)),
+        None => metrics::shape_error(&formation, &final_positions),
+    };
     let s = formation.scale();
+    let reformed_s = damage
+        .last_destroyed_tick
+        .zip(converged_step)
+        .filter(|(at, step)| step >= at)
+        .map(|(at, step)| (step - at) as f64 * scenario.dt);
     let converged = converged_step.is_some();
     let (radio_sent, radio_lost) = radio.counts();
     timing.wall_s = started.elapsed().as_secs_f64();
@@ -634,7 +724,7 @@ pub fn run_with(
         dt: scenario.dt,
         seed: scenario.seed,
         law: scenario.law.name().to_owned(),
-        formation: formation.name().to_owned(),
+        formation: judged_formation.name().to_owned(),
         scale: s,
         converged,
         converged_step,
@@ -658,9 +748,191 @@ pub fn run_with(
         radio_sent,
         radio_lost,
         failed_robots: failed,
+        survivors_agree: damage.agree(scenario),
+        survivors: damage.survivors(),
+        destroyed: damage.destroyed,
+        reformed_s,
         interrupted,
         timing,
     })
+}
+
+/// Distance errors and (small teams) the shape error the run is judged on: of the reduced
+/// formation over the survivors once tanks are destroyed, else of the commanded one.
+fn judged(
+    formation: &formation_core::Formation,
+    reduced: Option<&Reduced>,
+    positions: &[Vector2<f64>],
+) -> (DistanceErrors, Option<f64>) {
+    let (f, at) = match reduced {
+        Some(r) => (
+            &r.formation,
+            std::borrow::Cow::Owned(members_at(r, positions)),
+        ),
+        None => (formation, std::borrow::Cow::Borrowed(positions)),
+    };
+    let shape = (f.len() <= PER_TICK_SHAPE_ERROR_MAX_ROBOTS).then(|| metrics::shape_error(f, &at));
+    (metrics::distance_errors(f, &at), shape)
+}
+
+/// The positions of a reduced formation's members, in its vertex order.
+fn members_at(r: &Reduced, positions: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+    r.members
+        .iter()
+        .map(|&k| positions.get(k).copied().unwrap_or_default())
+        .collect()
+}
+
+/// Battle damage during a run: which tanks are alive, the destructions due (scheduled
+/// and the seeded fault process), the reduced formation of the true survivors, and what
+/// each robot believes about who survives.
+struct Damage {
+    alive: Vec<bool>,
+    next_order: usize,
+    rng: rand_chacha::ChaCha8Rng,
+    by_faults: usize,
+    destroyed: Vec<DestroyedTank>,
+    last_destroyed_tick: Option<u64>,
+    reduced: Option<Reduced>,
+    reduced_changed: bool,
+    /// Each robot's latest survivor set, as it reported it (None: never changed).
+    views: Vec<Option<Vec<usize>>>,
+    shape: survivors::ReducedShape,
+}
+
+impl Damage {
+    fn new(scenario: &Scenario, n: usize) -> Self {
+        Self {
+            alive: vec![true; n],
+            next_order: 0,
+            rng: stream(scenario.seed, Purpose::Faults),
+            by_faults: 0,
+            destroyed: Vec::new(),
+            last_destroyed_tick: None,
+            reduced: None,
+            reduced_changed: false,
+            views: vec![None; n],
+            shape: scenario.survivors.reduced,
+        }
+    }
+
+    /// Robots to destroy at `tick`: scheduled ones due, then one the fault process
+    /// draws (only when its rate is set: a run without faults draws nothing).
+    fn due(&mut self, scenario: &Scenario, tick: u64) -> Vec<(usize, String)> {
+        let t_s = tick as f64 * scenario.dt;
+        let mut out = Vec::new();
+        while let Some(d) = scenario
+            .destroy
+            .get(self.next_order)
+            .filter(|d| d.at_s <= t_s + 1e-9)
+        {
+            for &r in &d.robots {
+                out.push((r, format!("destroyed by order at {} s", d.at_s)));
+            }
+            self.next_order += 1;
+        }
+        let f = &scenario.faults;
+        if f.destroy_per_minute > 0.0 && t_s + 1e-9 >= f.from_s && self.by_faults < f.max_destroyed
+        {
+            let p = f.destroy_per_minute * scenario.dt / 60.0;
+            if self.rng.random::<f64>() < p {
+                let alive: Vec<usize> = (0..self.alive.len())
+                    .filter(|&i| self.alive[i] && !out.iter().any(|(r, _)| *r == i))
+                    .collect();
+                if !alive.is_empty() {
+                    let victim = alive[self.rng.random_range(0..alive.len())];
+                    self.by_faults += 1;
+                    out.push((victim, "destroyed by the fault process".to_owned()));
+                }
+            }
+        }
+        out
+    }
+
+    /// Make `robot` a wreck (once) and re-derive the survivors' formation.
+    #[allow(clippy::too_many_arguments)]
+    fn wreck(
+        &mut self,
+        world: &mut World,
+        formation: &formation_core::Formation,
+        robot: usize,
+        at_s: f64,
+        cause: String,
+        thread_ended: bool,
+        tick: u64,
+        observer: &mut dyn Observer,
+    ) {
+        if !self.alive.get(robot).copied().unwrap_or(false) {
+            return;
+        }
+        self.alive[robot] = false;
+        world.wreck(robot);
+        observer.on_event(&Event::Destroyed {
+            tick,
+            robot,
+            cause: cause.clone(),
+            thread_ended,
+        });
+        self.destroyed.push(DestroyedTank {
+            robot,
+            at_s,
+            cause,
+            thread_ended,
+        });
+        self.last_destroyed_tick = Some(tick);
+        self.reduce(formation);
+    }
+
+    /// The reduced formation of the true survivors under `formation`.
+    fn reduce(&mut self, formation: &formation_core::Formation) {
+        if self.destroyed.is_empty() {
+            return;
+        }
+        self.reduced = survivors::reduce(formation, &self.survivors(), self.shape);
+        self.reduced_changed = true;
+    }
+
+    /// Whether the judged formation changed since the last call.
+    fn reduced_changed(&mut self) -> bool {
+        std::mem::replace(&mut self.reduced_changed, false)
+    }
+
+    /// Record (and log) each robot's new survivor set.
+    fn hear_views(
+        &mut self,
+        tick: u64,
+        outputs: &[Option<RobotOutput>],
+        observer: &mut dyn Observer,
+    ) {
+        for (robot, out) in outputs.iter().enumerate() {
+            if let Some(set) = out.as_ref().and_then(|o| o.survivors.clone()) {
+                observer.on_event(&Event::SurvivorsChanged {
+                    tick,
+                    robot,
+                    survivors: set.clone(),
+                });
+                self.views[robot] = Some(set);
+            }
+        }
+    }
+
+    fn survivors(&self) -> Vec<usize> {
+        (0..self.alive.len()).filter(|&i| self.alive[i]).collect()
+    }
+
+    /// Whether every survivor's own set is the true one (None: nothing destroyed, or
+    /// no survivor watch).
+    fn agree(&self, scenario: &Scenario) -> Option<bool> {
+        if self.destroyed.is_empty() || scenario.survivor_params().is_none() {
+            return None;
+        }
+        let truth = self.survivors();
+        Some(
+            truth
+                .iter()
+                .all(|&i| self.views[i].as_ref() == Some(&truth)),
+        )
+    }
 }
 
 /// Worst turret error, rad, from ground truth (None in `hold` mode).

@@ -153,6 +153,10 @@ pub struct RadioSpec {
     /// sent); absent: every robot hears every other.
     #[serde(default, deserialize_with = "crate::units::some_metres")]
     pub range: Option<f64>,
+    /// Jamming: windows `[from_s, to_s]` of simulated time in which every report sent is
+    /// lost (from_s ≤ t < to_s).
+    #[serde(default, deserialize_with = "crate::units::exact_each")]
+    pub blackout: Vec<[f64; 2]>,
 }
 
 impl Default for RadioSpec {
@@ -161,6 +165,74 @@ impl Default for RadioSpec {
             loss: 0.1,
             delay_ticks: 1,
             range: None,
+            blackout: Vec::new(),
+        }
+    }
+}
+
+impl RadioSpec {
+    /// Whether a report sent at `t_s` falls in a blackout.
+    pub fn jammed_at(&self, t_s: f64) -> bool {
+        self.blackout.iter().any(|w| w[0] <= t_s && t_s < w[1])
+    }
+}
+
+/// Tanks destroyed at a set time (a `[[schedule]]` entry's `destroy`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Destruction {
+    /// When, s of simulated time.
+    pub at_s: f64,
+    /// Which robots.
+    pub robots: Vec<usize>,
+}
+
+/// A random process that destroys tanks (for sweeps): in each tick from `from_s` on, one
+/// live tank, chosen uniformly, is destroyed with probability `destroy_per_minute · dt /
+/// 60`, drawn from the run's fault stream, until `max_destroyed` are.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FaultSpec {
+    /// Mean tanks destroyed per minute of simulated time (0: none).
+    #[serde(deserialize_with = "crate::units::non_negative")]
+    pub destroy_per_minute: f64,
+    /// No tank is destroyed before this time, s.
+    #[serde(deserialize_with = "crate::units::non_negative")]
+    pub from_s: f64,
+    /// At most this many tanks are destroyed by the process.
+    pub max_destroyed: usize,
+}
+
+impl Default for FaultSpec {
+    fn default() -> Self {
+        Self {
+            destroy_per_minute: 0.0,
+            from_s: 0.0,
+            max_destroyed: 1,
+        }
+    }
+}
+
+/// How robots judge who survives (see `formation_core::survivors`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SurvivorSpec {
+    /// Keep a survivor watch; absent: on when the radio reaches everyone (no
+    /// `radio.range`), off otherwise (a peer out of range falls silent too).
+    pub watch: Option<bool>,
+    /// A peer whose heartbeat has not risen for this long, counted over ticks on which a
+    /// robot heard anyone, is dead, s.
+    #[serde(deserialize_with = "crate::units::positive")]
+    pub silence_s: f64,
+    /// The reduced shape: `auto`, `polygon` or `drop`.
+    pub reduced: formation_core::survivors::ReducedShape,
+}
+
+impl Default for SurvivorSpec {
+    fn default() -> Self {
+        Self {
+            watch: None,
+            silence_s: 3.0,
+            reduced: formation_core::survivors::ReducedShape::Auto,
         }
     }
 }
@@ -307,6 +379,12 @@ pub struct Scenario {
     pub patrol_rate: f64,
     /// Orders to send during the run, in time order.
     pub schedule: Vec<ScheduledOrder>,
+    /// Tanks to destroy during the run, in time order.
+    pub destroy: Vec<Destruction>,
+    /// The random destruction process.
+    pub faults: FaultSpec,
+    /// Survivor watch.
+    pub survivors: SurvivorSpec,
     /// Gains.
     pub gains: LawParams,
     /// Association.
@@ -341,6 +419,9 @@ impl Scenario {
             edge_estimate: EdgeEstimate::Own,
             patrol_rate: 0.0,
             schedule: Vec::new(),
+            destroy: Vec::new(),
+            faults: FaultSpec::default(),
+            survivors: SurvivorSpec::default(),
             gains: LawParams::default(),
             association: AssociationParams::default(),
             turret: TurretSpec::default(),
@@ -362,6 +443,7 @@ impl Scenario {
         self.check_radio()?;
         self.check_odometry()?;
         self.check_schedule()?;
+        self.check_damage()?;
         self.check_timing()?;
         self.check_gains()?;
         self.check_association()?;
@@ -443,7 +525,81 @@ impl Scenario {
         if let Some(range) = self.radio.range {
             metres("radio.range", range)?;
         }
+        if self.radio.blackout.len() > limits::MAX_ORDERS {
+            return bad(
+                "radio.blackout",
+                self.radio.blackout.len() as f64,
+                "must hold at most 1000 windows (the stated limit)",
+            );
+        }
+        for w in &self.radio.blackout {
+            non_negative("radio.blackout", w[0])?;
+            non_negative("radio.blackout", w[1])?;
+            if w[1] <= w[0] {
+                return bad(
+                    "radio.blackout",
+                    w[1],
+                    "a window [from_s, to_s] must end after it starts",
+                );
+            }
+        }
         Ok(())
+    }
+
+    /// Destruction orders, the fault process and the survivor watch.
+    fn check_damage(&self) -> Result<(), FormationError> {
+        let n = self.formation.len();
+        let mut destroyed = vec![false; n];
+        for (k, d) in self.destroy.iter().enumerate() {
+            if !(d.at_s.is_finite() && d.at_s >= 0.0) {
+                return bad("schedule.at_s", d.at_s, "must be a finite time >= 0");
+            }
+            if k > 0 && self.destroy[k - 1].at_s > d.at_s {
+                return bad("schedule.at_s", d.at_s, "orders must be in time order");
+            }
+            for &r in &d.robots {
+                if r >= n {
+                    return bad(
+                        "schedule.destroy",
+                        r as f64,
+                        "is not a robot of the team (ids are 0 to robots - 1)",
+                    );
+                }
+                if std::mem::replace(&mut destroyed[r], true) {
+                    return bad(
+                        "schedule.destroy",
+                        r as f64,
+                        "this robot is destroyed twice",
+                    );
+                }
+            }
+        }
+        if self.destroy.len() > limits::MAX_ORDERS {
+            return bad(
+                "schedule",
+                self.destroy.len() as f64,
+                "must hold at most 1000 orders (the stated limit)",
+            );
+        }
+        non_negative("faults.destroy_per_minute", self.faults.destroy_per_minute)?;
+        non_negative("faults.from_s", self.faults.from_s)?;
+        if self.faults.max_destroyed > n {
+            return bad(
+                "faults.max_destroyed",
+                self.faults.max_destroyed as f64,
+                "must be at most the number of robots",
+            );
+        }
+        positive("survivors.silence_s", self.survivors.silence_s)
+    }
+
+    /// The survivor watch robots keep, if any (see [`SurvivorSpec::watch`]).
+    pub fn survivor_params(&self) -> Option<formation_core::survivors::SurvivorParams> {
+        let on = self.survivors.watch.unwrap_or(self.radio.range.is_none());
+        on.then(|| formation_core::survivors::SurvivorParams {
+            silence_ticks: ((self.survivors.silence_s / self.dt).ceil() as u32).max(1),
+            reduced: self.survivors.reduced,
+        })
     }
 
     fn check_odometry(&self) -> Result<(), FormationError> {

@@ -13,8 +13,8 @@ use thiserror::Error;
 
 use crate::Scenario;
 use crate::scenario::{
-    ConvergenceSpec, DriveSpec, HullSpec, LidarSpec, OdometrySpec, RadioSpec, SpawnSpec,
-    TurretSpec, limits,
+    ConvergenceSpec, DriveSpec, FaultSpec, HullSpec, LidarSpec, OdometrySpec, RadioSpec, SpawnSpec,
+    SurvivorSpec, TurretSpec, limits,
 };
 
 /// Why a scenario file was rejected. The message names the origin (file path or
@@ -119,8 +119,11 @@ pub struct ScheduleSpec {
     /// When, s of simulated time.
     #[serde(deserialize_with = "crate::units::non_negative")]
     pub at_s: f64,
-    /// Built-in formation name.
-    pub formation: String,
+    /// Built-in formation name (absent: the entry only destroys).
+    pub formation: Option<String>,
+    /// Robots destroyed at `at_s`.
+    #[serde(default)]
+    pub destroy: Vec<usize>,
     /// Patrol rate, rad/s (default 0).
     #[serde(default, deserialize_with = "crate::units::finite")]
     pub patrol_rate: f64,
@@ -162,6 +165,12 @@ pub struct ScenarioFile {
     /// `[odometry]`.
     #[serde(default)]
     pub odometry: OdometrySpec,
+    /// `[faults]`.
+    #[serde(default)]
+    pub faults: FaultSpec,
+    /// `[survivors]`.
+    #[serde(default)]
+    pub survivors: SurvivorSpec,
     /// Association.
     #[serde(default)]
     pub association: AssociationParams,
@@ -243,11 +252,35 @@ impl ScenarioFile {
         s.edge_estimate = self.edge_estimate.unwrap_or(s.edge_estimate);
         s.patrol_rate = self.patrol_rate.unwrap_or(s.patrol_rate);
         for (k, spec) in self.schedule.iter().enumerate() {
-            let formation = Formation::builtin(&spec.formation, s.formation.scale())
+            if let Some(before) = k.checked_sub(1).and_then(|j| self.schedule.get(j)) {
+                if before.at_s > spec.at_s {
+                    return Err(err(format!(
+                        "schedule[{k}].at_s = {} is invalid: earlier than schedule[{}].at_s = {}; orders must be in time order",
+                        crate::scenario::show(spec.at_s),
+                        k - 1,
+                        crate::scenario::show(before.at_s)
+                    )));
+                }
+            }
+            if !spec.destroy.is_empty() {
+                s.destroy.push(crate::scenario::Destruction {
+                    at_s: spec.at_s,
+                    robots: spec.destroy.clone(),
+                });
+            }
+            let Some(name) = &spec.formation else {
+                if spec.destroy.is_empty() {
+                    return Err(err(format!(
+                        "schedule[{k}]: give `formation` (an order) and/or `destroy` (robot ids)"
+                    )));
+                }
+                continue;
+            };
+            let formation = Formation::builtin(name, s.formation.scale())
                 .ok_or_else(|| {
                     err(format!(
                         "schedule[{k}].formation: unknown built-in {:?}; expected one of: {}",
-                        spec.formation,
+                        name,
                         Formation::BUILTIN_NAMES.join(", ")
                     ))
                 })?
@@ -267,6 +300,8 @@ impl ScenarioFile {
         s.lidar = self.lidar;
         s.radio = self.radio;
         s.odometry = self.odometry;
+        s.faults = self.faults;
+        s.survivors = self.survivors;
         s.association = self.association;
         s.turret = self.turret;
         s.spawn = self.spawn;

@@ -49,6 +49,8 @@ pub struct World {
     touching: Vec<bool>,
     contacts: u64,
     dt: f64,
+    /// Tanks destroyed: fixed bodies that no command moves.
+    wrecked: Vec<bool>,
 }
 
 impl World {
@@ -85,6 +87,7 @@ impl World {
             touching: vec![false; n * n],
             contacts: 0,
             dt,
+            wrecked: vec![false; n],
         }
     }
 
@@ -133,10 +136,37 @@ impl World {
         })
     }
 
+    /// Turn tank `i` into a wreck where it stands: a fixed rapier body (its hull stays,
+    /// the lidar sees it and a tank that drives into it makes a contact), stopped for
+    /// good, its turret frozen.
+    pub fn wreck(&mut self, i: usize) {
+        let Some(&handle) = self.bodies.get(i) else {
+            return;
+        };
+        let body = &mut self.physics.bodies[handle];
+        body.set_linvel(Vector::ZERO, false);
+        body.set_angvel(0.0, false);
+        body.set_body_type(RigidBodyType::Fixed, true);
+        self.drive[i] = DriveState {
+            turret: self.drive[i].turret,
+            ..DriveState::default()
+        };
+        self.wrecked[i] = true;
+    }
+
+    /// Whether tank `i` is a wreck.
+    pub fn is_wreck(&self, i: usize) -> bool {
+        self.wrecked.get(i).copied().unwrap_or(false)
+    }
+
     /// Apply one tick of commands (with limits) and turret rates, then step rapier.
+    /// Wrecks ignore theirs.
     pub fn step(&mut self, commands: &[DriveCommand], turret_rates: &[f64]) {
         let dv = self.spec.max_accel * self.dt;
         for (i, cmd) in commands.iter().enumerate() {
+            if self.wrecked[i] {
+                continue;
+            }
             let s = &mut self.drive[i];
             let approach = |current: f64, target: f64, max_speed: f64| {
                 let target = if target.is_finite() {
