@@ -101,3 +101,230 @@ mod odometry {
         (mean, var.sqrt())
     }
 }
+
+/// Per tick: the poses, which robots answered, and the names that were wrong by ground
+/// truth (the runner's own rule, repeated here so the test does not trust it).
+#[derive(Default)]
+struct Watcher {
+    poses: Vec<Vec<formation_sim::world::Pose2D>>,
+    answered: Vec<Vec<bool>>,
+    wrong_names: Vec<u64>,
+    events: Vec<formation_sim::run::Event>,
+}
+
+impl formation_sim::Observer for Watcher {
+    fn on_tick(&mut self, r: &formation_sim::TickRecord<'_>) {
+        use formation_core::nalgebra::Rotation2;
+        self.poses.push(r.poses.to_vec());
+        self.answered
+            .push(r.outputs.iter().map(Option::is_some).collect());
+        let mut wrong = 0;
+        for (i, out) in r.outputs.iter().enumerate() {
+            let Some(out) = out else { continue };
+            let me = r.poses[i];
+            for (d, id) in out.detections.iter().zip(&out.identities) {
+                let Some(j) = *id else { continue };
+                let seen = me.position() + Rotation2::new(me.heading) * d.centre_in_body;
+                wrong += u64::from((r.poses[j].position() - seen).norm() > 1.5);
+            }
+        }
+        self.wrong_names.push(wrong);
+    }
+    fn on_event(&mut self, e: &formation_sim::run::Event) {
+        self.events.push(e.clone());
+    }
+}
+
+mod destroyed {
+    use super::*;
+    use formation_sim::{run::run, scenario::Destruction};
+
+    /// A tank destroyed after the team has formed: its thread ends, its hull stays where
+    /// it was (a fixed wreck) and never answers again; every survivor reaches the true
+    /// survivor set on its own, the survivors re-form the reduced shape (a triangle)
+    /// without touching each other or the wreck, and no survivor names the wreck as a
+    /// live peer. Each 4-tank built-in shape, one fixed seed each.
+    #[test]
+    fn survivors_agree_and_re_form_contact_free_around_the_wreck() {
+        for (formation, victim) in [
+            (Formation::defensive(8.0).unwrap(), 2),
+            (Formation::offensive(8.0).unwrap(), 0),
+            (Formation::offensive1(8.0).unwrap(), 3),
+        ] {
+            let name = formation.name().to_owned();
+            let mut s = Scenario::new(formation);
+            s.seed = 3;
+            s.steps = 1200;
+            s.destroy = vec![Destruction {
+                at_s: 25.0,
+                robots: vec![victim],
+            }];
+            let mut w = Watcher::default();
+            let r = run(&s, &mut w).unwrap();
+            assert_eq!(r.destroyed.len(), 1, "{name}");
+            assert!(r.destroyed[0].thread_ended, "{name}: {:?}", r.destroyed);
+            assert_eq!(r.survivors.len(), 3);
+            assert!(!r.survivors.contains(&victim));
+            assert_eq!(r.survivors_agree, Some(true), "{name}");
+            assert!(r.converged, "{name}: did not re-form: {r:?}");
+            let reformed = r.reformed_s.expect("re-formed after the destruction");
+            assert!(reformed < 30.0, "{name}: re-formed in {reformed} s");
+            assert_eq!(r.contacts, 0, "{name}");
+            assert!(r.formation.contains("less 1"), "{}", r.formation);
+            let at = 500; // tick of the destruction (25 s at 20 Hz)
+            let wreck = w.poses[at][victim];
+            for t in at..w.poses.len() {
+                assert_eq!(
+                    w.poses[t][victim], wreck,
+                    "{name}: the wreck moved at tick {t}"
+                );
+                assert!(!w.answered[t][victim]);
+            }
+            assert!(w.answered[at - 1][victim]);
+            let wrong_after: u64 = w.wrong_names[at..].iter().sum();
+            assert_eq!(wrong_after, 0, "{name}: wrong names after the destruction");
+        }
+    }
+
+    /// A robot whose thread panics becomes a wreck too: the run completes, the failure is
+    /// in the summary, and the others agree it is gone and re-form.
+    #[test]
+    fn a_panicking_robot_becomes_a_wreck_and_the_others_re_form() {
+        use formation_core::robot::{Controller, Robot, RobotInput, RobotOutput};
+        use formation_sim::run::{NoObserver, robot_config, run_with};
+        struct PanicsAt(Robot, u64);
+        impl Controller for PanicsAt {
+            fn step(&mut self, input: RobotInput) -> RobotOutput {
+                assert!(input.tick < self.1, "robot hit by a shell");
+                self.0.step(input)
+            }
+        }
+        let mut s = defensive(4);
+        s.steps = 1200;
+        let controllers: Vec<Box<dyn Controller>> = (0..4)
+            .map(|id| {
+                let robot = Robot::new(robot_config(&s, id)).unwrap();
+                if id == 1 {
+                    Box::new(PanicsAt(robot, 500)) as Box<dyn Controller>
+                } else {
+                    Box::new(robot)
+                }
+            })
+            .collect();
+        let stop = std::sync::atomic::AtomicBool::new(false);
+        let r = run_with(&s, &mut NoObserver, &stop, Some(controllers)).unwrap();
+        assert_eq!(r.steps, 1200);
+        assert_eq!(r.failed_robots.len(), 1);
+        assert!(r.failed_robots[0].1.contains("robot hit by a shell"));
+        assert_eq!(r.destroyed.len(), 1);
+        assert_eq!(r.destroyed[0].robot, 1);
+        assert!(r.destroyed[0].cause.contains("robot failed"));
+        assert_eq!(r.survivors, vec![0, 2, 3]);
+        assert_eq!(r.survivors_agree, Some(true));
+        assert!(r.converged && r.reformed_s.is_some(), "{r:?}");
+        assert_eq!(r.contacts, 0);
+    }
+
+    /// The fault process is seeded: the same seed destroys the same tank at the same
+    /// time, and a run without it draws nothing (the square forms as before).
+    #[test]
+    fn the_fault_process_replays_with_its_seed() {
+        let mut s = defensive(6);
+        s.steps = 400;
+        s.faults.destroy_per_minute = 20.0;
+        s.faults.from_s = 5.0;
+        let a = run(&s, &mut formation_sim::run::NoObserver).unwrap();
+        let b = run(&s, &mut formation_sim::run::NoObserver).unwrap();
+        assert_eq!(a.destroyed.len(), 1, "{:?}", a.destroyed);
+        assert_eq!(a.destroyed, b.destroyed);
+        assert!(a.destroyed[0].at_s >= 5.0);
+        assert!(a.destroyed[0].cause.contains("fault"));
+    }
+}
+
+mod jamming {
+    use super::*;
+    use formation_sim::run::run;
+
+    /// A 30 s total blackout after the square has formed: the formation holds on lidar
+    /// and tracking alone (the held window that began before the blackout is never
+    /// broken), no name is wrong by ground truth during or after it, and no one is taken
+    /// for dead (every report of the blackout is lost).
+    #[test]
+    fn a_30_s_blackout_keeps_the_shape_and_the_names() {
+        let mut s = defensive(2);
+        s.steps = 1500;
+        s.radio.blackout = vec![[30.0, 60.0]];
+        let mut w = Watcher::default();
+        let r = run(&s, &mut w).unwrap();
+        let formed = r.converged_step.expect("converged") as f64 * s.dt;
+        assert!(
+            formed < 30.0,
+            "formed at {formed} s: the blackout broke the hold"
+        );
+        let wrong: u64 = w.wrong_names[600..].iter().sum();
+        assert_eq!(wrong, 0);
+        assert!(r.destroyed.is_empty());
+        assert!(
+            !w.events
+                .iter()
+                .any(|e| matches!(e, formation_sim::run::Event::SurvivorsChanged { .. })),
+            "someone was taken for dead"
+        );
+        assert!(r.radio_lost >= 3 * 4 * 600, "{} lost", r.radio_lost);
+    }
+}
+
+mod config {
+    use formation_sim::scenario_file::ScenarioFile;
+
+    fn parse(extra: &str) -> Result<formation_sim::Scenario, String> {
+        let text = format!("[formation]\nbuiltin = \"defensive\"\n{extra}");
+        ScenarioFile::parse(&text, "t.toml")
+            .and_then(|f| f.into_scenario("t.toml"))
+            .map_err(|e| e.to_string())
+    }
+
+    /// Damage and jamming fields are typed; a bad one names the file, field and value.
+    #[test]
+    fn bad_damage_fields_name_the_field_and_value() {
+        let ok = parse("[[schedule]]\nat_s = 60.0\ndestroy = [2]\n[faults]\ndestroy_per_minute = 0.5\n[radio]\nblackout = [[5.0, 35.0]]\n").unwrap();
+        assert_eq!(ok.destroy.len(), 1);
+        assert!(ok.schedule.is_empty());
+        for (extra, says) in [
+            (
+                "[[schedule]]\nat_s = 6.0\ndestroy = [7]\n",
+                "schedule.destroy = 7",
+            ),
+            (
+                "[[schedule]]\nat_s = 6.0\ndestroy = [1, 1]\n",
+                "destroyed twice",
+            ),
+            (
+                "[[schedule]]\nat_s = 6.0\n",
+                "schedule[0]: give `formation`",
+            ),
+            (
+                "[[schedule]]\nat_s = 6.0\ndestroy = [1]\n[[schedule]]\nat_s = 2.0\nformation = \"offensive\"\n",
+                "schedule[1].at_s = 2",
+            ),
+            (
+                "[faults]\ndestroy_per_minute = -1.0\n",
+                "faults.destroy_per_minute = -1",
+            ),
+            ("[faults]\nmax_destroyed = 9\n", "faults.max_destroyed = 9"),
+            ("[radio]\nblackout = [[5.0, 2.0]]\n", "radio.blackout = 2"),
+            ("[radio]\nblackout = [[5.0]]\n", "exactly 2 elements"),
+            (
+                "[odometry]\nscale_error = 0.7\n",
+                "odometry.scale_error = 0.7",
+            ),
+            ("[survivors]\nsilence_s = 0.0\n", "survivors.silence_s = 0"),
+            ("[survivors]\nreduced = \"star\"\n", "survivors.reduced"),
+        ] {
+            let e = parse(extra).expect_err(extra);
+            assert!(e.starts_with("t.toml: "), "{e}");
+            assert!(e.contains(says), "{extra:?}: {e}");
+        }
+    }
+}

@@ -39,6 +39,20 @@ pub struct SweepReport {
     pub failed_seeds: Vec<u64>,
     /// Seeds that ended in a wrong shape.
     pub wrong_shape_seeds: Vec<u64>,
+    /// Runs in which at least one tank was destroyed (by order, faults or failure).
+    pub runs_with_destruction: u64,
+    /// Seeds in which some survivor's own survivor set was not the true one at the end.
+    pub survivors_disagree_seeds: Vec<u64>,
+    /// Median time from the last destruction to the held reduced shape, s.
+    pub reformed_s_p50: Option<f64>,
+    /// 99th percentile of that time, s.
+    pub reformed_s_p99: Option<f64>,
+    /// Named detections over all runs and ticks.
+    pub named_detections: u64,
+    /// Of those, wrong by ground truth (see `RunSummary::wrong_names`).
+    pub wrong_names: u64,
+    /// Seeds with at least one wrong name.
+    pub wrong_name_seeds: Vec<u64>,
     /// Wall time of the sweep, s.
     pub wall_s: f64,
 }
@@ -99,6 +113,13 @@ pub fn sweep(
         (!steps.is_empty())
             .then(|| steps[((p * (steps.len() - 1) as f64).round() as usize).min(steps.len() - 1)])
     };
+    let mut reformed: Vec<f64> = results.iter().filter_map(|r| r.reformed_s).collect();
+    reformed.sort_by(f64::total_cmp);
+    let reformed_percentile = |p: f64| {
+        (!reformed.is_empty()).then(|| {
+            reformed[((p * (reformed.len() - 1) as f64).round() as usize).min(reformed.len() - 1)]
+        })
+    };
     let converged = results.iter().filter(|r| r.converged).count() as u64;
     let wrong_shape = results.iter().filter(|r| r.wrong_shape).count() as u64;
     Ok(SweepReport {
@@ -128,6 +149,21 @@ pub fn sweep(
             .filter(|r| r.wrong_shape)
             .map(|r| r.seed)
             .collect(),
+        runs_with_destruction: results.iter().filter(|r| !r.destroyed.is_empty()).count() as u64,
+        survivors_disagree_seeds: results
+            .iter()
+            .filter(|r| r.survivors_agree == Some(false))
+            .map(|r| r.seed)
+            .collect(),
+        reformed_s_p50: reformed_percentile(0.5),
+        reformed_s_p99: reformed_percentile(0.99),
+        named_detections: results.iter().map(|r| r.named_detections).sum(),
+        wrong_names: results.iter().map(|r| r.wrong_names).sum(),
+        wrong_name_seeds: results
+            .iter()
+            .filter(|r| r.wrong_names > 0)
+            .map(|r| r.seed)
+            .collect(),
         wall_s: started.elapsed().as_secs_f64(),
     })
 }
@@ -154,6 +190,24 @@ pub fn print(r: &SweepReport) {
         r.min_clearance,
         r.wall_s
     );
+    if r.runs_with_destruction > 0 {
+        let t = |s: Option<f64>| s.map_or("-".to_owned(), |s| format!("{s:.1} s"));
+        println!(
+            "  tanks destroyed in {} runs; survivors disagree in {}; re-formed p50 {} p99 {}",
+            r.runs_with_destruction,
+            r.survivors_disagree_seeds.len(),
+            t(r.reformed_s_p50),
+            t(r.reformed_s_p99)
+        );
+    }
+    if r.wrong_names > 0 {
+        println!(
+            "  wrong names: {} of {} named detections, in {} runs",
+            r.wrong_names,
+            r.named_detections,
+            r.wrong_name_seeds.len()
+        );
+    }
     if !r.failed_seeds.is_empty() {
         let shown: Vec<String> = r.failed_seeds.iter().take(20).map(u64::to_string).collect();
         println!(

@@ -261,6 +261,12 @@ pub struct RunSummary {
     /// Time from the last destruction to the first tick of the held window after it, s
     /// (None: nothing destroyed, or not re-formed).
     pub reformed_s: Option<f64>,
+    /// Detections that live robots named, summed over ticks.
+    pub named_detections: u64,
+    /// Of those, names that were wrong by ground truth: the named robot's hull centre is
+    /// more than 1.5 m from where the detection puts it (a wreck taken for a live peer
+    /// counts here).
+    pub wrong_names: u64,
     /// Whether the run was stopped early (Ctrl-C or the stop flag).
     pub interrupted: bool,
     /// Wall-clock figures.
@@ -517,6 +523,7 @@ pub fn run_with(
     let mut final_poses = poses0.clone();
     let mut last_turret_error = None;
     let mut damage = Damage::new(scenario, n);
+    let (mut named_detections, mut wrong_names) = (0u64, 0u64);
 
     for tick in 0..scenario.steps {
         if stop.load(Ordering::Relaxed) {
@@ -622,6 +629,9 @@ pub fn run_with(
             failed.push((robot, reason));
         }
         damage.hear_views(tick, &outputs, observer);
+        let (named, wrong) = check_names(&poses, &outputs);
+        named_detections += named;
+        wrong_names += wrong;
         radio.place(&positions);
         for (i, out) in outputs.iter().enumerate() {
             if let Some(out) = out {
@@ -752,6 +762,8 @@ pub fn run_with(
         survivors: damage.survivors(),
         destroyed: damage.destroyed,
         reformed_s,
+        named_detections,
+        wrong_names,
         interrupted,
         timing,
     })
@@ -773,6 +785,31 @@ fn judged(
     };
     let shape = (f.len() <= PER_TICK_SHAPE_ERROR_MAX_ROBOTS).then(|| metrics::shape_error(f, &at));
     (metrics::distance_errors(f, &at), shape)
+}
+
+/// Largest distance between a named detection's hull centre and the named robot's true
+/// centre for the name to count as right, m (a hull is 2.4 m long; perception errors
+/// are centimetres).
+pub const WRONG_NAME_DISTANCE_M: f64 = 1.5;
+
+/// Named detections of this tick and how many of those names are wrong by ground truth.
+fn check_names(poses: &[Pose2D], outputs: &[Option<RobotOutput>]) -> (u64, u64) {
+    let (mut named, mut wrong) = (0, 0);
+    for (i, out) in outputs.iter().enumerate() {
+        let Some(out) = out else { continue };
+        let Some(me) = poses.get(i) else { continue };
+        let world_from_body = Rotation2::new(me.heading);
+        for (d, id) in out.detections.iter().zip(&out.identities) {
+            let Some(j) = *id else { continue };
+            named += 1;
+            let seen = me.position() + world_from_body * d.centre_in_body;
+            let right = poses
+                .get(j)
+                .is_some_and(|p| (p.position() - seen).norm() <= WRONG_NAME_DISTANCE_M);
+            wrong += u64::from(!right);
+        }
+    }
+    (named, wrong)
 }
 
 /// The positions of a reduced formation's members, in its vertex order.
