@@ -7,7 +7,7 @@ use formation_sim::{Scenario, scenario_file::ScenarioFile};
 use crate::ScenarioArgs;
 
 /// Built-in scenarios: the files of `scenarios/`, so that a user copies one and edits it.
-pub const BUILTINS: [(&str, &str); 9] = [
+pub const BUILTINS: [(&str, &str); 11] = [
     (
         "defensive",
         include_str!("../../../scenarios/defensive.toml"),
@@ -29,6 +29,8 @@ pub const BUILTINS: [(&str, &str); 9] = [
     ("grid", include_str!("../../../scenarios/grid.toml")),
     ("wedge", include_str!("../../../scenarios/wedge.toml")),
     ("line", include_str!("../../../scenarios/line.toml")),
+    ("damaged", include_str!("../../../scenarios/damaged.toml")),
+    ("jammed", include_str!("../../../scenarios/jammed.toml")),
 ];
 
 /// The scenario a user asked for, validated.
