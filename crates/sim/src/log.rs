@@ -135,6 +135,8 @@ pub struct McapLogger {
     hull: (f64, f64),
     mount: (f64, f64),
     dt_ns: u64,
+    /// The reduced formation last recorded (name and members), once tanks are destroyed.
+    reduced_recorded: Option<(String, Vec<usize>)>,
 }
 
 // JSON schemas, in the subset Foxglove and Lichtblick parse (their parser is the same
@@ -353,6 +355,7 @@ impl McapLogger {
             hull: (scenario.hull.length, scenario.hull.width),
             mount: (scenario.lidar.mount_x, scenario.lidar.mount_y),
             dt_ns: (scenario.dt * 1e9).round() as u64,
+            reduced_recorded: None,
         })
     }
 
@@ -483,6 +486,7 @@ fn error_colour(error_rel: f64) -> Color {
 impl Observer for McapLogger {
     fn on_tick(&mut self, r: &TickRecord<'_>) {
         let t = r.time_ns;
+        self.record_reduced(r.reduced);
         if let Some(live) = &mut self.live {
             live.pace(t);
             live.set_time(t);
@@ -842,6 +846,28 @@ impl Observer for McapLogger {
             line: 0,
         };
         self.send_protobuf(self.channels.log, time_ns, &msg);
+    }
+}
+
+impl McapLogger {
+    /// Once tanks are destroyed, a new `formation` record for the survivors' reduced
+    /// formation, with `members` (the robot at each of its vertices), whenever it changes:
+    /// `inspect` then judges the final poses of the survivors against it.
+    fn record_reduced(&mut self, reduced: Option<&formation_core::survivors::Reduced>) {
+        let Some(r) = reduced else { return };
+        let key = (r.formation.name().to_owned(), r.members.clone());
+        if self.reduced_recorded.as_ref() == Some(&key) {
+            return;
+        }
+        if let Some(tx) = &self.tx {
+            let mut metadata = formation_metadata(&r.formation, &self.run_metadata);
+            metadata.insert("members".to_owned(), json!(r.members).to_string());
+            let _ = tx.send(Record::Metadata(mcap::records::Metadata {
+                name: "formation".to_owned(),
+                metadata,
+            }));
+        }
+        self.reduced_recorded = Some(key);
     }
 }
 

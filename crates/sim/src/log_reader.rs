@@ -205,7 +205,11 @@ fn final_errors(
             topics::GROUND_TRUTH
         )
     })?;
-    recompute(truth, &formation_from_metadata(meta)?)
+    let members: Option<Vec<usize>> = meta
+        .get("members")
+        .map(|m| serde_json::from_str(m).map_err(|e| format!("metadata members: {e}")))
+        .transpose()?;
+    recompute(truth, &formation_from_metadata(meta)?, members.as_deref())
 }
 
 /// A log's formation may have at most this many robots (rebuilding it costs O(n³)).
@@ -240,7 +244,13 @@ pub fn formation_from_metadata(meta: &BTreeMap<String, String>) -> Result<Format
         .map_err(|e| format!("metadata formation: {e}"))
 }
 
-fn recompute(truth: &serde_json::Value, f: &Formation) -> Result<FinalErrors, String> {
+/// Final errors of `f` over the ground-truth poses; with `members` (a damaged run's
+/// reduced formation), vertex k is the pose of robot `members[k]`.
+fn recompute(
+    truth: &serde_json::Value,
+    f: &Formation,
+    members: Option<&[usize]>,
+) -> Result<FinalErrors, String> {
     let tick = truth["tick"].as_u64().ok_or("ground truth without tick")?;
     let poses = truth["poses"]
         .as_array()
@@ -259,6 +269,20 @@ fn recompute(truth: &serde_json::Value, f: &Formation) -> Result<FinalErrors, St
             Vector2::new(coord("x", 0), coord("y", 1))
         })
         .collect();
+    let positions = match members {
+        Some(m) => m
+            .iter()
+            .map(|&k| {
+                positions.get(k).copied().ok_or_else(|| {
+                    format!(
+                        "metadata members names robot {k}; the log has {} poses",
+                        positions.len()
+                    )
+                })
+            })
+            .collect::<Result<Vec<_>, String>>()?,
+        None => positions,
+    };
     if positions.len() != f.len() {
         return Err(format!(
             "ground truth has {} poses for {} robots",
