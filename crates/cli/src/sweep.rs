@@ -53,6 +53,8 @@ pub struct SweepReport {
     pub wrong_names: u64,
     /// Seeds with at least one wrong name.
     pub wrong_name_seeds: Vec<u64>,
+    /// Wrong names from the first destruction on, over all runs.
+    pub wrong_names_since_damage: u64,
     /// Wall time of the sweep, s.
     pub wall_s: f64,
 }
@@ -159,6 +161,7 @@ pub fn sweep(
         reformed_s_p99: reformed_percentile(0.99),
         named_detections: results.iter().map(|r| r.named_detections).sum(),
         wrong_names: results.iter().map(|r| r.wrong_names).sum(),
+        wrong_names_since_damage: results.iter().map(|r| r.wrong_names_since_damage).sum(),
         wrong_name_seeds: results
             .iter()
             .filter(|r| r.wrong_names > 0)
@@ -193,11 +196,12 @@ pub fn print(r: &SweepReport) {
     if r.runs_with_destruction > 0 {
         let t = |s: Option<f64>| s.map_or("-".to_owned(), |s| format!("{s:.1} s"));
         println!(
-            "  tanks destroyed in {} runs; survivors disagree in {}; re-formed p50 {} p99 {}",
+            "  tanks destroyed in {} runs; survivors disagree in {}; re-formed p50 {} p99 {}; wrong names since the first destruction {}",
             r.runs_with_destruction,
             r.survivors_disagree_seeds.len(),
             t(r.reformed_s_p50),
-            t(r.reformed_s_p99)
+            t(r.reformed_s_p99),
+            r.wrong_names_since_damage
         );
     }
     if r.wrong_names > 0 {

@@ -23,8 +23,11 @@
 //! - [`association`]: detections → neighbour identities (radioed ranges and bearings,
 //!   tracking, correction of names a peer contradicts).
 //! - [`assignment`]: optimal assignment (Hungarian algorithm) shared by the above.
-//! - [`robot`]: one robot's whole tick (operator orders → perception → association →
-//!   law → drive → barrier → turret) as a pure `step(input) -> output`.
+//! - [`survivors`]: who is still alive, judged by each robot from gossiped radio
+//!   heartbeats, and the reduced formation the survivors hold (a deterministic function
+//!   of the survivor set, so survivors that agree on the set agree on who goes where).
+//! - [`robot`]: one robot's whole tick (operator orders → survivors → perception →
+//!   association → law → drive → barrier → turret) as a pure `step(input) -> output`.
 //!
 //! # Embedding example
 //!

@@ -19,7 +19,8 @@
 //!
 //! **Wrecks.** A detection the robot's tracker names as a dead peer is an obstacle, not a
 //! neighbour: the robot drops the name (the braking barrier and the repulsion still see
-//! the hull). A wreck never radios, so the radio match never names it afresh.
+//! the hull). A wreck never radios, so only a chance fit of a live peer's radioed view
+//! could name it again.
 
 use std::sync::Arc;
 

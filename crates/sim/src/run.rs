@@ -267,6 +267,8 @@ pub struct RunSummary {
     /// more than 1.5 m from where the detection puts it (a wreck taken for a live peer
     /// counts here).
     pub wrong_names: u64,
+    /// Of those, the wrong names from the first destruction on.
+    pub wrong_names_since_damage: u64,
     /// Whether the run was stopped early (Ctrl-C or the stop flag).
     pub interrupted: bool,
     /// Wall-clock figures.
@@ -523,7 +525,7 @@ pub fn run_with(
     let mut final_poses = poses0.clone();
     let mut last_turret_error = None;
     let mut damage = Damage::new(scenario, n);
-    let (mut named_detections, mut wrong_names) = (0u64, 0u64);
+    let (mut named_detections, mut wrong_names, mut wrong_since_damage) = (0u64, 0u64, 0u64);
 
     for tick in 0..scenario.steps {
         if stop.load(Ordering::Relaxed) {
@@ -632,6 +634,9 @@ pub fn run_with(
         let (named, wrong) = check_names(&poses, &outputs);
         named_detections += named;
         wrong_names += wrong;
+        if !damage.destroyed.is_empty() {
+            wrong_since_damage += wrong;
+        }
         radio.place(&positions);
         for (i, out) in outputs.iter().enumerate() {
             if let Some(out) = out {
@@ -764,6 +769,7 @@ pub fn run_with(
         reformed_s,
         named_detections,
         wrong_names,
+        wrong_names_since_damage: wrong_since_damage,
         interrupted,
         timing,
     })
