@@ -236,6 +236,10 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                 let title = format!("{} · law {} · seed {}", r.formation, r.law, r.seed);
                 plot::render(path, &s.formation, recorder, &title).map_err(Failure::Run)?;
             }
+            // A failed robot is news even with --quiet: say so on stderr.
+            for (id, why) in &r.failed_robots {
+                eprintln!("warning: robot {id} failed: {why} (its hull is a wreck from then on)");
+            }
             if !quiet {
                 print_summary(&r);
                 println!("  log: {}", log_path.display());
@@ -514,6 +518,30 @@ fn print_summary(r: &RunSummary) {
     );
     for (id, why) in &r.failed_robots {
         println!("  robot {id} failed: {why}");
+    }
+    for d in &r.destroyed {
+        println!(
+            "  robot {} destroyed at {:.2} s ({}){}",
+            d.robot,
+            d.at_s,
+            d.cause,
+            if d.thread_ended {
+                "; its thread ended"
+            } else {
+                ""
+            }
+        );
+    }
+    if !r.destroyed.is_empty() {
+        let agree = match r.survivors_agree {
+            Some(true) => "every survivor holds this set",
+            Some(false) => "NOT every survivor holds this set",
+            None => "no survivor watch",
+        };
+        let reformed = r.reformed_s.map_or("not re-formed".to_owned(), |s| {
+            format!("re-formed {s:.1} s after the last destruction")
+        });
+        println!("  survivors {:?} ({agree}); {reformed}", r.survivors);
     }
     if r.interrupted {
         println!("  (interrupted)");
