@@ -905,6 +905,7 @@ mod large_teams {
             loss: 0.0,
             delay_ticks: 1,
             range: Some(80.0),
+            ..RadioSpec::default()
         };
         let mut radio = Radio::new(&spec, stream(7, Purpose::Radio));
         // Robots on a line 30 m apart: 0 reaches 1 and 2 (30, 60 m) but not 3 (90 m).
