@@ -200,11 +200,8 @@ pub struct Robot {
     jam: crate::jam::JamWatch,
     /// The last slot it had, kept fixed in the world by odometry (sparse formations).
     remembered: RememberedSlot,
-    /// Who it holds alive, and the reduced formation they hold (None: no one dead).
-    survivors: Option<(
-        crate::survivors::SurvivorWatch,
-        Option<crate::survivors::Reduced>,
-    )>,
+    /// Who it holds alive, and the reduced formation they hold.
+    survivors: Option<crate::survivors::Survivors>,
 }
 
 /// Ticks a robot keeps driving to its last slot after losing sight of every named
@@ -258,7 +255,7 @@ impl Robot {
             remembered: RememberedSlot::default(),
             survivors: config
                 .survivors
-                .map(|p| (crate::survivors::SurvivorWatch::new(config.id, n, p), None)),
+                .map(|p| crate::survivors::Survivors::new(config.id, n, p)),
             config,
         })
     }
@@ -370,73 +367,6 @@ impl Robot {
     }
 }
 
-impl Robot {
-    /// Update who I hold alive from this tick's inbox, and the reduced formation when
-    /// that set or the commanded formation changed. The new set when it changed.
-    fn watch_survivors(
-        &mut self,
-        now: u64,
-        inbox: &[std::sync::Arc<PeerReport>],
-        ordered: bool,
-    ) -> Option<Vec<RobotId>> {
-        let (watch, reduced) = self.survivors.as_mut()?;
-        let changed = watch.update(now, inbox);
-        if changed || (ordered && watch.any_dead()) {
-            let shape = watch.params().reduced;
-            *reduced = crate::survivors::reduce(&self.config.formation, &watch.survivors(), shape);
-        }
-        changed.then(|| watch.survivors())
-    }
-
-    /// A detection my tracker names as a dead peer is a wreck: unnamed, an obstacle.
-    fn forget_the_dead(&self, identities: &mut [Option<RobotId>]) {
-        let Some((watch, _)) = &self.survivors else {
-            return;
-        };
-        for id in identities.iter_mut() {
-            if id.is_some_and(|k| watch.is_dead(k)) {
-                *id = None;
-            }
-        }
-    }
-}
-
-/// The formation the law holds, my vertex in it and my named neighbours by their
-/// vertices: the reduced formation once peers are dead, else the commanded one.
-fn law_view<'a>(
-    config: &'a RobotConfig,
-    survivors: Option<&'a (
-        crate::survivors::SurvivorWatch,
-        Option<crate::survivors::Reduced>,
-    )>,
-    neighbours: &'a [NeighbourView],
-) -> (
-    &'a Formation,
-    RobotId,
-    std::borrow::Cow<'a, [NeighbourView]>,
-) {
-    let reduced = survivors.and_then(|(_, r)| r.as_ref());
-    match reduced.and_then(|r| Some((r, r.index_of(config.id)?))) {
-        Some((r, me)) => {
-            let by_vertex = neighbours
-                .iter()
-                .filter_map(|n| {
-                    Some(NeighbourView {
-                        id: r.index_of(n.id)?,
-                        position_in_body: n.position_in_body,
-                    })
-                })
-                .collect();
-            (&r.formation, me, std::borrow::Cow::Owned(by_vertex))
-        }
-        None => (
-            &config.formation,
-            config.id,
-            std::borrow::Cow::Borrowed(neighbours),
-        ),
-    }
-}
-
 /// The frames of the named neighbours that named me back and radioed one (their
 /// relative heading from the bearings both ends measured).
 fn neighbour_frames(
@@ -473,14 +403,19 @@ impl Controller for Robot {
                 self.config.turret.mode = order.turret;
             }
         }
-        let survivors_changed = self.watch_survivors(input.tick, &input.inbox, ordered);
+        let survivors_changed = self
+            .survivors
+            .as_mut()
+            .and_then(|s| s.update(input.tick, &input.inbox, &self.config.formation, ordered));
         self.hear(input.tick, input.inbox);
         let detections = detect(&input.scan, &self.config.perception);
         let reports: Vec<&PeerReport> = self.latest.values().map(|h| &*h.report).collect();
         let mut identities = self
             .associator
             .update(&detections, input.odometry, &reports);
-        self.forget_the_dead(&mut identities);
+        if let Some(s) = &self.survivors {
+            s.forget_the_dead(&mut identities);
+        }
         let neighbours: Vec<NeighbourView> = detections
             .iter()
             .zip(&identities)
@@ -492,8 +427,12 @@ impl Controller for Robot {
             })
             .collect();
         let me = self.config.id;
-        let (f, law_me, law_neighbours) =
-            law_view(&self.config, self.survivors.as_ref(), &neighbours);
+        let (f, law_me, law_neighbours) = crate::survivors::law_view(
+            &self.config.formation,
+            me,
+            self.survivors.as_ref(),
+            &neighbours,
+        );
         let params = &self.config.law_params;
         let aligned = self.config.law == Law::Aligned;
         // The aligned law's slot, computed once: the law drives to it and the jam watch
@@ -595,7 +534,7 @@ impl Controller for Robot {
             heard: self
                 .survivors
                 .as_ref()
-                .map_or_else(Vec::new, |(w, _)| w.heartbeats()),
+                .map_or_else(Vec::new, crate::survivors::Survivors::heartbeats),
         };
         RobotOutput {
             command,

@@ -22,11 +22,12 @@
 //! the hull). A wreck never radios, so only a chance fit of a live peer's radioed view
 //! could name it again.
 
+use std::borrow::Cow;
 use std::sync::Arc;
 
 use nalgebra::Vector2;
 
-use crate::{Formation, RobotId, association::PeerReport};
+use crate::{Formation, RobotId, association::PeerReport, law::NeighbourView};
 
 /// The reduced formation survivors hold.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -151,6 +152,95 @@ impl SurvivorWatch {
     /// The settings.
     pub fn params(&self) -> SurvivorParams {
         self.params
+    }
+}
+
+/// What a robot keeps about survivors: its watch and the reduced formation it holds (the
+/// part of [`crate::robot::Robot`] that deals with battle damage, kept here so that the
+/// robot's tick calls it in four lines).
+#[derive(Debug, Clone)]
+pub struct Survivors {
+    watch: SurvivorWatch,
+    /// None while no one is dead (or fewer than three survive).
+    reduced: Option<Reduced>,
+}
+
+impl Survivors {
+    /// Robot `me` of a team of `robots`, everyone alive.
+    pub fn new(me: RobotId, robots: usize, params: SurvivorParams) -> Self {
+        Self {
+            watch: SurvivorWatch::new(me, robots, params),
+            reduced: None,
+        }
+    }
+
+    /// One tick at my own tick `now` under the commanded `formation` (`ordered`: an order
+    /// changed it this tick): update the watch and, when the survivor set or the
+    /// formation changed, the reduced formation. The new survivor set when it changed.
+    pub fn update(
+        &mut self,
+        now: u64,
+        inbox: &[Arc<PeerReport>],
+        formation: &Formation,
+        ordered: bool,
+    ) -> Option<Vec<RobotId>> {
+        let changed = self.watch.update(now, inbox);
+        if changed || (ordered && self.watch.any_dead()) {
+            let shape = self.watch.params().reduced;
+            self.reduced = reduce(formation, &self.watch.survivors(), shape);
+        }
+        changed.then(|| self.watch.survivors())
+    }
+
+    /// A detection my tracker names as a dead peer is a wreck: unnamed, an obstacle.
+    pub fn forget_the_dead(&self, identities: &mut [Option<RobotId>]) {
+        for id in identities.iter_mut() {
+            if id.is_some_and(|k| self.watch.is_dead(k)) {
+                *id = None;
+            }
+        }
+    }
+
+    /// The heartbeats to radio.
+    pub fn heartbeats(&self) -> Vec<u64> {
+        self.watch.heartbeats()
+    }
+
+    /// The watch.
+    pub fn watch(&self) -> &SurvivorWatch {
+        &self.watch
+    }
+
+    /// The reduced formation held now, if any.
+    pub fn reduced(&self) -> Option<&Reduced> {
+        self.reduced.as_ref()
+    }
+}
+
+/// The formation the law holds, robot `me`'s vertex in it and its named `neighbours` by
+/// their vertices: the reduced formation once peers are dead (`survivors`), else the
+/// commanded `formation` as it is.
+pub fn law_view<'a>(
+    formation: &'a Formation,
+    me: RobotId,
+    survivors: Option<&'a Survivors>,
+    neighbours: &'a [NeighbourView],
+) -> (&'a Formation, RobotId, Cow<'a, [NeighbourView]>) {
+    let reduced = survivors.and_then(Survivors::reduced);
+    match reduced.and_then(|r| Some((r, r.index_of(me)?))) {
+        Some((r, my_vertex)) => {
+            let by_vertex = neighbours
+                .iter()
+                .filter_map(|n| {
+                    Some(NeighbourView {
+                        id: r.index_of(n.id)?,
+                        position_in_body: n.position_in_body,
+                    })
+                })
+                .collect();
+            (&r.formation, my_vertex, Cow::Owned(by_vertex))
+        }
+        None => (formation, me, Cow::Borrowed(neighbours)),
     }
 }
 
