@@ -97,6 +97,54 @@ mod logs {
         assert!((report["duration_s"].as_f64().unwrap() - 299.0 * 0.05).abs() < 1e-9);
     }
 
+    /// A damaged run (`damaged`: tank 2 destroyed at 60 s) logs the destruction and the
+    /// survivors' reduced formation with its members, and `inspect` judges the survivors'
+    /// final poses against it, agreeing with the summary.
+    #[test]
+    fn a_damaged_run_logs_the_reduced_formation_and_inspect_judges_the_survivors() {
+        let dir = temp_dir("damaged");
+        let (log, summary) = (dir.join("d.mcap"), dir.join("d.json"));
+        formation()
+            .args([
+                "run", "damaged", "--seed", "1", "--steps", "1600", "--quiet",
+            ])
+            .arg("--out")
+            .arg(&log)
+            .arg("--summary")
+            .arg(&summary)
+            .assert()
+            .success();
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+        assert_eq!(s["survivors"], serde_json::json!([0, 1, 3]));
+        assert_eq!(s["survivors_agree"], true);
+        assert_eq!(s["destroyed"][0]["thread_ended"], true);
+        assert_eq!(s["converged"], true, "{s}");
+        let report = inspect_json(&log);
+        assert!(
+            report["problems"].as_array().unwrap().is_empty(),
+            "{report}"
+        );
+        assert_eq!(report["formation"]["name"], "defensive less 1");
+        assert_eq!(report["formation"]["members"], "[0,1,3]");
+        let inspected = report["final_errors"]["max_error"].as_f64().unwrap();
+        let summarised = s["final_max_error"].as_f64().unwrap();
+        assert!(
+            (inspected - summarised).abs() < 1e-6,
+            "{inspected} vs {summarised}"
+        );
+        let topics = report["topics"].as_array().unwrap();
+        let count = |t: &str| {
+            topics
+                .iter()
+                .find(|x| x["topic"] == t)
+                .map(|x| x["messages"].as_u64().unwrap())
+        };
+        // Robot 2 answered for 60 s (1200 ticks) and never again.
+        assert_eq!(count("/robot_2/command"), Some(1200));
+        assert_eq!(count("/robot_0/command"), Some(1600));
+    }
+
     /// The summary JSON has the documented fields, and its final errors agree with what
     /// `inspect` recomputes from the logged ground truth.
     #[test]
