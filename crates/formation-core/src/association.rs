@@ -17,7 +17,7 @@
 //!    them apart.
 //! 2. **Tracking over time.** Once a detection has an identity, it keeps it by gated
 //!    nearest-neighbour optimal assignment against the tracks predicted with the robot's
-//!    own ego-motion (dead reckoning of its own commands, no ground truth). A name the
+//!    own ego-motion as its odometry measured it (never ground truth). A name the
 //!    named peer's own report keeps contradicting is dropped and found again.
 //!
 //! New identities are only given when the radio evidence is *unambiguous*: the best
@@ -58,10 +58,15 @@ pub struct PeerReport {
     /// [`crate::law::frame`]); None when its formation needs no common frame.
     #[cfg_attr(feature = "serde", serde(default))]
     pub frame_in_body: Option<[f64; 2]>,
+    /// Heartbeats by gossip (see [`crate::survivors`]): entry k is 1 + the highest tick
+    /// of robot k's own counter the sender has heard of (0: never); empty when the sender
+    /// keeps no survivor watch.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub heard: Vec<u64>,
 }
 
-/// How the robot moved during the last tick, in its previous body frame (dead reckoning
-/// of its own commands).
+/// How the robot moved during the last tick, in its previous body frame, as its own
+/// odometry measured it (whatever errors that odometry has).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct EgoMotion {
     /// Translation, m, in the previous body frame.

@@ -69,6 +69,9 @@ pub struct RobotConfig {
     /// Patrol: turn the formation about its centroid at this rate, rad/s
     /// (counter-clockwise positive; 0 holds it still). See [`crate::law::patrol_velocity`].
     pub patrol_rate: f64,
+    /// Judge who is alive and hold the reduced formation when peers die (see
+    /// [`crate::survivors`]); None: every peer is taken to be alive, always.
+    pub survivors: Option<crate::survivors::SurvivorParams>,
 }
 
 impl RobotConfig {
@@ -116,13 +119,16 @@ pub struct Order {
 /// What a robot receives each tick.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct RobotInput {
-    /// The robot's own tick counter (its local clock; no shared clock is implied).
+    /// The robot's own tick counter (its local clock; no shared clock is implied: in the
+    /// simulator each robot thread counts the ticks it was given).
     pub tick: u64,
     /// Its own lidar scan.
     pub scan: LidarScan,
     /// Radio reports received since the last tick (shared: one broadcast reaches many).
     pub inbox: Vec<std::sync::Arc<PeerReport>>,
-    /// Its own motion over the last tick from wheel odometry, in its previous body frame.
+    /// Its own motion over the last tick as its wheel odometry measured it, in its
+    /// previous body frame. The simulator gives the exact ground-truth change unless the
+    /// scenario's `[odometry]` adds scale error, per-tick noise and yaw drift.
     pub odometry: EgoMotion,
     /// Its own turret angle relative to its hull (turret encoder), rad.
     pub turret_in_body: f64,
@@ -145,6 +151,9 @@ pub struct RobotOutput {
     pub identities: Vec<Option<RobotId>>,
     /// Report to broadcast.
     pub broadcast: PeerReport,
+    /// The robots it holds alive (ascending, itself included), on the ticks that set
+    /// changed; None on every other tick.
+    pub survivors: Option<Vec<RobotId>>,
 }
 
 /// Forward creep of a robot that sees hulls but can name none of them, m/s (body frame).
@@ -191,6 +200,8 @@ pub struct Robot {
     jam: crate::jam::JamWatch,
     /// The last slot it had, kept fixed in the world by odometry (sparse formations).
     remembered: RememberedSlot,
+    /// Who it holds alive, and the reduced formation they hold.
+    survivors: Option<crate::survivors::Survivors>,
 }
 
 /// Ticks a robot keeps driving to its last slot after losing sight of every named
@@ -242,6 +253,9 @@ impl Robot {
                 .then(crate::law::frame::CommonFrame::default),
             jam: crate::jam::JamWatch::default(),
             remembered: RememberedSlot::default(),
+            survivors: config
+                .survivors
+                .map(|p| crate::survivors::Survivors::new(config.id, n, p)),
             config,
         })
     }
@@ -401,6 +415,7 @@ impl Robot {
     /// [`Controller::step`], calling `probe` as each [`Stage`] ends (`Radio` twice: the
     /// inbox at the start, the report at the end). The output does not depend on the probe.
     pub fn step_probed(&mut self, input: RobotInput, mut probe: impl FnMut(Stage)) -> RobotOutput {
+        let ordered = !input.orders.is_empty();
         for order in input.orders {
             if order.formation.len() == self.config.formation.len() {
                 if needs_common_frame(&order.formation) && self.frame.is_none() {
@@ -411,14 +426,21 @@ impl Robot {
                 self.config.turret.mode = order.turret;
             }
         }
+        let survivors_changed = self
+            .survivors
+            .as_mut()
+            .and_then(|s| s.update(input.tick, &input.inbox, &self.config.formation, ordered));
         self.hear(input.tick, input.inbox);
         probe(Stage::Radio);
         let detections = detect(&input.scan, &self.config.perception);
         probe(Stage::Perception);
         let reports: Vec<&PeerReport> = self.latest.values().map(|h| &*h.report).collect();
-        let identities = self
+        let mut identities = self
             .associator
             .update(&detections, input.odometry, &reports);
+        if let Some(s) = &self.survivors {
+            s.forget_the_dead(&mut identities);
+        }
         probe(Stage::Association);
         let neighbours: Vec<NeighbourView> = detections
             .iter()
@@ -430,8 +452,13 @@ impl Robot {
                 })
             })
             .collect();
-        let f = &self.config.formation;
         let me = self.config.id;
+        let (f, law_me, law_neighbours) = crate::survivors::law_view(
+            &self.config.formation,
+            me,
+            self.survivors.as_ref(),
+            &neighbours,
+        );
         let params = &self.config.law_params;
         let aligned = self.config.law == Law::Aligned;
         // The aligned law's slot, computed once: the law drives to it and the jam watch
@@ -443,10 +470,10 @@ impl Robot {
             frame.update(input.odometry.rotation, &heard);
             let seen_slot = frame
                 .rotation()
-                .and_then(|r| crate::law::frame::slot(f, me, &neighbours, r));
+                .and_then(|r| crate::law::frame::slot(f, law_me, &law_neighbours, r));
             self.remembered.update(seen_slot, input.odometry)
         } else {
-            crate::law::aligned::slot(f, me, &neighbours)
+            crate::law::aligned::slot(f, law_me, &law_neighbours)
         };
         // A robot on a sparse formation that has lost sight of every named robot keeps
         // going to the slot it last had (see `RememberedSlot`); others creep to break a
@@ -455,9 +482,9 @@ impl Robot {
         let mut v = if lost && !detections.is_empty() {
             symmetry_breaking_velocity(me)
         } else if aligned {
-            crate::law::aligned::velocity_toward(slot, f, me, &neighbours, params)
+            crate::law::aligned::velocity_toward(slot, f, law_me, &law_neighbours, params)
         } else {
-            self.config.law.velocity(f, me, &neighbours, params)
+            self.config.law.velocity(f, law_me, &law_neighbours, params)
         };
         v += crate::law::patrol_velocity(&neighbours, self.config.patrol_rate);
         let seen: Vec<_> = detections.iter().map(|d| d.centre_in_body).collect();
@@ -531,6 +558,10 @@ impl Robot {
             identities: identities.clone(),
             turret_in_body: input.turret_in_body,
             frame_in_body: self.frame.map(|f| [f.x_axis_in_body.x, f.x_axis_in_body.y]),
+            heard: self
+                .survivors
+                .as_ref()
+                .map_or_else(Vec::new, crate::survivors::Survivors::heartbeats),
         };
         probe(Stage::Radio);
         RobotOutput {
@@ -540,6 +571,7 @@ impl Robot {
             detections,
             identities,
             broadcast,
+            survivors: survivors_changed,
         }
     }
 }

@@ -1,7 +1,9 @@
 //! One named OS thread per robot, driven in lockstep over channels.
 //!
 //! A robot thread owns its controller and two channel ends: it receives
-//! `(tick, RobotInput)` and answers `(tick, RobotOutput)`. Nothing else crosses: the
+//! `(tick, RobotInput)` and answers `(tick, RobotOutput)`; the runner's `tick` only pairs
+//! an answer with its question, and the thread sets `RobotInput::tick` from its own
+//! counter of the ticks it was given (no shared clock). Nothing else crosses: the
 //! thread closure captures only the controller and the channels, and `RobotInput` is a
 //! `formation-core` type (scan, radio inbox, odometry) that cannot name the simulator's
 //! ground truth. Dropping the input sender stops the thread; [`Team::shutdown`] joins
@@ -20,6 +22,8 @@ pub enum RobotFailure {
     Died,
     /// It did not answer within the timeout.
     TimedOut,
+    /// It was destroyed (its thread was stopped and joined).
+    Destroyed,
 }
 
 struct Member {
@@ -44,7 +48,12 @@ impl Team {
             let handle = std::thread::Builder::new()
                 .name(format!("robot-{id}"))
                 .spawn(move || {
-                    while let Ok((tick, input)) = in_rx.recv() {
+                    // The robot's own clock: it counts the ticks it has been given. The
+                    // runner's tick only pairs an answer with its question.
+                    let mut own_tick = 0u64;
+                    while let Ok((tick, mut input)) = in_rx.recv() {
+                        input.tick = own_tick;
+                        own_tick += 1;
                         let output = controller.step(input);
                         if out_tx.send((tick, output)).is_err() {
                             break;
@@ -116,6 +125,21 @@ impl Team {
             }
         }
         (outputs, newly_failed)
+    }
+
+    /// Destroy robot `id`: close its input channel and join its thread, which ends at
+    /// once (it waits on that channel between ticks). Returns whether the thread ended
+    /// (false for a robot already failed or destroyed, or a thread that had panicked).
+    pub fn destroy(&mut self, id: usize) -> bool {
+        let Some(m) = self.members.get_mut(id) else {
+            return false;
+        };
+        if m.failed.is_some() {
+            return false;
+        }
+        m.failed = Some(RobotFailure::Destroyed);
+        m.input = None;
+        m.handle.take().is_some_and(|h| h.join().is_ok())
     }
 
     /// Close every channel and join every thread. Returns `(id, panic message)` for each

@@ -21,7 +21,7 @@
 //! | `/scene` | `foxglove.SceneUpdate` | hulls, turrets, formation edges coloured by error |
 //! | `/metrics` | JSON | V, max/RMS distance error, shape error, contacts, clearance |
 //! | `/ground_truth` | JSON | poses of every robot (what `formation inspect` recomputes from) |
-//! | `/log` | `foxglove.Log` | events: converged, contact, robot failed |
+//! | `/log` | `foxglove.Log` | events: converged, contact, robot failed, order sent, tank destroyed, a robot's survivor set changed |
 //!
 //! The file's metadata record `formation` holds the target distances, edges and scale.
 
@@ -195,6 +195,8 @@ pub struct McapLogger {
     /// formation record.
     run_metadata: BTreeMap<String, String>,
     dt_ns: u64,
+    /// The reduced formation last recorded (name and members), once tanks are destroyed.
+    reduced_recorded: Option<(String, Vec<usize>)>,
 }
 
 /// What encoding a tick needs besides the tick: channel ids and the drawn sizes.
@@ -235,7 +237,13 @@ struct TickData {
 
 impl TickData {
     fn from_record(r: &TickRecord<'_>) -> Self {
-        let f = r.formation;
+        // Once tanks are destroyed, the survivors' reduced formation: its vertex k is
+        // robot `members[k]`.
+        let (f, members) = match r.reduced {
+            Some(reduced) => (&reduced.formation, Some(&reduced.members)),
+            None => (r.formation, None),
+        };
+        let robot = |k: usize| members.map_or(k, |m| m[k]);
         Self {
             tick: r.tick,
             time_ns: r.time_ns,
@@ -257,7 +265,7 @@ impl TickData {
             edges: f
                 .edges()
                 .iter()
-                .map(|&(i, j)| (i, j, f.target_distance(i, j)))
+                .map(|&(i, j)| (robot(i), robot(j), f.target_distance(i, j)))
                 .collect(),
             scale: f.scale(),
             errors: r.errors,
@@ -544,6 +552,7 @@ impl McapLogger {
             live: None,
             run_metadata,
             dt_ns: (scenario.dt * 1e9).round() as u64,
+            reduced_recorded: None,
         })
     }
 
@@ -838,7 +847,12 @@ fn encode_tick(enc: &TickEncoder, r: &TickData, emit: &mut dyn FnMut(u16, u64, V
                     y: enc.hull.1,
                     z: height::HULL,
                 }),
-                color: rgba(0.45, 0.5, 0.35, 1.0),
+                // A wreck (a destroyed or failed robot) is drawn dark.
+                color: if r.outputs.get(i).is_some_and(Option::is_none) {
+                    rgba(0.15, 0.12, 0.1, 1.0)
+                } else {
+                    rgba(0.45, 0.5, 0.35, 1.0)
+                },
             }],
             texts: vec![TextPrimitive {
                 pose: pose(label_x, label_y, height::LABEL, 0.0),
@@ -940,6 +954,7 @@ fn encode_tick(enc: &TickEncoder, r: &TickData, emit: &mut dyn FnMut(u16, u64, V
 impl Observer for McapLogger {
     fn on_tick(&mut self, r: &TickRecord<'_>) {
         let t = r.time_ns;
+        self.record_reduced(r.reduced);
         let data = TickData::from_record(r);
         if let Some(live) = &mut self.live {
             live.pace(t);
@@ -1004,6 +1019,32 @@ impl Observer for McapLogger {
                 log::Level::Error,
                 format!("robot {robot} failed: {reason}"),
             ),
+            Event::Destroyed {
+                tick,
+                robot,
+                cause,
+                thread_ended,
+            } => (
+                *tick,
+                log::Level::Warning,
+                format!(
+                    "robot {robot} destroyed ({cause}): its hull is a wreck{}",
+                    if *thread_ended {
+                        ", its thread ended"
+                    } else {
+                        ""
+                    }
+                ),
+            ),
+            Event::SurvivorsChanged {
+                tick,
+                robot,
+                survivors,
+            } => (
+                *tick,
+                log::Level::Info,
+                format!("robot {robot} holds alive: {survivors:?}"),
+            ),
         };
         let time_ns = tick * self.dt_ns;
         let msg = Log {
@@ -1015,6 +1056,28 @@ impl Observer for McapLogger {
             line: 0,
         };
         self.send_protobuf(self.encoder.channels.log, time_ns, &msg);
+    }
+}
+
+impl McapLogger {
+    /// Once tanks are destroyed, a new `formation` record for the survivors' reduced
+    /// formation, with `members` (the robot at each of its vertices), whenever it changes:
+    /// `inspect` then judges the final poses of the survivors against it.
+    fn record_reduced(&mut self, reduced: Option<&formation_core::survivors::Reduced>) {
+        let Some(r) = reduced else { return };
+        let key = (r.formation.name().to_owned(), r.members.clone());
+        if self.reduced_recorded.as_ref() == Some(&key) {
+            return;
+        }
+        if let Some(tx) = &self.tx {
+            let mut metadata = formation_metadata(&r.formation, &self.run_metadata);
+            metadata.insert("members".to_owned(), json!(r.members).to_string());
+            let _ = tx.send(Record::Metadata(mcap::records::Metadata {
+                name: "formation".to_owned(),
+                metadata,
+            }));
+        }
+        self.reduced_recorded = Some(key);
     }
 }
 
