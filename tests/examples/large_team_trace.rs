@@ -12,6 +12,17 @@ use formation_sim::{
     scenario_file::ScenarioFile,
 };
 
+/// The robot whose true centre is nearest to `at` (world frame).
+fn nearest_robot(poses: &[formation_sim::world::Pose2D], at: Vector2<f64>) -> usize {
+    (0..poses.len())
+        .min_by(|&a, &b| {
+            (poses[a].position() - at)
+                .norm()
+                .total_cmp(&(poses[b].position() - at).norm())
+        })
+        .unwrap_or(0)
+}
+
 /// `names`: print every change of the name robot i gives robot j (set by `TRACE_NAMES=1`);
 /// `last`: the name each (observer, truth) pair had last tick.
 struct Trace {
@@ -29,13 +40,7 @@ impl Trace {
             let to_world = Rotation2::new(pose.heading);
             for (d, id) in out.detections.iter().zip(&out.identities) {
                 let at = pose.position() + to_world * d.centre_in_body;
-                let truth = (0..r.poses.len())
-                    .min_by(|&a, &b| {
-                        (r.poses[a].position() - at)
-                            .norm()
-                            .total_cmp(&(r.poses[b].position() - at).norm())
-                    })
-                    .unwrap_or(0);
+                let truth = nearest_robot(r.poses, at);
                 now.insert((i, truth), *id);
             }
         }
@@ -70,13 +75,7 @@ impl Observer for Trace {
             let to_world = Rotation2::new(pose.heading);
             for (d, id) in out.detections.iter().zip(&out.identities) {
                 let at = pose.position() + to_world * d.centre_in_body;
-                let truth = (0..r.poses.len())
-                    .min_by(|&a, &b| {
-                        (r.poses[a].position() - at)
-                            .norm()
-                            .total_cmp(&(r.poses[b].position() - at).norm())
-                    })
-                    .unwrap_or(0);
+                let truth = nearest_robot(r.poses, at);
                 range_errors.push((r.poses[truth].position() - at).norm());
                 match id {
                     Some(id) if *id == truth => named += 1,
