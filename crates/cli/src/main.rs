@@ -624,6 +624,23 @@ fn print_summary(r: &RunSummary) {
         });
         println!("  survivors {:?} ({agree}); {reformed}", r.survivors);
     }
+    if let Some(m) = &r.motion {
+        println!(
+            "  moving from {:.1} s: {}; max error p99 {:.2}% of S (worst {:.2}%), path {:.1} m of {:.1} m, turned {:.1}° of {:.1}°",
+            m.from_s,
+            if m.carried_out {
+                "orders carried out"
+            } else {
+                "orders NOT carried out"
+            },
+            100.0 * m.max_error_rel_p99,
+            100.0 * m.max_error_rel_max,
+            m.path_m,
+            m.commanded_path_m,
+            m.turned_deg,
+            m.commanded_turn_deg
+        );
+    }
     if r.interrupted {
         println!("  (interrupted)");
     }

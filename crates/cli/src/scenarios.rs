@@ -7,7 +7,7 @@ use formation_sim::{Scenario, scenario_file::ScenarioFile};
 use crate::ScenarioArgs;
 
 /// Built-in scenarios: the files of `scenarios/`, so that a user copies one and edits it.
-pub const BUILTINS: [(&str, &str); 11] = [
+pub const BUILTINS: [(&str, &str); 12] = [
     (
         "defensive",
         include_str!("../../../scenarios/defensive.toml"),
@@ -31,6 +31,7 @@ pub const BUILTINS: [(&str, &str); 11] = [
     ("line", include_str!("../../../scenarios/line.toml")),
     ("damaged", include_str!("../../../scenarios/damaged.toml")),
     ("jammed", include_str!("../../../scenarios/jammed.toml")),
+    ("advance", include_str!("../../../scenarios/advance.toml")),
 ];
 
 /// The scenario a user asked for, validated.

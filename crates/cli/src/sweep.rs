@@ -17,8 +17,20 @@ pub struct SweepReport {
     pub runs: u64,
     /// Runs that converged.
     pub converged: u64,
-    /// `converged / runs`.
+    /// Runs that succeeded: converged, or, when orders moved the team, carried them out
+    /// (`RunSummary::motion`).
+    pub succeeded: u64,
+    /// `succeeded / runs`.
     pub success_rate: f64,
+    /// Runs in which orders moved the team.
+    pub moving_runs: u64,
+    /// Over those runs, the median and the largest of each run's p99 max error / S
+    /// during the motion.
+    pub motion_error_p99_rel_p50: Option<f64>,
+    /// See `motion_error_p99_rel_p50`.
+    pub motion_error_p99_rel_max: Option<f64>,
+    /// Seeds whose orders to move were not carried out.
+    pub motion_failed_seeds: Vec<u64>,
     /// Runs that stalled in a wrong shape.
     pub wrong_shape: u64,
     /// Runs that neither converged nor ended in a wrong shape (still moving, relabelled…).
@@ -127,13 +139,31 @@ pub fn sweep(
         })
     };
     let converged = results.iter().filter(|r| r.converged).count() as u64;
+    let succeeded = results
+        .iter()
+        .filter(|r| r.motion.as_ref().map_or(r.converged, |m| m.carried_out))
+        .count() as u64;
+    let mut motion_p99: Vec<f64> = results
+        .iter()
+        .filter_map(|r| r.motion.as_ref().map(|m| m.max_error_rel_p99))
+        .collect();
+    motion_p99.sort_by(f64::total_cmp);
     let wrong_shape = results.iter().filter(|r| r.wrong_shape).count() as u64;
     Ok(SweepReport {
         formation: scenario.formation.name().to_owned(),
         law: scenario.law.name().to_owned(),
         runs: results.len() as u64,
         converged,
-        success_rate: converged as f64 / results.len().max(1) as f64,
+        succeeded,
+        success_rate: succeeded as f64 / results.len().max(1) as f64,
+        moving_runs: motion_p99.len() as u64,
+        motion_error_p99_rel_p50: motion_p99.get(motion_p99.len() / 2).copied(),
+        motion_error_p99_rel_max: motion_p99.last().copied(),
+        motion_failed_seeds: results
+            .iter()
+            .filter(|r| r.motion.as_ref().is_some_and(|m| !m.carried_out))
+            .map(|r| r.seed)
+            .collect(),
         wrong_shape,
         not_converged: results.len() as u64 - converged - wrong_shape,
         runs_with_contacts: results.iter().filter(|r| r.contacts > 0).count() as u64,
@@ -201,6 +231,25 @@ pub fn print(r: &SweepReport) {
         r.runs_per_s,
         r.jobs
     );
+    if r.moving_runs > 0 {
+        let pct = |x: Option<f64>| x.map_or("-".to_owned(), |x| format!("{:.2}%", 100.0 * x));
+        println!(
+            "  ordered to move in {} runs: orders carried out in {}; max error p99 during the motion: median {}, worst {} of S",
+            r.moving_runs,
+            r.moving_runs - r.motion_failed_seeds.len() as u64,
+            pct(r.motion_error_p99_rel_p50),
+            pct(r.motion_error_p99_rel_max)
+        );
+        if !r.motion_failed_seeds.is_empty() {
+            let shown: Vec<String> = r
+                .motion_failed_seeds
+                .iter()
+                .take(20)
+                .map(u64::to_string)
+                .collect();
+            println!("  seeds whose orders were not carried out: {}", shown.join(" "));
+        }
+    }
     if r.runs_with_destruction > 0 {
         let t = |s: Option<f64>| s.map_or("-".to_owned(), |s| format!("{s:.1} s"));
         println!(

@@ -9,7 +9,10 @@
 use crate::{
     Formation, FormationError, RobotId,
     association::{AssociationParams, Associator, EgoMotion, PeerReport},
-    law::{DriveCommand, DriveLimits, Law, LawParams, NeighbourView},
+    law::{
+        DriveCommand, DriveLimits, Law, LawParams, NeighbourView,
+        motion::{FormationPose, Motion},
+    },
     orientation::{self, TurretMode, TurretParams},
     perception::{Detection, LidarScan, PerceptionParams, detect},
 };
@@ -69,6 +72,12 @@ pub struct RobotConfig {
     /// Patrol: turn the formation about its centroid at this rate, rad/s
     /// (counter-clockwise positive; 0 holds it still). See [`crate::law::patrol_velocity`].
     pub patrol_rate: f64,
+    /// Advance: the formation drives along its own forward axis at this speed, m/s (0
+    /// holds it still; see [`crate::law::motion`]).
+    pub advance: f64,
+    /// The robot's own control period, s: how long one tick's command is applied (it
+    /// turns the commanded rates of motion into steps).
+    pub period_s: f64,
     /// Judge who is alive and hold the reduced formation when peers die (see
     /// [`crate::survivors`]); None: every peer is taken to be alive, always.
     pub survivors: Option<crate::survivors::SurvivorParams>,
@@ -92,6 +101,14 @@ impl RobotConfig {
                 reason: "must be finite",
             });
         }
+        if !self.advance.is_finite() {
+            return Err(FormationError::BadParameter {
+                field: "advance",
+                value: self.advance,
+                reason: "must be finite",
+            });
+        }
+        crate::law::positive("period_s", self.period_s)?;
         self.perception.validate()?;
         self.turret.validate()?;
         match &self.drive {
@@ -112,6 +129,8 @@ pub struct Order {
     pub formation: Formation,
     /// Patrol rate, rad/s (0: hold still).
     pub patrol_rate: f64,
+    /// Advance speed of the formation along its forward axis, m/s (0: hold still).
+    pub advance: f64,
     /// Turret mode.
     pub turret: TurretMode,
 }
@@ -202,6 +221,8 @@ pub struct Robot {
     remembered: RememberedSlot,
     /// Who it holds alive, and the reduced formation they hold.
     survivors: Option<crate::survivors::Survivors>,
+    /// The rigid motion it executes, ramping toward the ordered one.
+    motion: Motion,
 }
 
 /// Ticks a robot keeps driving to its last slot after losing sight of every named
@@ -256,6 +277,7 @@ impl Robot {
             survivors: config
                 .survivors
                 .map(|p| crate::survivors::Survivors::new(config.id, n, p)),
+            motion: Motion::default(),
             config,
         })
     }
@@ -423,9 +445,25 @@ impl Robot {
                 }
                 self.config.formation = order.formation;
                 self.config.patrol_rate = order.patrol_rate;
+                self.config.advance = order.advance;
                 self.config.turret.mode = order.turret;
             }
         }
+        // On a complete graph the turn is the patrol term below, as it always was; on a
+        // sparse one the common frame itself must turn with the formation, at the ramped
+        // rate.
+        let turn_rate = if self.frame.is_some() {
+            self.config.patrol_rate
+        } else {
+            0.0
+        };
+        self.motion.ramp_toward(
+            Motion {
+                advance: self.config.advance,
+                turn_rate,
+            },
+            self.config.period_s,
+        );
         let survivors_changed = self
             .survivors
             .as_mut()
@@ -463,17 +501,25 @@ impl Robot {
         let aligned = self.config.law == Law::Aligned;
         // The aligned law's slot, computed once: the law drives to it and the jam watch
         // asks whether it is still far.
-        let slot = if !aligned {
-            None
+        // The pose of the formation it fits, for orders to move (None: no fit this tick).
+        let my_vertex = f.target_position(law_me).unwrap_or_default();
+        let (slot, pose) = if !aligned {
+            (None, None)
         } else if let Some(frame) = &mut self.frame {
             let heard = neighbour_frames(&self.latest, me, &neighbours);
-            frame.update(input.odometry.rotation, &heard);
-            let seen_slot = frame
-                .rotation()
-                .and_then(|r| crate::law::frame::slot(f, law_me, &law_neighbours, r));
-            self.remembered.update(seen_slot, input.odometry)
+            let frame_turn = self.motion.turn_rate * self.config.period_s;
+            frame.update(input.odometry.rotation - frame_turn, &heard);
+            let rotation = frame.rotation();
+            let seen_slot =
+                rotation.and_then(|r| crate::law::frame::slot(f, law_me, &law_neighbours, r));
+            let pose = rotation
+                .zip(seen_slot)
+                .map(|(r, at)| FormationPose::from_slot(r, at, my_vertex));
+            (self.remembered.update(seen_slot, input.odometry), pose)
         } else {
-            crate::law::aligned::slot(f, law_me, &law_neighbours)
+            let fit = crate::law::aligned::fit(f, law_me, &law_neighbours);
+            let pose = fit.map(|(at, r)| FormationPose::from_slot(r, at, my_vertex));
+            (fit.map(|(at, _)| at), pose)
         };
         // A robot on a sparse formation that has lost sight of every named robot keeps
         // going to the slot it last had (see `RememberedSlot`); others creep to break a
@@ -486,7 +532,12 @@ impl Robot {
         } else {
             self.config.law.velocity(f, law_me, &law_neighbours, params)
         };
-        v += crate::law::patrol_velocity(&neighbours, self.config.patrol_rate);
+        if self.frame.is_none() {
+            v += crate::law::patrol_velocity(&neighbours, self.config.patrol_rate);
+        }
+        if let Some(pose) = pose.filter(|_| !self.motion.is_still()) {
+            v += self.motion.velocity_in_body(&pose);
+        }
         let seen: Vec<_> = detections.iter().map(|d| d.centre_in_body).collect();
         if aligned {
             let far = slot.is_some_and(|goal| goal.norm() > 0.1 * f.scale());
@@ -529,7 +580,12 @@ impl Robot {
                     // Patrolling, the commanded direction turns at the patrol rate: feed it
                     // forward so the hull does not lag it (a lag is a radial error).
                     if !neighbours.is_empty() {
-                        c.yaw_rate = (c.yaw_rate + self.config.patrol_rate)
+                        let turn = if self.frame.is_some() {
+                            self.motion.turn_rate
+                        } else {
+                            self.config.patrol_rate
+                        };
+                        c.yaw_rate = (c.yaw_rate + turn)
                             .clamp(-limits.max_yaw_rate, limits.max_yaw_rate);
                     }
                     c

@@ -8,6 +8,7 @@
 //!   and an angular broad-phase so that only beams that can hit are cast.
 //! - [`radio`]: lossy, delayed broadcast of what robots measured.
 //! - [`odometry`]: each robot's wheel odometry, exact or with seeded errors.
+//! - [`motion_watch`]: whether a team ordered to move kept its shape and went as told.
 //! - [`actor`]: one named OS thread per robot, lockstep over channels.
 //! - [`log`]: MCAP logging with Foxglove schemas, written on a logger thread.
 //! - [`live`]: the same messages served live over the Foxglove WebSocket protocol.
@@ -30,6 +31,7 @@ pub mod live;
 pub mod log;
 pub mod log_reader;
 pub mod mcap_walk;
+pub mod motion_watch;
 pub mod odometry;
 pub mod profile;
 pub mod radio;

@@ -1003,9 +1003,10 @@ impl Observer for McapLogger {
                     *tick,
                     log::Level::Info,
                     format!(
-                        "order: hold {} (patrol {} rad/s, turrets {:?})",
+                        "order: hold {} (patrol {} rad/s, advance {} m/s, turrets {:?})",
                         order.formation.name(),
                         order.patrol_rate,
+                        order.advance,
                         order.turret
                     ),
                 )

@@ -282,6 +282,8 @@ pub struct RunSummary {
     pub wrong_names: u64,
     /// Of those, the wrong names from the first destruction on.
     pub wrong_names_since_damage: u64,
+    /// How the team moved under orders to move (None: no order moved it).
+    pub motion: Option<crate::motion_watch::MotionSummary>,
     /// Whether the run was stopped early (Ctrl-C or the stop flag).
     pub interrupted: bool,
     /// Wall-clock figures.
@@ -367,6 +369,8 @@ pub fn robot_config(scenario: &Scenario, id: usize) -> RobotConfig {
         },
         edge_estimate: scenario.edge_estimate,
         patrol_rate: scenario.patrol_rate,
+        advance: 0.0,
+        period_s: scenario.dt,
         survivors: scenario.survivor_params(),
     }
 }
@@ -483,6 +487,7 @@ pub fn run_with(
     // The formation commanded now: scheduled orders replace it during the run.
     let mut formation = scenario.formation.clone();
     let mut next_order = 0;
+    let mut motion = crate::motion_watch::MotionWatch::default();
     let n = formation.len();
     let controllers = match controllers {
         Some(c) => c,
@@ -591,6 +596,7 @@ pub fn run_with(
         {
             formation = due.order.formation.clone();
             damage.reduce(&formation);
+            motion.order(tick, &due.order);
             // A new target: convergence is judged afresh.
             window_start = None;
             converged_step = None;
@@ -623,6 +629,11 @@ pub fn run_with(
         // Ground-truth metrics while the robots think.
         let positions: Vec<Vector2<f64>> = poses.iter().map(Pose2D::position).collect();
         let (errors, shape_error) = judged(&formation, damage.reduced.as_ref(), &positions);
+        let live: Vec<Vector2<f64>> = (0..n)
+            .filter(|&i| damage.alive[i])
+            .map(|i| positions[i])
+            .collect();
+        motion.tick(&live, errors.max_error_rel, scenario.dt);
         let clearance = world.min_clearance();
         timing.metrics_s += lap(&mut clock);
         let (outputs, late_failures) = team.collect(tick, timeout);
@@ -794,6 +805,7 @@ pub fn run_with(
         named_detections,
         wrong_names,
         wrong_names_since_damage: wrong_since_damage,
+        motion: motion.summary(scenario.dt, scenario.convergence.max_error_rel),
         interrupted,
         timing,
     })

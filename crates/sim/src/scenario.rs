@@ -633,6 +633,14 @@ impl Scenario {
                 );
             }
             finite("schedule.patrol_rate", o.order.patrol_rate)?;
+            finite("schedule.advance", o.order.advance)?;
+            if o.order.advance.abs() > self.drive.max_speed {
+                return bad(
+                    "schedule.advance",
+                    o.order.advance,
+                    "must not exceed drive.max_speed: no tank could keep up",
+                );
+            }
         }
         Ok(())
     }

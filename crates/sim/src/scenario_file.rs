@@ -112,14 +112,16 @@ pub struct FormationSpec {
 }
 
 /// One `[[schedule]]` entry: at `at_s`, switch every robot to a built-in formation
-/// (at the scenario's scale), a patrol rate and a turret mode.
+/// (at the scenario's scale; absent: the one in force), a patrol rate, an advance speed
+/// and a turret mode.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScheduleSpec {
     /// When, s of simulated time.
     #[serde(deserialize_with = "crate::units::non_negative")]
     pub at_s: f64,
-    /// Built-in formation name (absent: the entry only destroys).
+    /// Built-in formation name (absent: the formation in force, when the entry moves the
+    /// team; otherwise the entry only destroys).
     pub formation: Option<String>,
     /// Robots destroyed at `at_s`.
     #[serde(default)]
@@ -127,6 +129,9 @@ pub struct ScheduleSpec {
     /// Patrol rate, rad/s (default 0).
     #[serde(default, deserialize_with = "crate::units::finite")]
     pub patrol_rate: f64,
+    /// Advance speed of the formation along its forward axis, m/s (default 0).
+    #[serde(default, deserialize_with = "crate::units::finite")]
+    pub advance: f64,
     /// Turret mode (default: the scenario's).
     pub turret: Option<formation_core::orientation::TurretMode>,
 }
@@ -268,28 +273,35 @@ impl ScenarioFile {
                     robots: spec.destroy.clone(),
                 });
             }
-            let Some(name) = &spec.formation else {
-                if spec.destroy.is_empty() {
+            let moves = spec.patrol_rate != 0.0 || spec.advance != 0.0;
+            let formation = match &spec.formation {
+                Some(name) => Formation::builtin(name, s.formation.scale())
+                    .ok_or_else(|| {
+                        err(format!(
+                            "schedule[{k}].formation: unknown built-in {:?}; expected one of: {}",
+                            name,
+                            Formation::BUILTIN_NAMES.join(", ")
+                        ))
+                    })?
+                    .map_err(|e| err(format!("schedule[{k}].formation: {e}")))?,
+                // An order to move (or stop, after moving) keeps the formation in force.
+                None if moves || spec.turret.is_some() => s
+                    .schedule
+                    .last()
+                    .map_or_else(|| s.formation.clone(), |o| o.order.formation.clone()),
+                None if spec.destroy.is_empty() => {
                     return Err(err(format!(
-                        "schedule[{k}]: give `formation` (an order) and/or `destroy` (robot ids)"
+                        "schedule[{k}]: give `formation`, `advance`, `patrol_rate` or `turret` (an order) and/or `destroy` (robot ids)"
                     )));
                 }
-                continue;
+                None => continue,
             };
-            let formation = Formation::builtin(name, s.formation.scale())
-                .ok_or_else(|| {
-                    err(format!(
-                        "schedule[{k}].formation: unknown built-in {:?}; expected one of: {}",
-                        name,
-                        Formation::BUILTIN_NAMES.join(", ")
-                    ))
-                })?
-                .map_err(|e| err(format!("schedule[{k}].formation: {e}")))?;
             s.schedule.push(crate::scenario::ScheduledOrder {
                 at_s: spec.at_s,
                 order: formation_core::robot::Order {
                     formation,
                     patrol_rate: spec.patrol_rate,
+                    advance: spec.advance,
                     turret: spec.turret.unwrap_or(self.turret.mode),
                 },
             });

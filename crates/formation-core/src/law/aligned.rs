@@ -70,6 +70,15 @@ pub fn slot(
     me: RobotId,
     neighbours: &[NeighbourView],
 ) -> Option<Vector2<f64>> {
+    fit(formation, me, neighbours).map(|(slot, _)| slot)
+}
+
+/// [`slot`] and the fit's rotation from the shape's frame to the body frame, (cos, sin).
+pub fn fit(
+    formation: &Formation,
+    me: RobotId,
+    neighbours: &[NeighbourView],
+) -> Option<(Vector2<f64>, (f64, f64))> {
     let targets = formation.target_positions();
     let mut seen = vec![false; targets.len()];
     // (vertex of the shape, where it is seen), me first at my own origin.
@@ -102,5 +111,8 @@ pub fn slot(
         (1.0, 0.0)
     };
     let q = targets[me] - q_mean;
-    Some(Vector2::new(c * q.x - s * q.y, s * q.x + c * q.y) + p_mean)
+    Some((
+        Vector2::new(c * q.x - s * q.y, s * q.x + c * q.y) + p_mean,
+        (c, s),
+    ))
 }

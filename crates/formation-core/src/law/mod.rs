@@ -8,6 +8,7 @@
 pub mod aligned;
 pub mod drive;
 pub mod frame;
+pub mod motion;
 pub mod seed;
 pub mod squared;
 

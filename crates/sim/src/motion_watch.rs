@@ -1,0 +1,234 @@
+//! Ground-truth judgement of orders to move (`advance`, `patrol_rate` in `[[schedule]]`):
+//! did the team keep its shape while it moved, and did it go where it was told?
+//!
+//! From the first order that moves the team to the end of the run, every tick's largest
+//! relative distance error is counted in a fixed histogram (memory does not grow with
+//! the run), the path of the live tanks' centroid is summed, and so is the team's turn:
+//! per tick, the rotation that best aligns the previous positions to the current ones
+//! (2-D Kabsch about their centroids), so turns of any size add up.
+
+use formation_core::robot::Order;
+use formation_core::nalgebra::Vector2;
+use serde::Serialize;
+
+/// Histogram bin width of the relative distance error.
+const BIN: f64 = 1e-4;
+/// Bins; errors beyond `BINS × BIN` (50 % of S) share the last one.
+const BINS: usize = 5000;
+
+/// Largest shortfall of the path against the commanded one for an order carried out.
+pub const PATH_TOLERANCE_REL: f64 = 0.1;
+/// Largest difference between the team's turn and the commanded one, degrees.
+pub const TURN_TOLERANCE_DEG: f64 = 10.0;
+
+/// How the team moved under its orders to move.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MotionSummary {
+    /// Simulated time of the first order that moves the team, s.
+    pub from_s: f64,
+    /// 99th percentile, over the ticks from `from_s` on, of the tick's largest
+    /// |d − d*| / S (the formation judged as for convergence).
+    pub max_error_rel_p99: f64,
+    /// The largest of them.
+    pub max_error_rel_max: f64,
+    /// Length of the path of the live tanks' centroid from `from_s` on, m.
+    pub path_m: f64,
+    /// The path the orders ask for: ∫ |advance| dt, m.
+    pub commanded_path_m: f64,
+    /// The team's net turn from `from_s` on, degrees (counter-clockwise positive).
+    pub turned_deg: f64,
+    /// The turn the orders ask for: ∫ patrol_rate dt, degrees.
+    pub commanded_turn_deg: f64,
+    /// Shape kept (`max_error_rel_p99` below the convergence threshold), path at least
+    /// (1 − [`PATH_TOLERANCE_REL`]) of the commanded one, turn within
+    /// [`TURN_TOLERANCE_DEG`] of it.
+    pub carried_out: bool,
+}
+
+/// Watches the team from its first order to move on.
+#[derive(Debug, Clone)]
+pub struct MotionWatch {
+    from_tick: Option<u64>,
+    advance: f64,
+    turn_rate: f64,
+    histogram: Vec<u32>,
+    ticks: u64,
+    worst: f64,
+    previous: Vec<Vector2<f64>>,
+    path_m: f64,
+    turned_rad: f64,
+    commanded_path_m: f64,
+    commanded_turn_rad: f64,
+}
+
+impl Default for MotionWatch {
+    fn default() -> Self {
+        Self {
+            from_tick: None,
+            advance: 0.0,
+            turn_rate: 0.0,
+            histogram: Vec::new(),
+            ticks: 0,
+            worst: 0.0,
+            previous: Vec::new(),
+            path_m: 0.0,
+            turned_rad: 0.0,
+            commanded_path_m: 0.0,
+            commanded_turn_rad: 0.0,
+        }
+    }
+}
+
+impl MotionWatch {
+    /// An order sent at `tick`.
+    pub fn order(&mut self, tick: u64, order: &Order) {
+        self.advance = order.advance;
+        self.turn_rate = order.patrol_rate;
+        if self.from_tick.is_none() && (order.advance != 0.0 || order.patrol_rate != 0.0) {
+            self.from_tick = Some(tick);
+            self.histogram = vec![0; BINS];
+        }
+    }
+
+    /// One tick: the live tanks' positions (in a fixed order while none is destroyed)
+    /// and the tick's largest relative distance error.
+    pub fn tick(&mut self, live: &[Vector2<f64>], max_error_rel: f64, dt: f64) {
+        if self.from_tick.is_none() {
+            return;
+        }
+        let bin = if max_error_rel.is_finite() {
+            ((max_error_rel / BIN) as usize).min(BINS - 1)
+        } else {
+            BINS - 1
+        };
+        self.histogram[bin] += 1;
+        self.ticks += 1;
+        self.worst = self.worst.max(max_error_rel);
+        // A destruction changes who is live: start the path and turn afresh from here.
+        if self.previous.len() == live.len() && !live.is_empty() {
+            let (a, b) = (centroid(&self.previous), centroid(live));
+            self.path_m += (b - a).norm();
+            let (mut dot, mut cross) = (0.0f64, 0.0f64);
+            for (p, q) in self.previous.iter().zip(live) {
+                let (p, q) = (p - a, q - b);
+                dot += p.dot(&q);
+                cross += p.perp(&q);
+            }
+            self.turned_rad += cross.atan2(dot);
+        }
+        self.previous.clear();
+        self.previous.extend_from_slice(live);
+        self.commanded_path_m += self.advance.abs() * dt;
+        self.commanded_turn_rad += self.turn_rate * dt;
+    }
+
+    /// The judgement, with the run's convergence threshold; None when no order moved the
+    /// team.
+    pub fn summary(&self, dt: f64, threshold_rel: f64) -> Option<MotionSummary> {
+        let from = self.from_tick?;
+        let p99 = self.percentile(0.99);
+        let turned_deg = self.turned_rad.to_degrees();
+        let commanded_turn_deg = self.commanded_turn_rad.to_degrees();
+        Some(MotionSummary {
+            from_s: from as f64 * dt,
+            max_error_rel_p99: p99,
+            max_error_rel_max: self.worst,
+            path_m: self.path_m,
+            commanded_path_m: self.commanded_path_m,
+            turned_deg,
+            commanded_turn_deg,
+            carried_out: p99 < threshold_rel
+                && self.path_m >= (1.0 - PATH_TOLERANCE_REL) * self.commanded_path_m
+                && (turned_deg - commanded_turn_deg).abs() <= TURN_TOLERANCE_DEG,
+        })
+    }
+
+    /// The upper edge of the bin holding the `p` quantile of the ticks' errors.
+    fn percentile(&self, p: f64) -> f64 {
+        if self.ticks == 0 {
+            return 0.0;
+        }
+        let rank = (p * self.ticks as f64).ceil().max(1.0) as u64;
+        let mut seen = 0u64;
+        for (k, &count) in self.histogram.iter().enumerate() {
+            seen += u64::from(count);
+            if seen >= rank {
+                return if k + 1 == BINS {
+                    self.worst
+                } else {
+                    (k + 1) as f64 * BIN
+                };
+            }
+        }
+        self.worst
+    }
+}
+
+fn centroid(points: &[Vector2<f64>]) -> Vector2<f64> {
+    points.iter().sum::<Vector2<f64>>() / points.len() as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use formation_core::{Formation, orientation::TurretMode};
+
+    fn order(advance: f64, patrol_rate: f64) -> Order {
+        Order {
+            formation: Formation::defensive(8.0).unwrap(),
+            patrol_rate,
+            advance,
+            turret: TurretMode::Hold,
+        }
+    }
+
+    #[test]
+    fn a_square_that_drives_and_turns_rigidly_carries_out_its_orders() {
+        let dt = 0.05;
+        let square = [(-4.0, -4.0), (4.0, -4.0), (4.0, 4.0), (-4.0, 4.0)];
+        let mut watch = MotionWatch::default();
+        watch.order(0, &order(1.0, 0.0));
+        // 100 s straight along +x, then 100 s turning at π/200 rad/s (90° in all).
+        let (mut centre, mut heading) = (Vector2::new(0.0, 0.0), 0.0f64);
+        for tick in 0..4000u64 {
+            if tick == 2000 {
+                watch.order(tick, &order(1.0, std::f64::consts::PI / 200.0));
+            }
+            let (s, c) = heading.sin_cos();
+            let live: Vec<Vector2<f64>> = square
+                .iter()
+                .map(|&(x, y)| centre + Vector2::new(c * x - s * y, s * x + c * y))
+                .collect();
+            watch.tick(&live, 0.00105, dt);
+            centre += Vector2::new(c, s) * dt;
+            if tick >= 2000 {
+                heading += std::f64::consts::PI / 200.0 * dt;
+            }
+        }
+        let m = watch.summary(dt, 0.02).unwrap();
+        assert!(m.carried_out, "{m:?}");
+        assert!((m.turned_deg - 90.0).abs() < 0.1, "{m:?}");
+        assert!((m.path_m - 200.0).abs() < 0.1, "{m:?}");
+        assert!((m.max_error_rel_p99 - 0.0011).abs() < 1e-9, "{m:?}");
+    }
+
+    #[test]
+    fn a_team_that_stands_still_has_not_advanced() {
+        let mut watch = MotionWatch::default();
+        watch.order(0, &order(1.0, 0.0));
+        let still = [Vector2::new(0.0, 0.0), Vector2::new(8.0, 0.0)];
+        for _ in 0..100 {
+            watch.tick(&still, 0.0, 0.05);
+        }
+        let m = watch.summary(0.05, 0.02).unwrap();
+        assert!(!m.carried_out && m.path_m == 0.0 && m.commanded_path_m > 4.9, "{m:?}");
+    }
+
+    #[test]
+    fn no_order_to_move_no_judgement() {
+        let mut watch = MotionWatch::default();
+        watch.order(0, &order(0.0, 0.0));
+        watch.tick(&[Vector2::zeros()], 0.5, 0.05);
+        assert_eq!(watch.summary(0.05, 0.02), None);
+    }
+}
