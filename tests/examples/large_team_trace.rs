@@ -4,7 +4,7 @@
 //!
 //! `cargo run --release -p formation-tests --example large_team_trace -- scenarios/ring.toml 16 1 6000`
 //! (scenario file, robots, seed, steps). With `TRACE_NAMES=1` it also prints every wrong
-//! name as it appears or goes.
+//! name as it appears or goes; `TRACE_EVERY_TICKS=20` prints every second instead.
 
 use formation_core::nalgebra::{Rotation2, Vector2};
 use formation_sim::{
@@ -27,6 +27,8 @@ fn nearest_robot(poses: &[formation_sim::world::Pose2D], at: Vector2<f64>) -> us
 /// `last`: the name each (observer, truth) pair had last tick.
 struct Trace {
     names: bool,
+    /// Print the figures every this many ticks (`TRACE_EVERY_TICKS`, default 100: 5 s).
+    every_ticks: u64,
     last: std::collections::BTreeMap<(usize, usize), Option<usize>>,
 }
 
@@ -63,7 +65,7 @@ impl Observer for Trace {
         if self.names {
             self.name_changes(r);
         }
-        if r.tick % 100 != 0 {
+        if r.tick % self.every_ticks != 0 {
             return;
         }
         let (mut wrong, mut unnamed, mut named) = (0, 0, 0);
@@ -151,6 +153,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         &scenario,
         &mut Trace {
             names: std::env::var_os("TRACE_NAMES").is_some(),
+            every_ticks: std::env::var("TRACE_EVERY_TICKS")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .filter(|&k| k > 0)
+                .unwrap_or(100),
             last: Default::default(),
         },
     )?;

@@ -247,7 +247,10 @@ pub fn print(r: &SweepReport) {
                 .take(20)
                 .map(u64::to_string)
                 .collect();
-            println!("  seeds whose orders were not carried out: {}", shown.join(" "));
+            println!(
+                "  seeds whose orders were not carried out: {}",
+                shown.join(" ")
+            );
         }
     }
     if r.runs_with_destruction > 0 {

@@ -178,8 +178,8 @@ impl Formation {
         Self::from_vertices("offensive1", &v, scale)
     }
 
-    /// `patrol`: the `defensive` square; the motion is each robot's patrol term (see
-    /// [`crate::law::patrol_velocity`] and `RobotConfig::patrol_rate`).
+    /// `patrol`: the `defensive` square; the motion is each robot's share of the turn (see
+    /// [`crate::law::motion`] and `RobotConfig::patrol_rate`).
     pub fn patrol(scale: f64) -> Result<Self, FormationError> {
         Self::defensive(scale).map(|f| f.named("patrol"))
     }

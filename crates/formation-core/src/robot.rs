@@ -11,7 +11,7 @@ use crate::{
     association::{AssociationParams, Associator, EgoMotion, PeerReport},
     law::{
         DriveCommand, DriveLimits, Law, LawParams, NeighbourView,
-        motion::{FormationPose, Motion},
+        motion::{FormationPose, Motion, MotionControl},
     },
     orientation::{self, TurretMode, TurretParams},
     perception::{Detection, LidarScan, PerceptionParams, detect},
@@ -69,8 +69,10 @@ pub struct RobotConfig {
     pub turret: TurretParams,
     /// Own or shared edge lengths.
     pub edge_estimate: EdgeEstimate,
-    /// Patrol: turn the formation about its centroid at this rate, rad/s
-    /// (counter-clockwise positive; 0 holds it still). See [`crate::law::patrol_velocity`].
+    /// Patrol: turn the formation about its centre at this rate, rad/s
+    /// (counter-clockwise positive; 0 holds it still). See [`crate::law::motion`]; a
+    /// robot that fits no formation turns about the centroid of what it sees,
+    /// [`crate::law::patrol_velocity`].
     pub patrol_rate: f64,
     /// Advance: the formation drives along its own forward axis at this speed, m/s (0
     /// holds it still; see [`crate::law::motion`]).
@@ -173,6 +175,9 @@ pub struct RobotOutput {
     /// The robots it holds alive (ascending, itself included), on the ticks that set
     /// changed; None on every other tick.
     pub survivors: Option<Vec<RobotId>>,
+    /// The formation's pose it fitted this tick (`aligned` law; None without a fit): what
+    /// it moves the formation by on orders to move.
+    pub formation_pose: Option<FormationPose>,
 }
 
 /// Forward creep of a robot that sees hulls but can name none of them, m/s (body frame).
@@ -222,7 +227,7 @@ pub struct Robot {
     /// Who it holds alive, and the reduced formation they hold.
     survivors: Option<crate::survivors::Survivors>,
     /// The rigid motion it executes, ramping toward the ordered one.
-    motion: Motion,
+    motion: MotionControl,
 }
 
 /// Ticks a robot keeps driving to its last slot after losing sight of every named
@@ -277,7 +282,7 @@ impl Robot {
             survivors: config
                 .survivors
                 .map(|p| crate::survivors::Survivors::new(config.id, n, p)),
-            motion: Motion::default(),
+            motion: MotionControl::default(),
             config,
         })
     }
@@ -449,21 +454,14 @@ impl Robot {
                 self.config.turret.mode = order.turret;
             }
         }
-        // On a complete graph the turn is the patrol term below, as it always was; on a
-        // sparse one the common frame itself must turn with the formation, at the ramped
-        // rate.
-        let turn_rate = if self.frame.is_some() {
-            self.config.patrol_rate
-        } else {
-            0.0
-        };
-        self.motion.ramp_toward(
+        self.motion.update(
             Motion {
                 advance: self.config.advance,
-                turn_rate,
+                turn_rate: self.config.patrol_rate,
             },
             self.config.period_s,
         );
+        let motion = self.motion.now;
         let survivors_changed = self
             .survivors
             .as_mut()
@@ -507,7 +505,8 @@ impl Robot {
             (None, None)
         } else if let Some(frame) = &mut self.frame {
             let heard = neighbour_frames(&self.latest, me, &neighbours);
-            let frame_turn = self.motion.turn_rate * self.config.period_s;
+            // The common frame turns with the formation (every robot alike).
+            let frame_turn = motion.turn_rate * self.config.period_s;
             frame.update(input.odometry.rotation - frame_turn, &heard);
             let rotation = frame.rotation();
             let seen_slot =
@@ -532,11 +531,11 @@ impl Robot {
         } else {
             self.config.law.velocity(f, law_me, &law_neighbours, params)
         };
-        if self.frame.is_none() {
-            v += crate::law::patrol_velocity(&neighbours, self.config.patrol_rate);
-        }
-        if let Some(pose) = pose.filter(|_| !self.motion.is_still()) {
-            v += self.motion.velocity_in_body(&pose);
+        match pose {
+            Some(pose) if !motion.is_still() => v += motion.velocity_in_body(&pose),
+            // Laws that fit no formation still turn, about the centroid of what they see.
+            None => v += crate::law::patrol_velocity(&neighbours, motion.turn_rate),
+            Some(_) => {}
         }
         let seen: Vec<_> = detections.iter().map(|d| d.centre_in_body).collect();
         if aligned {
@@ -577,15 +576,17 @@ impl Robot {
             match &self.config.drive {
                 DriveMode::Tracked(limits) => {
                     let mut c = limits.tracked(v);
-                    // Patrolling, the commanded direction turns at the patrol rate: feed it
-                    // forward so the hull does not lag it (a lag is a radial error).
-                    if !neighbours.is_empty() {
-                        let turn = if self.frame.is_some() {
-                            self.motion.turn_rate
-                        } else {
-                            self.config.patrol_rate
-                        };
-                        c.yaw_rate = (c.yaw_rate + turn)
+                    let heading_goal =
+                        pose.and_then(|p| self.motion.aligning_toward(&p, self.config.advance));
+                    if let Some(direction) = heading_goal {
+                        // Setting off: turn onto the direction of travel first.
+                        c.yaw_rate = limits.yaw_toward(direction);
+                    } else if !neighbours.is_empty() {
+                        // Turning, the commanded direction turns: feed its rate forward so
+                        // the hull does not lag it (a lag is a radial error).
+                        let course_rate =
+                            pose.map_or(motion.turn_rate, |p| self.motion.course_rate(&p));
+                        c.yaw_rate = (c.yaw_rate + course_rate)
                             .clamp(-limits.max_yaw_rate, limits.max_yaw_rate);
                     }
                     c
@@ -628,6 +629,7 @@ impl Robot {
             identities,
             broadcast,
             survivors: survivors_changed,
+            formation_pose: pose,
         }
     }
 }

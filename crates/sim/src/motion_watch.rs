@@ -7,8 +7,11 @@
 //! per tick, the rotation that best aligns the previous positions to the current ones
 //! (2-D Kabsch about their centroids), so turns of any size add up.
 
-use formation_core::robot::Order;
 use formation_core::nalgebra::Vector2;
+use formation_core::{
+    law::motion::{Motion, MotionControl},
+    robot::Order,
+};
 use serde::Serialize;
 
 /// Histogram bin width of the relative distance error.
@@ -33,11 +36,13 @@ pub struct MotionSummary {
     pub max_error_rel_max: f64,
     /// Length of the path of the live tanks' centroid from `from_s` on, m.
     pub path_m: f64,
-    /// The path the orders ask for: ∫ |advance| dt, m.
+    /// The path the orders ask for: ∫ |advance| dt, m, with the advance as each robot
+    /// executes it (`formation_core::law::motion::MotionControl`: the turn onto the
+    /// direction of travel, then the ramp).
     pub commanded_path_m: f64,
     /// The team's net turn from `from_s` on, degrees (counter-clockwise positive).
     pub turned_deg: f64,
-    /// The turn the orders ask for: ∫ patrol_rate dt, degrees.
+    /// The turn the orders ask for: ∫ patrol_rate dt, degrees, ramped likewise.
     pub commanded_turn_deg: f64,
     /// Shape kept (`max_error_rel_p99` below the convergence threshold), path at least
     /// (1 − [`PATH_TOLERANCE_REL`]) of the commanded one, turn within
@@ -49,8 +54,8 @@ pub struct MotionSummary {
 #[derive(Debug, Clone)]
 pub struct MotionWatch {
     from_tick: Option<u64>,
-    advance: f64,
-    turn_rate: f64,
+    commanded: Motion,
+    executed: MotionControl,
     histogram: Vec<u32>,
     ticks: u64,
     worst: f64,
@@ -65,8 +70,8 @@ impl Default for MotionWatch {
     fn default() -> Self {
         Self {
             from_tick: None,
-            advance: 0.0,
-            turn_rate: 0.0,
+            commanded: Motion::default(),
+            executed: MotionControl::default(),
             histogram: Vec::new(),
             ticks: 0,
             worst: 0.0,
@@ -82,8 +87,10 @@ impl Default for MotionWatch {
 impl MotionWatch {
     /// An order sent at `tick`.
     pub fn order(&mut self, tick: u64, order: &Order) {
-        self.advance = order.advance;
-        self.turn_rate = order.patrol_rate;
+        self.commanded = Motion {
+            advance: order.advance,
+            turn_rate: order.patrol_rate,
+        };
         if self.from_tick.is_none() && (order.advance != 0.0 || order.patrol_rate != 0.0) {
             self.from_tick = Some(tick);
             self.histogram = vec![0; BINS];
@@ -118,8 +125,10 @@ impl MotionWatch {
         }
         self.previous.clear();
         self.previous.extend_from_slice(live);
-        self.commanded_path_m += self.advance.abs() * dt;
-        self.commanded_turn_rad += self.turn_rate * dt;
+        // The robots update their motion at the start of the tick they receive the order.
+        self.executed.update(self.commanded, dt);
+        self.commanded_path_m += self.executed.now.advance.abs() * dt;
+        self.commanded_turn_rad += self.executed.now.turn_rate * dt;
     }
 
     /// The judgement, with the run's convergence threshold; None when no order moved the
@@ -183,16 +192,18 @@ mod tests {
     }
 
     #[test]
-    fn a_square_that_drives_and_turns_rigidly_carries_out_its_orders() {
+    fn a_square_that_moves_as_its_robots_are_told_carries_out_its_orders() {
         let dt = 0.05;
         let square = [(-4.0, -4.0), (4.0, -4.0), (4.0, 4.0), (-4.0, 4.0)];
         let mut watch = MotionWatch::default();
-        watch.order(0, &order(1.0, 0.0));
-        // 100 s straight along +x, then 100 s turning at π/200 rad/s (90° in all).
-        let (mut centre, mut heading) = (Vector2::new(0.0, 0.0), 0.0f64);
-        for tick in 0..4000u64 {
+        let mut told = MotionControl::default();
+        let (mut ordered, mut centre, mut heading) = (order(1.0, 0.0), Vector2::zeros(), 0.0f64);
+        watch.order(0, &ordered);
+        // 100 s ahead, then a turn at π/200 rad/s to the end (90° once ramped).
+        for tick in 0..4100u64 {
             if tick == 2000 {
-                watch.order(tick, &order(1.0, std::f64::consts::PI / 200.0));
+                ordered = order(1.0, std::f64::consts::PI / 200.0);
+                watch.order(tick, &ordered);
             }
             let (s, c) = heading.sin_cos();
             let live: Vec<Vector2<f64>> = square
@@ -200,15 +211,20 @@ mod tests {
                 .map(|&(x, y)| centre + Vector2::new(c * x - s * y, s * x + c * y))
                 .collect();
             watch.tick(&live, 0.00105, dt);
-            centre += Vector2::new(c, s) * dt;
-            if tick >= 2000 {
-                heading += std::f64::consts::PI / 200.0 * dt;
-            }
+            told.update(
+                Motion {
+                    advance: ordered.advance,
+                    turn_rate: ordered.patrol_rate,
+                },
+                dt,
+            );
+            centre += Vector2::new(c, s) * told.now.advance * dt;
+            heading += told.now.turn_rate * dt;
         }
         let m = watch.summary(dt, 0.02).unwrap();
         assert!(m.carried_out, "{m:?}");
-        assert!((m.turned_deg - 90.0).abs() < 0.1, "{m:?}");
-        assert!((m.path_m - 200.0).abs() < 0.1, "{m:?}");
+        assert!((m.turned_deg - m.commanded_turn_deg).abs() < 0.1, "{m:?}");
+        assert!((m.path_m - m.commanded_path_m).abs() < 0.1, "{m:?}");
         assert!((m.max_error_rel_p99 - 0.0011).abs() < 1e-9, "{m:?}");
     }
 
@@ -217,11 +233,13 @@ mod tests {
         let mut watch = MotionWatch::default();
         watch.order(0, &order(1.0, 0.0));
         let still = [Vector2::new(0.0, 0.0), Vector2::new(8.0, 0.0)];
-        for _ in 0..100 {
+        for _ in 0..400 {
             watch.tick(&still, 0.0, 0.05);
         }
+        // 5 s turning onto the course, 10 s of ramp (5 m), 5 s at 1 m/s.
         let m = watch.summary(0.05, 0.02).unwrap();
-        assert!(!m.carried_out && m.path_m == 0.0 && m.commanded_path_m > 4.9, "{m:?}");
+        assert!(!m.carried_out && m.path_m == 0.0, "{m:?}");
+        assert!((m.commanded_path_m - 10.0).abs() < 0.1, "{m:?}");
     }
 
     #[test]

@@ -74,6 +74,13 @@ impl DriveLimits {
         super::non_negative("drive.turn_speed", self.turn_speed)
     }
 
+    /// Yaw rate that turns the hull's forward axis toward `direction_in_body` (any
+    /// length), at the heading gain and within the yaw limit, whatever the speed.
+    pub fn yaw_toward(&self, direction_in_body: Vector2<f64>) -> f64 {
+        let error = direction_in_body.y.atan2(direction_in_body.x);
+        (self.heading_gain * error).clamp(-self.max_yaw_rate, self.max_yaw_rate)
+    }
+
     /// Tracked-vehicle command for a desired body-frame velocity (m/s).
     pub fn tracked(&self, v_in_body: Vector2<f64>) -> DriveCommand {
         let speed = v_in_body.norm();

@@ -265,10 +265,12 @@ pub fn braking_barrier(
     }
 }
 
-/// Patrol without a clock or compass: the velocity, in the body frame, that turns robot
-/// i about the team's centroid at `omega` rad/s (counter-clockwise positive), where the
-/// centroid is the one i estimates from what it sees (itself at the origin and its
-/// named neighbours). A rigid rotation keeps every distance, so the formation laws
+/// Patrol without a clock, compass or fitted formation: the velocity, in the body frame,
+/// that turns robot i about the team's centroid at `omega` rad/s (counter-clockwise
+/// positive), where the centroid is the one i estimates from what it sees (itself at the
+/// origin and its named neighbours). A robot that fits the formation (the `aligned` law)
+/// turns about the centre of its fit instead ([`motion`]); this is for the other laws and
+/// for ticks without a fit. A rigid rotation keeps every distance, so the formation laws
 /// (which are rotation-invariant) do not oppose it; they only correct the shape. Every
 /// robot's frame is right-handed, so "counter-clockwise" means the same to all of them
 /// without a shared heading; the source's `r·ω·(cos ωt, sin ωt)` needs a shared clock

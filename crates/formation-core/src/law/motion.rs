@@ -12,8 +12,11 @@
 //! alike, and the law only corrects what the motion does not carry.
 //!
 //! The commanded speed and turn rate are reached gradually ([`ADVANCE_ACCEL`],
-//! [`TURN_ACCEL`]): all robots receive an order on the same tick and ramp alike, and a
-//! tracked hull has time to swing onto its new course before the team is moving fast.
+//! [`TURN_ACCEL`]): all robots receive an order on the same tick and ramp alike. A team
+//! that sets off from rest first spends [`ALIGN_S`] turning every hull onto the direction
+//! of travel (counted on each robot's own ticks from the order, so all start together):
+//! a tracked hull standing side-on cannot move along the formation's axis until it has
+//! turned, and the others would leave it behind.
 
 use nalgebra::Vector2;
 
@@ -54,7 +57,11 @@ pub const ADVANCE_ACCEL: f64 = 0.1;
 /// Change of the formation's turn rate per second, rad/s².
 pub const TURN_ACCEL: f64 = 0.01;
 
-/// The rigid motion a robot is executing: the order's, reached at the ramp limits.
+/// How long a team setting off from rest turns its hulls onto the direction of travel
+/// before it advances, s (a half turn at the default 1 rad/s yaw limit takes 3.1 s).
+pub const ALIGN_S: f64 = 5.0;
+
+/// A rigid motion of the formation.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Motion {
     /// Forward speed of the formation, m/s (negative: it backs).
@@ -64,8 +71,44 @@ pub struct Motion {
 }
 
 impl Motion {
-    /// One tick of `period_s` toward the commanded motion.
-    pub fn ramp_toward(&mut self, commanded: Motion, period_s: f64) {
+    /// Whether nothing moves.
+    pub fn is_still(&self) -> bool {
+        self.advance == 0.0 && self.turn_rate == 0.0
+    }
+
+    /// My body-frame velocity as a point of the formation moving with `self`: the
+    /// advance along its forward axis plus ω × (0 − centre) (I stand at my origin).
+    /// Linear in `self`, so it also turns rates of change into an acceleration.
+    pub fn velocity_in_body(&self, pose: &FormationPose) -> Vector2<f64> {
+        let c = pose.centre_in_body;
+        self.advance * pose.forward_in_body() + self.turn_rate * Vector2::new(c.y, -c.x)
+    }
+}
+
+/// The motion a robot executes: the ordered one, reached at the ramp limits, after the
+/// hulls have turned onto the direction of travel when the team sets off from rest.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct MotionControl {
+    /// What it executes this tick.
+    pub now: Motion,
+    /// How fast `now` changes, per second (the ramp's rates over the last tick).
+    pub change: Motion,
+    /// Ticks of turning onto the direction of travel still to go.
+    aligning: u32,
+    /// Whether the current advance has had its turn onto the direction of travel.
+    aligned: bool,
+}
+
+impl MotionControl {
+    /// One tick of `period_s` toward the `commanded` motion.
+    pub fn update(&mut self, commanded: Motion, period_s: f64) {
+        if commanded.advance == 0.0 && self.now.advance == 0.0 {
+            self.aligned = false;
+            self.aligning = 0;
+        } else if !self.aligned && self.now.advance == 0.0 {
+            self.aligned = true;
+            self.aligning = (ALIGN_S / period_s).ceil() as u32;
+        }
         let step = |now: f64, goal: f64, rate: f64| {
             let limit = rate * period_s;
             if (goal - now).abs() <= limit {
@@ -74,20 +117,45 @@ impl Motion {
                 now + limit.copysign(goal - now)
             }
         };
-        self.advance = step(self.advance, commanded.advance, ADVANCE_ACCEL);
-        self.turn_rate = step(self.turn_rate, commanded.turn_rate, TURN_ACCEL);
+        let before = self.now;
+        if self.aligning > 0 {
+            self.aligning -= 1;
+        } else {
+            self.now.advance = step(self.now.advance, commanded.advance, ADVANCE_ACCEL);
+        }
+        self.now.turn_rate = step(self.now.turn_rate, commanded.turn_rate, TURN_ACCEL);
+        self.change = Motion {
+            advance: (self.now.advance - before.advance) / period_s,
+            turn_rate: (self.now.turn_rate - before.turn_rate) / period_s,
+        };
     }
 
-    /// Whether nothing moves.
-    pub fn is_still(&self) -> bool {
-        self.advance == 0.0 && self.turn_rate == 0.0
+    /// How fast my direction of travel turns in the world, rad/s: the formation's turn
+    /// plus the turn of my share of the motion while the ramp changes it (as a turn
+    /// starts, a robot far from the centre swings from the forward axis toward the
+    /// tangent). A tracked hull that is fed this forward does not lag its course; one
+    /// that is not lags by rate / heading gain, a lateral error that grows with its
+    /// distance from the centre.
+    pub fn course_rate(&self, pose: &FormationPose) -> f64 {
+        let v = self.now.velocity_in_body(pose);
+        let dv = self.change.velocity_in_body(pose);
+        let speed2 = v.norm_squared();
+        let swing = if speed2 > 1e-6 {
+            v.perp(&dv) / speed2
+        } else {
+            0.0
+        };
+        self.now.turn_rate + swing
     }
 
-    /// My body-frame velocity as a point of the formation moving with `self`: the
-    /// advance along its forward axis plus ω × (0 − centre) (I stand at my origin).
-    pub fn velocity_in_body(&self, pose: &FormationPose) -> Vector2<f64> {
-        let c = pose.centre_in_body;
-        self.advance * pose.forward_in_body() + self.turn_rate * Vector2::new(c.y, -c.x)
+    /// While the hulls turn onto the direction of travel: that direction, in the body
+    /// frame (the formation's forward axis, or its back when it is to back).
+    pub fn aligning_toward(
+        &self,
+        pose: &FormationPose,
+        commanded_advance: f64,
+    ) -> Option<Vector2<f64>> {
+        (self.aligning > 0).then(|| pose.forward_in_body() * commanded_advance.signum())
     }
 }
 
@@ -104,11 +172,8 @@ mod tests {
         // The formation turned by 90°: its forward axis is my −x. I stand 5 m along its
         // forward axis from the centre, so the centre is 5 m along my +x.
         let a = std::f64::consts::FRAC_PI_2;
-        let pose = FormationPose::from_slot(
-            (a.cos(), a.sin()),
-            Vector2::zeros(),
-            Vector2::new(0.0, 5.0),
-        );
+        let pose =
+            FormationPose::from_slot((a.cos(), a.sin()), Vector2::zeros(), Vector2::new(0.0, 5.0));
         assert!((pose.centre_in_body - Vector2::new(5.0, 0.0)).norm() < 1e-12);
         let m = Motion {
             advance: 1.0,
@@ -121,20 +186,104 @@ mod tests {
     }
 
     #[test]
-    fn the_ramp_reaches_the_order_at_its_rate_and_stops_there() {
-        let mut m = Motion::default();
+    fn setting_off_it_aligns_then_ramps_at_its_rate_and_stops_at_the_order() {
+        let mut m = MotionControl::default();
         let goal = Motion {
             advance: 1.0,
             turn_rate: -0.05,
         };
-        for _ in 0..100 {
-            m.ramp_toward(goal, 0.05);
+        let pose = FormationPose {
+            rotation: (1.0, 0.0),
+            centre_in_body: Vector2::zeros(),
+        };
+        let ticks = |s: f64| (s / 0.05f64).round() as usize;
+        for _ in 0..ticks(ALIGN_S) {
+            m.update(goal, 0.05);
+            assert_eq!(m.now.advance, 0.0);
         }
-        // 5 s at 0.1 m/s² and 0.01 rad/s²: half the speed, the whole turn rate.
-        assert!((m.advance - 0.5).abs() < 1e-9 && (m.turn_rate + 0.05).abs() < 1e-12);
-        for _ in 0..200 {
-            m.ramp_toward(goal, 0.05);
+        // The turn rate ramps from the order on: 0.05 rad/s in 5 s at 0.01 rad/s².
+        assert!((m.now.turn_rate + 0.05).abs() < 1e-12);
+        assert!(m.aligning_toward(&pose, 1.0).is_none());
+        for _ in 0..ticks(5.0) {
+            m.update(goal, 0.05);
         }
-        assert_eq!(m, goal);
+        // 5 s at 0.1 m/s²: half the speed.
+        assert!((m.now.advance - 0.5).abs() < 1e-9, "{m:?}");
+        for _ in 0..ticks(10.0) {
+            m.update(goal, 0.05);
+        }
+        assert_eq!(m.now, goal);
+        // Already moving: a new speed is ramped to at once, with no second alignment.
+        m.update(
+            Motion {
+                advance: 0.5,
+                turn_rate: 0.0,
+            },
+            0.05,
+        );
+        assert!(m.now.advance < 1.0 && m.aligning_toward(&pose, 0.5).is_none());
+    }
+
+    #[test]
+    fn as_a_turn_starts_a_robot_ahead_of_the_centre_swings_toward_the_tangent() {
+        // The centre is 10 m to my right (I am on the left flank), advancing at 1 m/s.
+        let pose = FormationPose {
+            rotation: (0.0, -1.0),
+            centre_in_body: Vector2::new(0.0, -10.0),
+        };
+        // Forward axis: +y rotated by −90° is +x, my own forward.
+        assert!((pose.forward_in_body() - Vector2::new(1.0, 0.0)).norm() < 1e-12);
+        let mut m = MotionControl {
+            now: Motion {
+                advance: 1.0,
+                turn_rate: 0.0,
+            },
+            ..Default::default()
+        };
+        m.update(
+            Motion {
+                advance: 1.0,
+                turn_rate: 0.05,
+            },
+            0.05,
+        );
+        // ω ramps at 0.01 rad/s². On the inner flank of a left turn I only slow down:
+        // my velocity keeps its direction.
+        assert!(
+            m.course_rate(&pose).abs() < 1e-3,
+            "{}",
+            m.course_rate(&pose)
+        );
+        // Now the centre is behind me: a left turn swings me to the left.
+        let behind = FormationPose {
+            rotation: (0.0, -1.0),
+            centre_in_body: Vector2::new(-10.0, 0.0),
+        };
+        let rate = m.course_rate(&behind);
+        // v = (1, ω r) with ω = 0.0005, r = 10; dv/dt = (0, 0.01 · 10): swing ≈ 0.1 rad/s.
+        assert!(
+            (rate - (0.0005 + 0.1 / (1.0 + 0.005f64.powi(2)))).abs() < 1e-9,
+            "{rate}"
+        );
+    }
+
+    #[test]
+    fn while_aligning_a_team_to_back_faces_its_back() {
+        let mut m = MotionControl::default();
+        m.update(
+            Motion {
+                advance: -1.0,
+                turn_rate: 0.0,
+            },
+            0.05,
+        );
+        let pose = FormationPose {
+            rotation: (1.0, 0.0),
+            centre_in_body: Vector2::zeros(),
+        };
+        assert_eq!(
+            m.aligning_toward(&pose, -1.0),
+            Some(Vector2::new(0.0, -1.0))
+        );
     }
 }

@@ -1,0 +1,144 @@
+//! Orders to move: the formation advances along its own forward axis and turns as one
+//! body, judged by ground truth (`formation_sim::motion_watch`). CI-sized versions of the
+//! README's `advance` sweeps: shorter legs, fixed seeds.
+
+use formation_core::{Formation, orientation::TurretMode, robot::Order};
+use formation_sim::{
+    Observer, Scenario, TickRecord, run,
+    scenario::{ScheduledOrder, SpawnSpec},
+};
+use nalgebra::{Rotation2, Vector2};
+
+/// `formation` forms until `form_s`, advances at 1 m/s for `straight_s`, turns 90° to the
+/// left at 0.05 rad/s while advancing, and goes on 10 s.
+fn advance_and_turn(formation: Formation, form_s: f64, straight_s: f64) -> Scenario {
+    let mut s = Scenario::new(formation.clone());
+    let order = |at_s: f64, advance: f64, patrol_rate: f64| ScheduledOrder {
+        at_s,
+        order: Order {
+            formation: formation.clone(),
+            patrol_rate,
+            advance,
+            turret: TurretMode::Hold,
+        },
+    };
+    let turn_s = std::f64::consts::FRAC_PI_2 / 0.05;
+    let turn_at = form_s + straight_s;
+    s.schedule = vec![
+        order(form_s, 1.0, 0.0),
+        order(turn_at, 1.0, 0.05),
+        order(turn_at + turn_s, 1.0, 0.0),
+    ];
+    s.steps = ((turn_at + turn_s + 10.0) / s.dt).ceil() as u64;
+    s
+}
+
+/// Per tick, over the robots that fitted the formation: the largest angle between two
+/// robots' estimates of the formation's forward axis, in the world (by their true
+/// headings), degrees.
+#[derive(Default)]
+struct ForwardAgreement {
+    from_tick: u64,
+    worst_deg: f64,
+    ticks_with_three_or_more: u64,
+}
+
+impl Observer for ForwardAgreement {
+    fn on_tick(&mut self, r: &TickRecord<'_>) {
+        if r.tick < self.from_tick {
+            return;
+        }
+        let world: Vec<Vector2<f64>> = r
+            .outputs
+            .iter()
+            .zip(r.poses)
+            .filter_map(|(out, pose)| {
+                let fwd = out.as_ref()?.formation_pose?.forward_in_body();
+                Some(Rotation2::new(pose.heading) * fwd)
+            })
+            .collect();
+        if world.len() >= 3 {
+            self.ticks_with_three_or_more += 1;
+        }
+        for (k, a) in world.iter().enumerate() {
+            for b in &world[k + 1..] {
+                let angle = a.perp(b).atan2(a.dot(b)).abs().to_degrees();
+                self.worst_deg = self.worst_deg.max(angle);
+            }
+        }
+    }
+}
+
+/// The 4-tank square, tracked tanks, noise and radio loss: ordered to advance at 60 s and
+/// turn at 100 s, it keeps its shape (max error p99 below 2% of S over the motion),
+/// drives the commanded path, turns 90° within 10°, with no contact; and every robot's
+/// estimate of the formation's forward axis agrees with every other's within 3°
+/// throughout the motion (no compass: each takes it from the shape it fits).
+#[test]
+fn four_tanks_advance_and_turn_as_one_body_and_agree_on_its_front() {
+    for seed in [0, 1] {
+        let mut s = advance_and_turn(Formation::defensive(8.0).unwrap(), 60.0, 40.0);
+        s.seed = seed;
+        let mut agreement = ForwardAgreement {
+            from_tick: (60.0 / s.dt) as u64,
+            ..Default::default()
+        };
+        let r = run(&s, &mut agreement).expect("a valid scenario runs");
+        let m = r.motion.expect("the team was ordered to move");
+        println!(
+            "seed {seed}: {m:?}; forward axes agree within {:.2}°",
+            agreement.worst_deg
+        );
+        assert_eq!(r.contacts, 0, "seed {seed}");
+        assert!(m.carried_out, "seed {seed}: {m:?}");
+        assert!((m.turned_deg - 90.0).abs() < 10.0, "seed {seed}: {m:?}");
+        assert!(
+            agreement.ticks_with_three_or_more > 0 && agreement.worst_deg < 3.0,
+            "seed {seed}: forward axes {:.2}° apart",
+            agreement.worst_deg
+        );
+    }
+}
+
+/// A team that holds still is not judged as moving, and one ordered to advance that
+/// cannot (every tank but one is pinned by the spawn: here, nobody sees anybody) is not
+/// reported as having carried the order out.
+#[test]
+fn a_team_that_cannot_see_itself_does_not_carry_out_an_order_to_advance() {
+    let f = Formation::defensive(8.0).unwrap();
+    let mut s = advance_and_turn(f, 1.0, 20.0);
+    // Out of each other's lidar range: no fit, so no robot knows where the front is.
+    s.lidar.range_max = 5.0;
+    s.spawn = SpawnSpec::Poses(vec![
+        [0.0, 0.0, 0.0],
+        [50.0, 0.0, 0.0],
+        [50.0, 50.0, 0.0],
+        [0.0, 50.0, 0.0],
+    ]);
+    let r = run(&s, &mut formation_sim::run::NoObserver).expect("a valid scenario runs");
+    let m = r.motion.expect("the team was ordered to move");
+    assert!(!m.carried_out, "{m:?}");
+    assert!(m.path_m < 1.0, "{m:?}");
+}
+
+/// The 16-tank grid with the large-team ranges (lidar 40 m, radio 80 m): formed by
+/// 100 s, it advances and turns as one body on its sparse graph, where the common frame
+/// itself must turn with it.
+#[test]
+fn a_16_tank_grid_advances_and_turns_as_one_body() {
+    let f = Formation::grid(16, 8.0).unwrap();
+    let mut s = advance_and_turn(f, 100.0, 30.0);
+    s.lidar.range_max = 40.0;
+    s.radio.range = Some(80.0);
+    s.spawn = SpawnSpec::Box {
+        min: [0.0, 0.0],
+        max: [60.0, 60.0],
+        clearance: 1.0,
+    };
+    s.seed = 1;
+    let r = run(&s, &mut formation_sim::run::NoObserver).expect("a valid scenario runs");
+    let m = r.motion.expect("the team was ordered to move");
+    println!("{m:?}");
+    assert_eq!(r.contacts, 0);
+    assert!(m.carried_out, "{m:?}");
+}
