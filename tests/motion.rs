@@ -19,6 +19,7 @@ fn advance_and_turn(formation: Formation, form_s: f64, straight_s: f64) -> Scena
             formation: formation.clone(),
             patrol_rate,
             advance,
+            approach: None,
             turret: TurretMode::Hold,
         },
     };

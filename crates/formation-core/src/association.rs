@@ -63,6 +63,10 @@ pub struct PeerReport {
     /// keeps no survivor watch.
     #[cfg_attr(feature = "serde", serde(default))]
     pub heard: Vec<u64>,
+    /// The sender's estimate of the target, in the formation's frame (see
+    /// [`crate::target`]); None when it knows of none.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub target: Option<crate::target::TargetReport>,
 }
 
 /// How the robot moved during the last tick, in its previous body frame, as its own

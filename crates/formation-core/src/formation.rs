@@ -280,6 +280,14 @@ impl Formation {
         self.unit_vertices.get(i).map(|u| u * self.scale)
     }
 
+    /// Distance from the centre to the outermost vertex, m.
+    pub fn radius(&self) -> f64 {
+        self.unit_vertices
+            .iter()
+            .map(|u| u.norm() * self.scale)
+            .fold(0.0, f64::max)
+    }
+
     /// Target positions in a formation frame (metres, centroid at the origin).
     pub fn target_positions(&self) -> Vec<Vector2<f64>> {
         self.unit_vertices.iter().map(|u| u * self.scale).collect()

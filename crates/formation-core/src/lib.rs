@@ -12,9 +12,9 @@
 //! - [`rigidity`]: rigidity matrix, rank test, rigidity eigenvalue, Laplacian λ2.
 //! - [`law`]: control laws (`aligned`, the default, which on sparse graphs agrees on a
 //!   common frame by consensus, [`law::frame`]; `squared`; the source's `seed`),
-//!   collision filter and repulsion, the braking barrier on the executed command, the
-//!   patrol term, and the tracked-drive helper that turns a body-frame velocity into
-//!   (forward speed, yaw rate).
+//!   collision filter and repulsion, the braking barrier on the executed command, orders
+//!   to move the formation as one body ([`law::motion`]: advance, turn, patrol), and the
+//!   tracked-drive helper that turns a body-frame velocity into (forward speed, yaw rate).
 //! - [`jam`]: noticing that the safety layers have a robot stuck far from its slot, and
 //!   backing out.
 //! - [`metrics`]: Lyapunov function, distance errors, label-free shape error.
@@ -26,6 +26,8 @@
 //! - [`survivors`]: who is still alive, judged by each robot from gossiped radio
 //!   heartbeats, and the reduced formation the survivors hold (a deterministic function
 //!   of the survivor set, so survivors that agree on the set agree on who goes where).
+//! - [`target`]: the target as each robot knows it (own lidar or radio, in the
+//!   formation's frame) and the order to advance on it.
 //! - [`robot`]: one robot's whole tick (operator orders → survivors → perception →
 //!   association → law → drive → barrier → turret) as a pure `step(input) -> output`.
 //!
@@ -64,6 +66,7 @@ pub mod perception;
 pub mod rigidity;
 pub mod robot;
 pub mod survivors;
+pub mod target;
 
 pub use error::FormationError;
 pub use formation::{Formation, RobotId};

@@ -80,6 +80,9 @@ pub struct RobotConfig {
     /// The robot's own control period, s: how long one tick's command is applied (it
     /// turns the commanded rates of motion into steps).
     pub period_s: f64,
+    /// Advance on the target ([`crate::target`]); None: move as `advance` and
+    /// `patrol_rate` say.
+    pub approach: Option<crate::target::ApproachOrder>,
     /// Judge who is alive and hold the reduced formation when peers die (see
     /// [`crate::survivors`]); None: every peer is taken to be alive, always.
     pub survivors: Option<crate::survivors::SurvivorParams>,
@@ -133,6 +136,8 @@ pub struct Order {
     pub patrol_rate: f64,
     /// Advance speed of the formation along its forward axis, m/s (0: hold still).
     pub advance: f64,
+    /// Advance on the target instead (`advance` and `patrol_rate` are then ignored).
+    pub approach: Option<crate::target::ApproachOrder>,
     /// Turret mode.
     pub turret: TurretMode,
 }
@@ -228,6 +233,11 @@ pub struct Robot {
     survivors: Option<crate::survivors::Survivors>,
     /// The rigid motion it executes, ramping toward the ordered one.
     motion: MotionControl,
+    /// Where it believes the target is.
+    target: crate::target::TargetEstimate,
+    /// Under an order to advance on the target: the motion that order asked for at the
+    /// end of the last tick (from that tick's fit and target estimate).
+    approach_motion: Motion,
 }
 
 /// Ticks a robot keeps driving to its last slot after losing sight of every named
@@ -283,6 +293,8 @@ impl Robot {
                 .survivors
                 .map(|p| crate::survivors::Survivors::new(config.id, n, p)),
             motion: MotionControl::default(),
+            target: crate::target::TargetEstimate::default(),
+            approach_motion: Motion::default(),
             config,
         })
     }
@@ -337,6 +349,11 @@ impl Robot {
         let p = &self.config.turret;
         match p.mode {
             TurretMode::Hold => 0.0,
+            // Offensive turrets with a known target aim at it.
+            TurretMode::Offensive if self.target.in_body().is_some() => {
+                let t = self.target.in_body().unwrap_or_default();
+                orientation::track(t.y.atan2(t.x), turret_in_body, p.gain, p.max_rate)
+            }
             TurretMode::Defensive => {
                 let seen: Vec<_> = neighbours.iter().map(|n| n.position_in_body).collect();
                 orientation::defensive_target(&seen).map_or(0.0, |target| {
@@ -451,16 +468,19 @@ impl Robot {
                 self.config.formation = order.formation;
                 self.config.patrol_rate = order.patrol_rate;
                 self.config.advance = order.advance;
+                self.config.approach = order.approach;
                 self.config.turret.mode = order.turret;
             }
         }
-        self.motion.update(
+        let commanded = if self.config.approach.is_some() {
+            self.approach_motion
+        } else {
             Motion {
                 advance: self.config.advance,
                 turn_rate: self.config.patrol_rate,
-            },
-            self.config.period_s,
-        );
+            }
+        };
+        self.motion.update(commanded, self.config.period_s);
         let motion = self.motion.now;
         let survivors_changed = self
             .survivors
@@ -469,6 +489,7 @@ impl Robot {
         self.hear(input.tick, input.inbox);
         probe(Stage::Radio);
         let detections = detect(&input.scan, &self.config.perception);
+        let target_seen: Option<nalgebra::Vector2<f64>> = None;
         probe(Stage::Perception);
         let reports: Vec<&PeerReport> = self.latest.values().map(|h| &*h.report).collect();
         let mut identities = self
@@ -520,6 +541,18 @@ impl Robot {
             let pose = fit.map(|(at, r)| FormationPose::from_slot(r, at, my_vertex));
             (fit.map(|(at, _)| at), pose)
         };
+        self.target
+            .update(input.odometry, target_seen, &reports, pose.as_ref());
+        if let Some(order) = self.config.approach {
+            // Without a fit this tick, the last motion stands; without a target, hold.
+            match (pose, self.target.in_body()) {
+                (Some(p), Some(t)) => {
+                    self.approach_motion = crate::target::approach(&order, &p, t, f.radius());
+                }
+                (_, None) => self.approach_motion = Motion::default(),
+                (None, Some(_)) => {}
+            }
+        }
         // A robot on a sparse formation that has lost sight of every named robot keeps
         // going to the slot it last had (see `RememberedSlot`); others creep to break a
         // symmetric start.
@@ -615,6 +648,7 @@ impl Robot {
             identities: identities.clone(),
             turret_in_body: input.turret_in_body,
             frame_in_body: self.frame.map(|f| [f.x_axis_in_body.x, f.x_axis_in_body.y]),
+            target: self.target.report(pose.as_ref()),
             heard: self
                 .survivors
                 .as_ref()

@@ -187,6 +187,7 @@ mod tests {
             formation: Formation::defensive(8.0).unwrap(),
             patrol_rate,
             advance,
+            approach: None,
             turret: TurretMode::Hold,
         }
     }

@@ -371,6 +371,7 @@ pub fn robot_config(scenario: &Scenario, id: usize) -> RobotConfig {
         patrol_rate: scenario.patrol_rate,
         advance: 0.0,
         period_s: scenario.dt,
+        approach: None,
         survivors: scenario.survivor_params(),
     }
 }

@@ -129,9 +129,13 @@ pub struct ScheduleSpec {
     /// Patrol rate, rad/s (default 0).
     #[serde(default, deserialize_with = "crate::units::finite")]
     pub patrol_rate: f64,
-    /// Advance speed of the formation along its forward axis, m/s (default 0).
+    /// Advance speed of the formation along its forward axis, m/s (default 0); with
+    /// `target_stand_off`, the largest speed of the advance on the target.
     #[serde(default, deserialize_with = "crate::units::finite")]
     pub advance: f64,
+    /// Advance on the target until the formation's centre stands this far from it, m.
+    #[serde(default, deserialize_with = "crate::units::some_metres")]
+    pub target_stand_off: Option<f64>,
     /// Turret mode (default: the scenario's).
     pub turret: Option<formation_core::orientation::TurretMode>,
 }
@@ -273,7 +277,23 @@ impl ScenarioFile {
                     robots: spec.destroy.clone(),
                 });
             }
-            let moves = spec.patrol_rate != 0.0 || spec.advance != 0.0;
+            let moves =
+                spec.patrol_rate != 0.0 || spec.advance != 0.0 || spec.target_stand_off.is_some();
+            let approach = match spec.target_stand_off {
+                Some(stand_off) if spec.advance > 0.0 => {
+                    Some(formation_core::target::ApproachOrder {
+                        stand_off,
+                        speed: spec.advance,
+                    })
+                }
+                Some(_) => {
+                    return Err(err(format!(
+                        "schedule[{k}].advance = {} is invalid: with target_stand_off it is the largest speed of the advance on the target and must be > 0",
+                        crate::scenario::show(spec.advance)
+                    )));
+                }
+                None => None,
+            };
             let formation = match &spec.formation {
                 Some(name) => Formation::builtin(name, s.formation.scale())
                     .ok_or_else(|| {
@@ -302,6 +322,7 @@ impl ScenarioFile {
                     formation,
                     patrol_rate: spec.patrol_rate,
                     advance: spec.advance,
+                    approach,
                     turret: spec.turret.unwrap_or(self.turret.mode),
                 },
             });
