@@ -490,6 +490,7 @@ impl Robot {
         probe(Stage::Radio);
         let detections = detect(&input.scan, &self.config.perception);
         let target_seen: Option<nalgebra::Vector2<f64>> = None;
+        let obstacle_returns: Vec<nalgebra::Vector2<f64>> = Vec::new();
         probe(Stage::Perception);
         let reports: Vec<&PeerReport> = self.latest.values().map(|h| &*h.report).collect();
         let mut identities = self
@@ -603,6 +604,10 @@ impl Robot {
             );
         }
         v += crate::law::repulsion(&unnamed, params.repulsion_distance, gain);
+        let obstacles = crate::law::obstacles::nearest_per_obstacle(&obstacle_returns);
+        if !obstacles.is_empty() && self.config.law.filters_collisions() {
+            v = crate::law::obstacles::avoid(v, &obstacles, params.obstacle_distance);
+        }
         let mut command = if lost && unnamed.is_empty() {
             DriveCommand::STOP
         } else {
@@ -636,6 +641,14 @@ impl Robot {
                 params.safe_distance,
                 params.barrier_decel,
             );
+            if !obstacle_returns.is_empty() {
+                command = crate::law::braking_barrier(
+                    command,
+                    &obstacle_returns,
+                    params.obstacle_distance,
+                    params.barrier_decel,
+                );
+            }
         }
         // Feed the hull's own turn forward so the turret holds its world direction.
         let turret_rate = self.turret_rate(&neighbours, input.turret_in_body) - command.yaw_rate;

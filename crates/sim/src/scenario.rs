@@ -889,6 +889,7 @@ fn gains_field(core: &'static str) -> &'static str {
         "law.repulsion_gain" => "gains.repulsion_gain",
         "law.safe_distance" => "gains.safe_distance",
         "law.barrier_decel" => "gains.barrier_decel",
+        "law.obstacle_distance" => "gains.obstacle_distance",
         other => other,
     }
 }

@@ -9,6 +9,7 @@ pub mod aligned;
 pub mod drive;
 pub mod frame;
 pub mod motion;
+pub mod obstacles;
 pub mod seed;
 pub mod squared;
 
@@ -53,6 +54,9 @@ pub struct LawParams {
     /// Deceleration the braking barrier assumes each robot can always brake at, m/s²
     /// (at most the drive's; lower leaves room for turning lag and estimate noise).
     pub barrier_decel: f64,
+    /// Distance from a hull's centre to an obstacle's surface that the safety layers keep,
+    /// m (half the hull diagonal, 1.39 m, plus a margin; see [`obstacles`]).
+    pub obstacle_distance: f64,
 }
 
 impl Default for LawParams {
@@ -66,6 +70,7 @@ impl Default for LawParams {
             repulsion_gain: 0.5,
             safe_distance: 3.2,
             barrier_decel: 1.0,
+            obstacle_distance: 1.8,
         }
     }
 }
@@ -81,6 +86,7 @@ impl LawParams {
         non_negative("law.repulsion_gain", self.repulsion_gain)?;
         non_negative("law.safe_distance", self.safe_distance)?;
         positive("law.barrier_decel", self.barrier_decel)?;
+        positive("law.obstacle_distance", self.obstacle_distance)?;
         if self.safe_distance >= self.repulsion_distance && self.repulsion_distance > 0.0 {
             return Err(FormationError::BadParameter {
                 field: "law.safe_distance",
