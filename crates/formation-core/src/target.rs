@@ -168,9 +168,8 @@ mod tests {
         // The world: formation centre at the origin, rotated 0.3 rad; target at (5, 40).
         let (a, target) = (0.3f64, Vector2::new(5.0, 40.0));
         // Robot i at (−4, −4) heading 1.0 rad; robot j at (4, 4) heading −2.0 rad.
-        let body = |at: Vector2<f64>, heading: f64, p: Vector2<f64>| {
-            Rotation2::new(-heading) * (p - at)
-        };
+        let body =
+            |at: Vector2<f64>, heading: f64, p: Vector2<f64>| Rotation2::new(-heading) * (p - at);
         let (pi, hi, pj, hj) = (Vector2::new(-4.0, -4.0), 1.0, Vector2::new(4.0, 4.0), -2.0);
         let pose_i = pose(a - hi, body(pi, hi, Vector2::zeros()));
         let pose_j = pose(a - hj, body(pj, hj, Vector2::zeros()));

@@ -6,11 +6,18 @@
 //! the run), the path of the live tanks' centroid is summed, and so is the team's turn:
 //! per tick, the rotation that best aligns the previous positions to the current ones
 //! (2-D Kabsch about their centroids), so turns of any size add up.
+//!
+//! Under an order to advance on the target, the judgement is whether the team got there:
+//! its centre within [`TARGET_REACH_M`] of the stand-off distance from the target's true
+//! centre and its front (the shape's +y, placed on the live tanks by a Kabsch fit) within
+//! [`TARGET_FACING_DEG`] of facing it, held for [`TARGET_HOLD_S`].
 
 use formation_core::nalgebra::Vector2;
 use formation_core::{
+    Formation,
     law::motion::{Motion, MotionControl},
     robot::Order,
+    target::ApproachOrder,
 };
 use serde::Serialize;
 
@@ -23,6 +30,12 @@ const BINS: usize = 5000;
 pub const PATH_TOLERANCE_REL: f64 = 0.1;
 /// Largest difference between the team's turn and the commanded one, degrees.
 pub const TURN_TOLERANCE_DEG: f64 = 10.0;
+/// Largest distance of the team's centre from its stand-off distance, m.
+pub const TARGET_REACH_M: f64 = 2.0;
+/// Largest angle between the team's front and the target, degrees.
+pub const TARGET_FACING_DEG: f64 = 5.0;
+/// How long both must hold, s.
+pub const TARGET_HOLD_S: f64 = 5.0;
 
 /// How the team moved under its orders to move.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -44,7 +57,15 @@ pub struct MotionSummary {
     pub turned_deg: f64,
     /// The turn the orders ask for: ∫ patrol_rate dt, degrees, ramped likewise.
     pub commanded_turn_deg: f64,
-    /// Shape kept (`max_error_rel_p99` below the convergence threshold), path at least
+    /// Under an order to advance on the target: when the team reached it (the first
+    /// tick of the held window), s; None if it never did.
+    pub target_reached_s: Option<f64>,
+    /// At the last tick: the team centre's distance from the target, m (None: no target).
+    pub target_distance_m: Option<f64>,
+    /// At the last tick: the angle between the team's front and the target, degrees.
+    pub target_off_front_deg: Option<f64>,
+    /// Under an order to advance on the target: it was reached. Otherwise: shape kept
+    /// (`max_error_rel_p99` below the convergence threshold), path at least
     /// (1 − [`PATH_TOLERANCE_REL`]) of the commanded one, turn within
     /// [`TURN_TOLERANCE_DEG`] of it.
     pub carried_out: bool,
@@ -64,6 +85,11 @@ pub struct MotionWatch {
     turned_rad: f64,
     commanded_path_m: f64,
     commanded_turn_rad: f64,
+    approach: Option<ApproachOrder>,
+    reach_window_start: Option<u64>,
+    reached_tick: Option<u64>,
+    last_target: Option<(f64, f64)>,
+    now_tick: u64,
 }
 
 impl Default for MotionWatch {
@@ -80,6 +106,11 @@ impl Default for MotionWatch {
             turned_rad: 0.0,
             commanded_path_m: 0.0,
             commanded_turn_rad: 0.0,
+            approach: None,
+            reach_window_start: None,
+            reached_tick: None,
+            last_target: None,
+            now_tick: 0,
         }
     }
 }
@@ -91,15 +122,18 @@ impl MotionWatch {
             advance: order.advance,
             turn_rate: order.patrol_rate,
         };
-        if self.from_tick.is_none() && (order.advance != 0.0 || order.patrol_rate != 0.0) {
+        self.approach = order.approach;
+        let moves = order.advance != 0.0 || order.patrol_rate != 0.0 || order.approach.is_some();
+        if self.from_tick.is_none() && moves {
             self.from_tick = Some(tick);
             self.histogram = vec![0; BINS];
         }
     }
 
-    /// One tick: the live tanks' positions (in a fixed order while none is destroyed)
-    /// and the tick's largest relative distance error.
-    pub fn tick(&mut self, live: &[Vector2<f64>], max_error_rel: f64, dt: f64) {
+    /// One tick `tick`: the live tanks' positions (in a fixed order while none is
+    /// destroyed) and the tick's largest relative distance error.
+    pub fn tick(&mut self, tick: u64, live: &[Vector2<f64>], max_error_rel: f64, dt: f64) {
+        self.now_tick = tick;
         if self.from_tick.is_none() {
             return;
         }
@@ -131,6 +165,43 @@ impl MotionWatch {
         self.commanded_turn_rad += self.executed.now.turn_rate * dt;
     }
 
+    /// The same tick seen against the target: its true centre, and the live tanks' ids
+    /// and positions under `formation` (their vertices give the team's front).
+    pub fn target(
+        &mut self,
+        target: Vector2<f64>,
+        formation: &Formation,
+        live: &[(usize, Vector2<f64>)],
+        dt: f64,
+    ) {
+        let Some(front) = front_of(formation, live) else {
+            return;
+        };
+        let centre = live.iter().map(|(_, p)| p).sum::<Vector2<f64>>() / live.len() as f64;
+        let to_target = target - centre;
+        let distance = to_target.norm();
+        let off = front
+            .perp(&to_target)
+            .atan2(front.dot(&to_target))
+            .abs()
+            .to_degrees();
+        self.last_target = Some((distance, off));
+        let Some(order) = self.approach.filter(|_| self.from_tick.is_some()) else {
+            return;
+        };
+        let there =
+            (distance - order.stand_off).abs() <= TARGET_REACH_M && off <= TARGET_FACING_DEG;
+        if !there {
+            self.reach_window_start = None;
+            return;
+        }
+        let start = *self.reach_window_start.get_or_insert(self.now_tick);
+        let held = (self.now_tick + 1 - start) as f64 * dt >= TARGET_HOLD_S - 1e-9;
+        if held && self.reached_tick.is_none() {
+            self.reached_tick = Some(start);
+        }
+    }
+
     /// The judgement, with the run's convergence threshold; None when no order moved the
     /// team.
     pub fn summary(&self, dt: f64, threshold_rel: f64) -> Option<MotionSummary> {
@@ -146,9 +217,16 @@ impl MotionWatch {
             commanded_path_m: self.commanded_path_m,
             turned_deg,
             commanded_turn_deg,
-            carried_out: p99 < threshold_rel
-                && self.path_m >= (1.0 - PATH_TOLERANCE_REL) * self.commanded_path_m
-                && (turned_deg - commanded_turn_deg).abs() <= TURN_TOLERANCE_DEG,
+            target_reached_s: self.reached_tick.map(|t| t as f64 * dt),
+            target_distance_m: self.last_target.map(|(d, _)| d),
+            target_off_front_deg: self.last_target.map(|(_, a)| a),
+            carried_out: if self.approach.is_some() {
+                self.reached_tick.is_some()
+            } else {
+                p99 < threshold_rel
+                    && self.path_m >= (1.0 - PATH_TOLERANCE_REL) * self.commanded_path_m
+                    && (turned_deg - commanded_turn_deg).abs() <= TURN_TOLERANCE_DEG
+            },
         })
     }
 
@@ -171,6 +249,28 @@ impl MotionWatch {
         }
         self.worst
     }
+}
+
+/// The team's front in the world: the shape's +y rotated by the best fit (2-D Kabsch) of
+/// the live tanks' vertices onto their positions; None for fewer than two tanks.
+fn front_of(formation: &Formation, live: &[(usize, Vector2<f64>)]) -> Option<Vector2<f64>> {
+    let pairs: Vec<(Vector2<f64>, Vector2<f64>)> = live
+        .iter()
+        .filter_map(|&(id, p)| formation.target_position(id).map(|q| (q, p)))
+        .collect();
+    if pairs.len() < 2 {
+        return None;
+    }
+    let n = pairs.len() as f64;
+    let qm = pairs.iter().map(|(q, _)| q).sum::<Vector2<f64>>() / n;
+    let pm = pairs.iter().map(|(_, p)| p).sum::<Vector2<f64>>() / n;
+    let (mut dot, mut cross) = (0.0f64, 0.0f64);
+    for (q, p) in &pairs {
+        dot += (q - qm).dot(&(p - pm));
+        cross += (q - qm).perp(&(p - pm));
+    }
+    let angle = cross.atan2(dot);
+    Some(Vector2::new(-angle.sin(), angle.cos()))
 }
 
 fn centroid(points: &[Vector2<f64>]) -> Vector2<f64> {
@@ -211,7 +311,7 @@ mod tests {
                 .iter()
                 .map(|&(x, y)| centre + Vector2::new(c * x - s * y, s * x + c * y))
                 .collect();
-            watch.tick(&live, 0.00105, dt);
+            watch.tick(tick, &live, 0.00105, dt);
             told.update(
                 Motion {
                     advance: ordered.advance,
@@ -234,8 +334,8 @@ mod tests {
         let mut watch = MotionWatch::default();
         watch.order(0, &order(1.0, 0.0));
         let still = [Vector2::new(0.0, 0.0), Vector2::new(8.0, 0.0)];
-        for _ in 0..400 {
-            watch.tick(&still, 0.0, 0.05);
+        for tick in 0..400 {
+            watch.tick(tick, &still, 0.0, 0.05);
         }
         // 5 s turning onto the course, 10 s of ramp (5 m), 5 s at 1 m/s.
         let m = watch.summary(0.05, 0.02).unwrap();
@@ -244,10 +344,56 @@ mod tests {
     }
 
     #[test]
+    fn a_team_at_the_stand_off_facing_the_target_for_5_s_has_reached_it() {
+        let square = Formation::defensive(8.0).unwrap();
+        let on_target = |off_deg: f64| {
+            let mut watch = MotionWatch::default();
+            watch.order(
+                0,
+                &Order {
+                    approach: Some(ApproachOrder {
+                        stand_off: 20.0,
+                        speed: 1.0,
+                    }),
+                    ..order(0.0, 0.0)
+                },
+            );
+            // The square's front (+y) turned by `off_deg` from the target at (0, 20.5).
+            let a = off_deg.to_radians();
+            let live: Vec<(usize, Vector2<f64>)> = square
+                .target_positions()
+                .iter()
+                .enumerate()
+                .map(|(i, q)| {
+                    (
+                        i,
+                        Vector2::new(a.cos() * q.x - a.sin() * q.y, a.sin() * q.x + a.cos() * q.y),
+                    )
+                })
+                .collect();
+            let points: Vec<Vector2<f64>> = live.iter().map(|(_, p)| *p).collect();
+            for tick in 0..120 {
+                watch.tick(tick, &points, 0.0, 0.05);
+                watch.target(Vector2::new(0.0, 20.5), &square, &live, 0.05);
+            }
+            watch.summary(0.05, 0.02).unwrap()
+        };
+        let m = on_target(3.0);
+        assert!(m.carried_out && m.target_reached_s == Some(0.0), "{m:?}");
+        assert!((m.target_distance_m.unwrap() - 20.5).abs() < 1e-9, "{m:?}");
+        assert!(
+            (m.target_off_front_deg.unwrap() - 3.0).abs() < 1e-6,
+            "{m:?}"
+        );
+        let m = on_target(8.0);
+        assert!(!m.carried_out && m.target_reached_s.is_none(), "{m:?}");
+    }
+
+    #[test]
     fn no_order_to_move_no_judgement() {
         let mut watch = MotionWatch::default();
         watch.order(0, &order(0.0, 0.0));
-        watch.tick(&[Vector2::zeros()], 0.5, 0.05);
+        watch.tick(1, &[Vector2::zeros()], 0.5, 0.05);
         assert_eq!(watch.summary(0.05, 0.02), None);
     }
 }

@@ -634,7 +634,7 @@ pub fn run_with(
             .filter(|&i| damage.alive[i])
             .map(|i| positions[i])
             .collect();
-        motion.tick(&live, errors.max_error_rel, scenario.dt);
+        motion.tick(tick, &live, errors.max_error_rel, scenario.dt);
         let clearance = world.min_clearance();
         timing.metrics_s += lap(&mut clock);
         let (outputs, late_failures) = team.collect(tick, timeout);
