@@ -267,13 +267,7 @@ impl Associator {
             if located.iter().filter(|(_, other)| *other == k).count() > 1 {
                 continue;
             }
-            identities[k] = Some(id);
-            self.tracks.push(Track {
-                id,
-                position_in_body: detections[k].centre_in_body,
-                missed: 0,
-                conflicts: 0,
-            });
+            name(&mut self.tracks, &mut identities, detections, k, id);
         }
         let free_detections: Vec<usize> = free_detections
             .into_iter()
@@ -319,16 +313,27 @@ impl Associator {
             }
             let k = free_detections[row];
             let id = free_peers[col].0;
-            identities[k] = Some(id);
-            self.tracks.push(Track {
-                id,
-                position_in_body: detections[k].centre_in_body,
-                missed: 0,
-                conflicts: 0,
-            });
+            name(&mut self.tracks, &mut identities, detections, k, id);
         }
         identities
     }
+}
+
+/// Give detection `k` the name `id` and start tracking it.
+fn name(
+    tracks: &mut Vec<Track>,
+    identities: &mut [Option<RobotId>],
+    detections: &[Detection],
+    k: usize,
+    id: RobotId,
+) {
+    identities[k] = Some(id);
+    tracks.push(Track {
+        id,
+        position_in_body: detections[k].centre_in_body,
+        missed: 0,
+        conflicts: 0,
+    });
 }
 
 impl Associator {
