@@ -21,8 +21,8 @@ pub const MAX_CHUNK_UNCOMPRESSED: u64 = 64 << 20;
 
 /// All chunks of one file together may state at most this many bytes uncompressed, plus
 /// [`MAX_EXPANSION`] times the file's size: the bound on the work of reading one file.
-/// (A formation log expands about 6.1 times, `defensive` seed 1 at zstd level 1; a 1.7 MB file of chunks that inflate to
-/// 16 GiB stops after about 1 GiB.)
+/// (A formation log expands about 6.1 times, `defensive` seed 1 at zstd level 1; a
+/// 1.7 MB file of chunks that inflate to 16 GiB stops after about 1 GiB.)
 pub const MAX_TOTAL_UNCOMPRESSED: u64 = 1 << 30;
 
 /// See [`MAX_TOTAL_UNCOMPRESSED`].
