@@ -7,6 +7,7 @@
 //! - [`lidar`]: parry ray casts against the *other* hulls, with noise, dropout, bias,
 //!   and an angular broad-phase so that only beams that can hit are cast.
 //! - [`radio`]: lossy, delayed broadcast of what robots measured.
+//! - [`obstacles`]: static obstacles, a seeded obstacle field and a target, with checks.
 //! - [`odometry`]: each robot's wheel odometry, exact or with seeded errors.
 //! - [`actor`]: one named OS thread per robot, lockstep over channels.
 //! - [`log`]: MCAP logging with Foxglove schemas, written on a logger thread.
@@ -30,6 +31,7 @@ pub mod live;
 pub mod log;
 pub mod log_reader;
 pub mod mcap_walk;
+pub mod obstacles;
 pub mod odometry;
 pub mod profile;
 pub mod radio;

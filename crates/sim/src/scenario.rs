@@ -393,6 +393,12 @@ pub struct Scenario {
     pub turret: TurretSpec,
     /// Spawn.
     pub spawn: SpawnSpec,
+    /// Static obstacles (`[[obstacles]]`), see [`crate::obstacles`].
+    pub obstacles: Vec<crate::obstacles::ObstacleSpec>,
+    /// A seeded random field of obstacles (`[obstacle_field]`).
+    pub obstacle_field: Option<crate::obstacles::ObstacleFieldSpec>,
+    /// A target (`[target]`).
+    pub target: Option<crate::obstacles::TargetSpec>,
     /// Convergence criterion.
     pub convergence: ConvergenceSpec,
     /// Control period and physics step, s.
@@ -426,6 +432,9 @@ impl Scenario {
             association: AssociationParams::default(),
             turret: TurretSpec::default(),
             spawn: SpawnSpec::default(),
+            obstacles: Vec::new(),
+            obstacle_field: None,
+            target: None,
             convergence: ConvergenceSpec::default(),
             dt: 0.05,
             steps: 4000,
@@ -447,7 +456,8 @@ impl Scenario {
         self.check_timing()?;
         self.check_gains()?;
         self.check_association()?;
-        self.check_spawn()
+        self.check_spawn()?;
+        crate::obstacles::check(self)
     }
 
     /// Stated size limits ([`limits`]), each with its own error.
@@ -799,6 +809,9 @@ impl Scenario {
             },
             max_extent: (self.hull.length.hypot(self.hull.width) + 0.5)
                 .max(PerceptionParams::default().max_extent),
+            target_radius: self.target.as_ref().map(|t| t.radius),
+            // Returns of a hull or the target lie on its shape up to the range noise.
+            fit_tolerance: (4.0 * self.lidar.noise_sigma).max(PerceptionParams::default().fit_tolerance),
             ..PerceptionParams::default()
         }
     }

@@ -180,6 +180,13 @@ pub struct ScenarioFile {
     /// Spawn.
     #[serde(default)]
     pub spawn: SpawnSpec,
+    /// `[[obstacles]]`.
+    #[serde(default)]
+    pub obstacles: Vec<crate::obstacles::ObstacleSpec>,
+    /// `[obstacle_field]`.
+    pub obstacle_field: Option<crate::obstacles::ObstacleFieldSpec>,
+    /// `[target]`.
+    pub target: Option<crate::obstacles::TargetSpec>,
     /// Convergence criterion.
     #[serde(default)]
     pub convergence: ConvergenceSpec,
@@ -305,6 +312,9 @@ impl ScenarioFile {
         s.association = self.association;
         s.turret = self.turret;
         s.spawn = self.spawn;
+        s.obstacles = self.obstacles;
+        s.obstacle_field = self.obstacle_field;
+        s.target = self.target;
         s.convergence = self.convergence;
         s.dt = self.dt.unwrap_or(s.dt);
         s.steps = self.steps.unwrap_or(s.steps);

@@ -17,6 +17,8 @@ pub enum Purpose {
     Odometry(usize),
     /// The fault process (which tank is destroyed when).
     Faults,
+    /// The seeded obstacle field (`[obstacle_field]`).
+    Obstacles,
 }
 
 /// The random stream for `purpose` in the run with `seed`.
@@ -26,6 +28,7 @@ pub fn stream(seed: u64, purpose: Purpose) -> ChaCha8Rng {
         Purpose::Spawn => 0,
         Purpose::Radio => 1,
         Purpose::Faults => 2,
+        Purpose::Obstacles => 3,
         Purpose::Lidar(robot) => 1000 + robot as u64,
         Purpose::Odometry(robot) => 1_000_000 + robot as u64,
     };

@@ -4,9 +4,15 @@
 //! The returns lie on the visible faces of a hull, so the centre is *behind* them: it is
 //! estimated by fitting a rectangle of the known hull size to the returns ([`hull_fit`]),
 //! not by taking the nearest point.
+//!
+//! [`detect`] takes every segment of a hull's count and extent for a hull; [`perceive`]
+//! ([`classify`]) also tells hulls from the target and from obstacles by shape.
 
+pub mod classify;
 pub mod hull_fit;
 pub mod segment;
+
+pub use classify::{Perceived, TargetSighting, perceive};
 
 use nalgebra::Vector2;
 
@@ -89,6 +95,12 @@ pub struct PerceptionParams {
     pub max_extent: f64,
     /// Where the lidar sits on the observer's hull.
     pub mount: Mount,
+    /// Radius of the target's circle, m; None: no target is expected, and [`perceive`]
+    /// reports none.
+    pub target_radius: Option<f64>,
+    /// Largest RMS distance of a segment's returns to the hull rectangle or the target
+    /// circle for [`perceive`] to take it for that shape, m (a few range-noise σ).
+    pub fit_tolerance: f64,
 }
 
 impl Default for PerceptionParams {
@@ -101,6 +113,8 @@ impl Default for PerceptionParams {
             min_returns: 2,
             max_extent: 3.3,
             mount: Mount::default(),
+            target_radius: None,
+            fit_tolerance: 0.1,
         }
     }
 }
@@ -112,6 +126,10 @@ impl PerceptionParams {
         crate::law::positive("perception.hull_width", self.hull_width)?;
         crate::law::positive("perception.segment_gap", self.segment_gap)?;
         crate::law::positive("perception.max_extent", self.max_extent)?;
+        crate::law::positive("perception.fit_tolerance", self.fit_tolerance)?;
+        if let Some(r) = self.target_radius {
+            crate::law::positive("perception.target_radius", r)?;
+        }
         if self.min_returns == 0 {
             return Err(FormationError::BadParameter {
                 field: "perception.min_returns",
@@ -156,37 +174,45 @@ pub fn detect(scan: &LidarScan, params: &PerceptionParams) -> Vec<Detection> {
     segment::segments(scan, params)
         .into_iter()
         .filter_map(|points_in_sensor| {
-            if points_in_sensor.len() < params.min_returns {
-                return None;
-            }
-            let (first, last) = (
-                points_in_sensor[0],
-                points_in_sensor[points_in_sensor.len() - 1],
-            );
-            let extent = (last - first).norm();
-            if extent > params.max_extent {
-                return None;
-            }
-            let nearest_range = points_in_sensor
-                .iter()
-                .map(|p| p.norm())
-                .fold(f64::INFINITY, f64::min);
-            let mean_range = points_in_sensor.iter().map(|p| p.norm()).sum::<f64>()
-                / points_in_sensor.len() as f64;
-            let beam_spacing = mean_range * scan.angle_increment.abs();
-            let fit = hull_fit::fit(
-                &points_in_sensor,
-                params.hull_length,
-                params.hull_width,
-                beam_spacing,
-            );
-            Some(Detection {
-                centre_in_body: params.mount.body_from_sensor(fit.centre),
-                hull_yaw_in_body: (fit.yaw + params.mount.yaw).rem_euclid(std::f64::consts::PI),
-                extent,
-                nearest_range,
-                returns: points_in_sensor.len(),
-            })
+            hull_detection(&points_in_sensor, scan.angle_increment, params).map(|(d, _)| d)
         })
         .collect()
+}
+
+/// The hull detection one segment makes (with the rectangle fitted in the sensor frame),
+/// if it is one by count and extent.
+pub(crate) fn hull_detection(
+    points_in_sensor: &[Vector2<f64>],
+    angle_increment: f64,
+    params: &PerceptionParams,
+) -> Option<(Detection, hull_fit::HullFit)> {
+    if points_in_sensor.len() < params.min_returns {
+        return None;
+    }
+    let (first, last) = (points_in_sensor.first()?, points_in_sensor.last()?);
+    let extent = (last - first).norm();
+    if extent > params.max_extent {
+        return None;
+    }
+    let nearest_range = points_in_sensor
+        .iter()
+        .map(|p| p.norm())
+        .fold(f64::INFINITY, f64::min);
+    let mean_range =
+        points_in_sensor.iter().map(|p| p.norm()).sum::<f64>() / points_in_sensor.len() as f64;
+    let beam_spacing = mean_range * angle_increment.abs();
+    let fit = hull_fit::fit(
+        points_in_sensor,
+        params.hull_length,
+        params.hull_width,
+        beam_spacing,
+    );
+    let detection = Detection {
+        centre_in_body: params.mount.body_from_sensor(fit.centre),
+        hull_yaw_in_body: (fit.yaw + params.mount.yaw).rem_euclid(std::f64::consts::PI),
+        extent,
+        nearest_range,
+        returns: points_in_sensor.len(),
+    };
+    Some((detection, fit))
 }
