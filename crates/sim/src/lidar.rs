@@ -1,4 +1,4 @@
-//! Ray-cast lidar with parry, against the *other* hulls only.
+//! Ray-cast lidar with parry, against the *other* hulls, the obstacles and the target.
 //!
 //! Broad phase: a [`HullGrid`] of cells as wide as the lidar's reach, built once per tick,
 //! hands each scan only the hulls in the 3 × 3 cells around its sensor (work per robot
@@ -7,7 +7,8 @@
 //! sector are cast (with parry's exact ray–cuboid
 //! test, against just the hulls whose sector holds the beam). Beams outside every sector
 //! cannot hit and return "no return" without a cast. The robot's own hull is never in
-//! the candidate list. Noise (Gaussian σ), bias and dropout are drawn from the robot's own
+//! the candidate list. Obstacles and the target are not in the grid: each is a candidate
+//! of every scan, culled by the same sector test (a world has few). Noise (Gaussian σ), bias and dropout are drawn from the robot's own
 //! seeded stream in beam order, for every beam that hits, so a run replays bit for bit.
 
 use std::collections::HashMap;
@@ -155,7 +156,34 @@ impl Lidar {
         )
     }
 
-    /// Scan with `hulls` (ids in increasing order) as the only candidates.
+    /// The sector `[lo, hi]` of sensor angles (unwrapped, about the bearing relative to
+    /// `heading`) that `shape`'s bounding circle covers as seen from `origin`, or None
+    /// when it is out of range.
+    fn sector(
+        &self,
+        origin: (f64, f64),
+        heading: f64,
+        shape: &dyn Shape,
+        at: &Pose,
+    ) -> Option<(f64, f64)> {
+        let dx = at.translation.x as f64 - origin.0;
+        let dy = at.translation.y as f64 - origin.1;
+        let dist = dx.hypot(dy);
+        let radius = shape.compute_local_bounding_sphere().radius() as f64;
+        if dist - radius > self.spec.range_max {
+            return None;
+        }
+        let half = if dist <= radius {
+            std::f64::consts::PI
+        } else {
+            (radius / dist).asin()
+        };
+        let bearing = dy.atan2(dx) - heading;
+        Some((bearing - half, bearing + half))
+    }
+
+    /// Scan with `hulls` (ids in increasing order), and every obstacle and the target,
+    /// as the only candidates.
     fn scan_among(
         &mut self,
         world: &World,
@@ -180,20 +208,15 @@ impl Lidar {
             let Some((shape, hull_pose)) = world.collider_shape_pose(j) else {
                 continue;
             };
-            let dx = hull_pose.translation.x as f64 - origin.0;
-            let dy = hull_pose.translation.y as f64 - origin.1;
-            let dist = dx.hypot(dy);
-            let radius = shape.compute_local_bounding_sphere().radius() as f64;
-            if dist - radius > self.spec.range_max {
-                continue;
+            if let Some((lo, hi)) = self.sector(origin, pose.heading, shape, &hull_pose) {
+                candidates.push((lo, hi, shape, hull_pose));
             }
-            let half = if dist <= radius {
-                std::f64::consts::PI
-            } else {
-                (radius / dist).asin()
-            };
-            let bearing = dy.atan2(dx) - pose.heading;
-            candidates.push((bearing - half, bearing + half, shape, hull_pose));
+        }
+        // Obstacles and the target: few, so each is tested (none in most scenarios).
+        for (shape, thing_pose) in world.thing_shape_poses() {
+            if let Some((lo, hi)) = self.sector(origin, pose.heading, shape, &thing_pose) {
+                candidates.push((lo, hi, shape, thing_pose));
+            }
         }
         let mut ranges = vec![f64::INFINITY; beams];
         let mut stats = ScanStats {

@@ -45,6 +45,8 @@ use crate::Scenario;
 use crate::live::{ChannelSpec, LiveError, LiveOptions, LiveServer};
 use crate::run::{Event, Observer, TickRecord};
 
+mod world_scene;
+
 /// Messages the queue to the logger thread holds at most, counted as the messages its
 /// ticks will be encoded into (about 240 ticks of a 4-robot run, a few MB). When the writer
 /// falls behind, the simulation loop waits for it: a log never loses a message, and memory
@@ -207,6 +209,10 @@ struct TickEncoder {
     hull: (f64, f64),
     /// Lidar mount on the hull, m.
     mount: (f64, f64),
+    /// The obstacles' footprints (empty: none drawn).
+    obstacles: Vec<crate::obstacles::Footprint>,
+    /// The target's radius, m (0 without one).
+    target_radius: f64,
 }
 
 /// What the log needs of a robot's output.
@@ -233,6 +239,8 @@ struct TickData {
     shape_error: Option<f64>,
     contacts: u64,
     clearance: f64,
+    /// Ground-truth target centre, m.
+    target: Option<formation_core::nalgebra::Vector2<f64>>,
 }
 
 impl TickData {
@@ -272,6 +280,7 @@ impl TickData {
             shape_error: r.shape_error,
             contacts: r.contacts,
             clearance: r.clearance,
+            target: r.target,
         }
     }
 }
@@ -474,6 +483,13 @@ impl McapLogger {
             },
             hull: (scenario.hull.length, scenario.hull.width),
             mount: (scenario.lidar.mount_x, scenario.lidar.mount_y),
+            // A scenario whose field cannot be drawn does not run; its log draws none.
+            obstacles: crate::obstacles::obstacles_of(scenario)
+                .unwrap_or_default()
+                .iter()
+                .map(crate::obstacles::ObstacleSpec::footprint)
+                .collect(),
+            target_radius: scenario.target.as_ref().map_or(0.0, |t| t.radius),
         };
         let thread_encoder = encoder.clone();
         let (tx, rx) = bounded::<Record>(queue_capacity(n));
@@ -899,6 +915,8 @@ fn encode_tick(enc: &TickEncoder, r: &TickData, emit: &mut dyn FnMut(u16, u64, V
         colors.push(c);
         colors.push(c);
     }
+    entities.extend(world_scene::obstacles(t, &enc.obstacles));
+    entities.extend(world_scene::target(t, r.target, enc.target_radius));
     entities.push(SceneEntity {
         timestamp: timestamp(t),
         frame_id: "world".to_owned(),
@@ -1010,6 +1028,11 @@ impl Observer for McapLogger {
                     ),
                 )
             }
+            Event::ThingContact { tick, robot, with } => (
+                *tick,
+                log::Level::Warning,
+                format!("contact between robot {robot} and {with}"),
+            ),
             Event::RobotFailed {
                 tick,
                 robot,

@@ -68,6 +68,11 @@ pub struct TickRecord<'a> {
     /// The reduced formation the survivors should hold, from the true survivor set (None:
     /// no one destroyed, or fewer than three left); `errors` are of it then.
     pub reduced: Option<&'a Reduced>,
+    /// Smallest gap between a hull and an obstacle or the target now, m (None: the world
+    /// has neither).
+    pub obstacle_clearance: Option<f64>,
+    /// Ground-truth centre of the target when the scans were taken, world frame, m.
+    pub target: Option<Vector2<f64>>,
 }
 
 /// Something notable that happened.
@@ -116,6 +121,15 @@ pub enum Event {
         robot: usize,
         /// The robots it holds alive, ascending.
         survivors: Vec<usize>,
+    },
+    /// A hull started touching an obstacle or the target.
+    ThingContact {
+        /// Tick.
+        tick: u64,
+        /// Robot.
+        robot: usize,
+        /// What it touched ("obstacle 3", "the target").
+        with: String,
     },
     /// A robot stopped answering.
     RobotFailed {
@@ -245,6 +259,14 @@ pub struct RunSummary {
     pub lyapunov_final: f64,
     /// Smallest hull gap over the run, m.
     pub min_clearance: f64,
+    /// Smallest gap between a hull and an obstacle or the target over the run, m (absent:
+    /// the world has neither). Not part of `min_clearance`, which stays hull to hull.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_obstacle_clearance: Option<f64>,
+    /// Distance from the centroid of the live tanks to the target's centre at the last
+    /// tick, m (absent: no target).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target_distance_m: Option<f64>,
     /// Times the box spawn was drawn again because its sensing graph was not connected
     /// at the lidar range (see [`spawn_poses`]).
     pub spawn_resamples: u32,
@@ -496,6 +518,10 @@ pub fn run_with(
     };
     let (poses0, spawn_resamples) = spawn_poses(scenario)?;
     let mut world = World::new(&poses0, &scenario.hull, &scenario.drive, scenario.dt);
+    world.add_obstacles(&crate::obstacles::obstacles_of(scenario)?);
+    if let Some(target) = &scenario.target {
+        world.add_target(target);
+    }
     let mut lidars: Vec<Lidar> = (0..n)
         .map(|i| {
             let spec = crate::scenario::LidarSpec {
@@ -534,6 +560,8 @@ pub fn run_with(
         &poses0.iter().map(Pose2D::position).collect::<Vec<_>>(),
     );
     let mut min_clearance = f64::INFINITY;
+    let mut min_obstacle_clearance: Option<f64> = None;
+    let mut last_target: Option<Vector2<f64>> = None;
     let mut contacts_seen = 0u64;
     let mut steps_run = 0u64;
     let mut interrupted = false;
@@ -624,6 +652,8 @@ pub fn run_with(
         let positions: Vec<Vector2<f64>> = poses.iter().map(Pose2D::position).collect();
         let (errors, shape_error) = judged(&formation, damage.reduced.as_ref(), &positions);
         let clearance = world.min_clearance();
+        let obstacle_clearance = world.min_obstacle_clearance();
+        let target_now = world.target_position();
         timing.metrics_s += lap(&mut clock);
         let (outputs, late_failures) = team.collect(tick, timeout);
         newly_failed.extend(late_failures);
@@ -669,6 +699,10 @@ pub fn run_with(
             lyapunov_initial = errors.lyapunov;
         }
         min_clearance = min_clearance.min(clearance);
+        if let Some(c) = obstacle_clearance {
+            min_obstacle_clearance = Some(min_obstacle_clearance.map_or(c, |m| m.min(c)));
+        }
+        last_target = target_now;
         let turrets: Vec<f64> = (0..n).map(|i| world.turret(i)).collect();
         let turret_error = turret_error(scenario.turret.mode, &poses, &turrets);
         last_turret_error = turret_error;
@@ -687,6 +721,8 @@ pub fn run_with(
             clearance,
             turret_error,
             reduced: damage.reduced.as_ref(),
+            obstacle_clearance,
+            target: target_now,
         });
 
         // Convergence: the criterion must hold for `hold_ticks` consecutive ticks.
@@ -717,6 +753,13 @@ pub fn run_with(
         if world.contacts() > contacts_seen {
             for (a, b) in world.touching_pairs() {
                 observer.on_event(&Event::Contact { tick, a, b });
+            }
+            for (robot, thing) in world.touching_things() {
+                observer.on_event(&Event::ThingContact {
+                    tick,
+                    robot,
+                    with: thing.to_string(),
+                });
             }
             contacts_seen = world.contacts();
         }
@@ -779,6 +822,15 @@ pub fn run_with(
         lyapunov_initial,
         lyapunov_final: last_errors.lyapunov,
         min_clearance,
+        min_obstacle_clearance,
+        target_distance_m: last_target.map(|t| {
+            let live: Vec<Vector2<f64>> = damage
+                .survivors()
+                .iter()
+                .filter_map(|&i| final_positions.get(i).copied())
+                .collect();
+            (live.iter().sum::<Vector2<f64>>() / live.len().max(1) as f64 - t).norm()
+        }),
         spawn_resamples,
         final_turret_error_deg: last_turret_error.map(f64::to_degrees),
         contacts: world.contacts(),

@@ -11,6 +11,8 @@ use rapier2d::prelude::*;
 
 use crate::scenario::{DriveKind, DriveSpec, HullSpec};
 
+pub mod things;
+
 /// A tank's ground-truth pose (sim only), world frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Pose2D {
@@ -52,6 +54,8 @@ pub struct World {
     dt: f64,
     /// Tanks destroyed: fixed bodies that no command moves.
     wrecked: Vec<bool>,
+    /// Static obstacles and the target (empty without any: nothing else changes).
+    things: things::Things,
 }
 
 impl World {
@@ -91,6 +95,7 @@ impl World {
             contacts: 0,
             dt,
             wrecked: vec![false; n],
+            things: things::Things::default(),
         }
     }
 
@@ -213,8 +218,10 @@ impl World {
             body.set_linvel(v, true);
             body.set_angvel(s.yaw_rate as f32, true);
         }
+        self.move_target_for_next_step();
         self.physics.step();
         self.count_contacts();
+        self.count_thing_contacts();
     }
 
     fn count_contacts(&mut self) {
@@ -252,7 +259,7 @@ impl World {
         self.touching = now;
     }
 
-    /// Hull-to-hull contacts started so far.
+    /// Contacts started so far: hull with hull, and hull with an obstacle or the target.
     pub fn contacts(&self) -> u64 {
         self.contacts
     }
