@@ -166,7 +166,7 @@ pub struct ObstacleFieldSpec {
 }
 
 fn default_field_size() -> [f64; 2] {
-    [3.0, 6.0]
+    [4.5, 8.0]
 }
 
 fn default_keep_clear() -> f64 {
@@ -218,7 +218,7 @@ impl TargetSpec {
 }
 
 /// How much longer than a hull (its length) a box's or wall's long side must be, m.
-pub const HULL_MARGIN_M: f64 = 1.0;
+pub const HULL_MARGIN_M: f64 = 2.0;
 /// Smallest cylinder radius, m.
 pub const MIN_CYLINDER_RADIUS_M: f64 = 0.5;
 /// How far a cylinder's radius must be from the target's, m.
@@ -360,7 +360,7 @@ fn check_obstacle(o: &ObstacleSpec, hull: &HullSpec, target: Option<&TargetSpec>
             bad(
                 field,
                 long_side,
-                "the long side must exceed the hull length by 1 m: perception could take a smaller box for a tank",
+                "the long side must exceed the hull length by 2 m: perception could take a smaller box for a tank",
             )
         } else {
             Ok(())
@@ -451,7 +451,7 @@ fn check_field(f: &ObstacleFieldSpec, hull: &HullSpec, target: Option<&TargetSpe
         return bad(
             "obstacle_field.size",
             f.size[0],
-            "the smallest size must exceed the hull length by 1 m: perception could take a smaller box for a tank",
+            "the smallest size must exceed the hull length by 2 m: perception could take a smaller box for a tank",
         );
     }
     if let Some(t) = target {

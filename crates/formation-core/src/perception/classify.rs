@@ -4,18 +4,24 @@
 //! the two shapes a robot knows:
 //!
 //! - **target** (only when [`PerceptionParams::target_radius`] is set): at least 3
-//!   returns, an extent of at most the target's diameter plus two beam spacings, and a
+//!   returns, an extent of at most the target's diameter plus two beam spacings, a
 //!   circle of the known radius fitted to them ([`fit_circle`]) with an RMS residual of
-//!   at most [`PerceptionParams::fit_tolerance`], the circle's centre behind the returns;
+//!   at most half [`PerceptionParams::fit_tolerance`], the circle's centre behind the
+//!   returns, and (from 6 returns on) a free circle's radius within 0.15 m of the known;
 //! - **hull**: what [`detect`](super::detect) accepts (at least `min_returns` returns,
-//!   an extent of at most `max_extent`) *and* whose returns lie on the boundary of the
-//!   fitted hull rectangle with an RMS distance of at most `fit_tolerance`;
+//!   an extent of at most `max_extent`) *and* whose returns lie on one straight face no
+//!   longer than a hull, or two perpendicular faces no longer than a hull's sides, with
+//!   an RMS distance of at most `fit_tolerance`, *and* that no free circle (of radius
+//!   under three hull lengths) fits markedly better ([`free_circle`]: a cylinder's arc),
+//!   *and*, when nothing nearer hides either end, at least about a hull's width across
+//!   the line of sight (free space: a thin wall seen end-on is not a hull);
 //! - **obstacle**: every other return, single returns included (a wall seen at a grazing
 //!   angle breaks into sparse returns, and the safety barrier needs them all).
 //!
-//! A segment that passes both the target and the hull test goes to the shape it fits
-//! better. A tank is a hull here exactly when `detect` finds it and its returns fit the
-//! rectangle within the tolerance, which a whole or partly hidden hull does up to noise:
+//! A segment that passes both the target and the hull test is the target only when the
+//! circle's residual is under 60% of the hull faces' (a hull seen nearly end-on, its
+//! corners rounded by noise, fits a circle of about its width almost as well). A tank is a hull here exactly when `detect` finds it and its returns fit the
+//! faces within the tolerance, which a whole or partly hidden hull does up to noise:
 //! with no obstacle or target in view, [`perceive`]'s hulls are `detect`'s (two hulls
 //! touching, seen as one segment, are the exception: `detect` reports one wrong hull,
 //! `perceive` reports obstacle returns).
@@ -59,19 +65,27 @@ pub struct TargetSighting {
 pub fn perceive(scan: &LidarScan, params: &PerceptionParams) -> Perceived {
     let mut out = Perceived::default();
     let mut best_target: Option<(f64, TargetSighting)> = None;
-    for points_in_sensor in segment::segments(scan, params) {
+    let segments = segment::segments(scan, params)
+        .into_iter()
+        .map(|s| {
+            let ordered = in_bearing_order(&s);
+            (s, ordered)
+        })
+        .collect();
+    for (points_in_sensor, ordered) in join_sparse(segments, scan, params) {
         let spacing = beam_spacing(&points_in_sensor, scan.angle_increment);
+        // The detection itself is made exactly as `detect` makes it (same points, same
+        // order); the shape tests read the returns in bearing order.
         let hull = hull_detection(&points_in_sensor, scan.angle_increment, params)
-            .map(|(d, fit)| {
-                let rms = boundary_rms(&points_in_sensor, &fit, params);
-                (d, rms)
-            })
-            .filter(|(_, rms)| *rms <= params.fit_tolerance);
+            .and_then(|(d, _)| rectilinear_residual(&ordered, params).map(|rms| (d, rms)))
+            .filter(|(_, rms)| *rms <= params.fit_tolerance)
+            .filter(|(_, rms)| !curved(&ordered, *rms, params))
+            .filter(|_| wide_enough(&ordered, scan, params));
         let target = params
             .target_radius
-            .and_then(|r| target_fit(&points_in_sensor, r, spacing, params));
+            .and_then(|r| target_fit(&ordered, r, spacing, params));
         match (hull, target) {
-            (Some((_, hull_rms)), Some((c, rms))) if rms < hull_rms => {
+            (Some((_, hull_rms)), Some((c, rms))) if rms < 0.6 * hull_rms => {
                 keep_best(&mut best_target, sighting(c, rms, &points_in_sensor, params));
             }
             (Some((d, _)), _) => out.hulls.push(d),
@@ -86,6 +100,140 @@ pub fn perceive(scan: &LidarScan, params: &PerceptionParams) -> Perceived {
         }
     }
     out.target = best_target.map(|(_, s)| s);
+    out
+}
+
+/// Free space: a hull's silhouette is at least its width across the line of sight, so a
+/// segment that nothing nearer hides at either end (the beams just beyond its first and
+/// last returns, up to `max_missing_beams + 1` of them, see nothing nearer than its
+/// nearest return) must span that much, short by at most a beam spacing at each end and
+/// `fit_tolerance`. A thin wall or a small face seen whole is not a hull.
+fn wide_enough(points: &[Vector2<f64>], scan: &LidarScan, params: &PerceptionParams) -> bool {
+    let (Some(first), Some(last)) = (points.first(), points.last()) else {
+        return true;
+    };
+    let n = scan.ranges.len() as i64;
+    let nearest = points.iter().map(|p| p.norm()).fold(f64::INFINITY, f64::min);
+    let beam_of = |p: &Vector2<f64>| {
+        ((p.y.atan2(p.x) - scan.angle_min) / scan.angle_increment)
+            .round()
+            .rem_euclid(std::f64::consts::TAU / scan.angle_increment) as i64
+    };
+    let hidden_beyond = |k: i64, step: i64| {
+        (1..=params.max_missing_beams as i64 + 1).any(|d| {
+            let j = k + step * d;
+            let j = if scan.is_full_circle() {
+                j.rem_euclid(n)
+            } else if j < 0 || j >= n {
+                return true; // the edge of the field of view hides what is beyond
+            } else {
+                j
+            };
+            scan.range(j as usize).is_some_and(|r| r < nearest)
+        })
+    };
+    if hidden_beyond(beam_of(first), -1) || hidden_beyond(beam_of(last), 1) {
+        return true;
+    }
+    let m = points.iter().sum::<Vector2<f64>>();
+    let across = Vector2::new(-m.y, m.x) / m.norm().max(1e-12);
+    let span = (last - first).dot(&across).abs();
+    let spacing = beam_spacing(points, scan.angle_increment) * (1 + params.max_missing_beams) as f64;
+    span + 2.0 * spacing >= params.hull_width - params.fit_tolerance
+}
+
+/// A segment's returns sorted by bearing about the segment's own mean bearing (the
+/// segmenter joins the pieces on either side of the scan's seam, or fragments, in list
+/// order, which is not always the order along the surface).
+fn in_bearing_order(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+    let m = points.iter().sum::<Vector2<f64>>();
+    let about = m.y.atan2(m.x);
+    let mut keyed: Vec<(f64, Vector2<f64>)> = points
+        .iter()
+        .map(|p| {
+            let a = p.y.atan2(p.x) - about;
+            let a = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            (a, *p)
+        })
+        .collect();
+    keyed.sort_by(|a, b| a.0.total_cmp(&b.0));
+    keyed.into_iter().map(|(_, p)| p).collect()
+}
+
+/// Consecutive segments that are one surface sampled sparsely, joined for the shape tests
+/// (a long face seen at a grazing angle breaks where its returns grow further apart than
+/// the segmenter allows, and a piece of it can look like a hull's face): one of the two
+/// is *grazing* (its returns are more than 2.5 beam spacings apart somewhere), the gap
+/// between them is at most 1.5 × that piece's largest spacing (and a hull length), and
+/// together they lie on one line, or (each of at least 3 returns) on two perpendicular
+/// lines, within `fit_tolerance` (two hulls' returns do so only by coincidence).
+/// A joined segment keeps every return; `detect`'s own segments are never altered.
+fn join_sparse(
+    segments: Vec<(Vec<Vector2<f64>>, Vec<Vector2<f64>>)>,
+    scan: &LidarScan,
+    params: &PerceptionParams,
+) -> Vec<(Vec<Vector2<f64>>, Vec<Vector2<f64>>)> {
+    let increment = scan.angle_increment;
+    let sparse = |seg: &[Vector2<f64>]| -> Option<f64> {
+        let widest = seg
+            .windows(2)
+            .map(|w| (w[1] - w[0]).norm())
+            .fold(0.0, f64::max);
+        (seg.len() >= 2 && widest > 2.5 * beam_spacing(seg, increment)).then_some(widest)
+    };
+    // Whether `b`, just after `a` in bearing, continues it.
+    let continues = |a: &[Vector2<f64>], b: &[Vector2<f64>]| {
+        let gap = match (a.last(), b.first()) {
+            (Some(x), Some(y)) => (y - x).norm(),
+            _ => return false,
+        };
+        let widest = sparse(a).into_iter().chain(sparse(b)).fold(0.0, f64::max);
+        gap <= (1.5 * widest).min(params.hull_length) && {
+            let both: Vec<Vector2<f64>> = a.iter().chain(b).copied().collect();
+            line_fit(&both).rms <= params.fit_tolerance
+                || (a.len() >= 3
+                    && b.len() >= 3
+                    && faces_residual(&both, params, false)
+                        .is_some_and(|r| r <= params.fit_tolerance))
+        }
+    };
+    let mut out: Vec<(Vec<Vector2<f64>>, Vec<Vector2<f64>>)> = Vec::with_capacity(segments.len());
+    for (raw, ordered) in segments {
+        if let Some((prev_raw, prev)) = out.last_mut() {
+            if continues(prev, &ordered) {
+                prev_raw.extend_from_slice(&raw);
+                prev.extend_from_slice(&ordered);
+                continue;
+            }
+        }
+        out.push((raw, ordered));
+    }
+    // Across the seam of a full circle, the last segment may continue into the first:
+    // sparsely, as above, or densely (the segmenter joins the two sides of the seam only
+    // when they fit in `max_extent`, so a long wall across it arrives in two pieces).
+    if scan.is_full_circle() && out.len() >= 2 {
+        let joins = match (out.last(), out.first()) {
+            (Some((_, tail)), Some((_, head))) => {
+                let dense = match (tail.last(), head.first()) {
+                    (Some(x), Some(y)) => {
+                        let r = 0.5 * (x.norm() + y.norm());
+                        (y - x).norm() <= params.segment_gap.max(4.0 * r * increment.abs())
+                    }
+                    _ => false,
+                };
+                dense || continues(tail, head)
+            }
+            _ => false,
+        };
+        if joins {
+            if let Some((mut raw, mut ordered)) = out.pop() {
+                raw.extend_from_slice(&out[0].0);
+                ordered.extend_from_slice(&out[0].1);
+                out[0] = (raw, ordered);
+            }
+        }
+    }
     out
 }
 
@@ -131,7 +279,12 @@ fn target_fit(
     }
     let (centre, rms) = fit_circle(points, radius)?;
     let nearest = points.iter().map(|p| p.norm()).fold(f64::INFINITY, f64::min);
-    (rms <= params.fit_tolerance && centre.norm() > nearest).then_some((centre, rms))
+    // With enough returns the arc's own radius is measured too: a cylinder of another
+    // radius fits the known circle fairly well, but not its radius.
+    let own_radius_agrees = points.len() < 6
+        || free_circle(points).is_none_or(|(_, r, _)| (r - radius).abs() <= 0.15);
+    (rms <= 0.5 * params.fit_tolerance && centre.norm() > nearest && own_radius_agrees)
+        .then_some((centre, rms))
 }
 
 /// Least-squares centre of a circle of known `radius` through `points` (sensor frame,
@@ -179,32 +332,146 @@ pub fn fit_circle(points: &[Vector2<f64>], radius: f64) -> Option<(Vector2<f64>,
     Some((c, (ss / points.len() as f64).sqrt()))
 }
 
-/// RMS distance of the returns to the boundary of the fitted hull rectangle, m (the
-/// free-space term of the fit's own cost left out: a partly hidden hull is still a hull).
-fn boundary_rms(
+/// How well the returns lie on one face or on two perpendicular faces of a hull: the
+/// RMS distance to the best line, or to two lines (at 90° ± 20°) that split the returns
+/// next to the one farthest from the chord, m; None when a face is longer than the
+/// hull's by more than `fit_tolerance` (returns lie on a face, so they never span more
+/// than it, up to noise).
+pub fn rectilinear_residual(points: &[Vector2<f64>], params: &PerceptionParams) -> Option<f64> {
+    faces_residual(points, params, true)
+}
+
+/// [`rectilinear_residual`], with the faces' lengths bounded by the hull's or not.
+fn faces_residual(points: &[Vector2<f64>], params: &PerceptionParams, hull_sized: bool) -> Option<f64> {
+    let margin = params.fit_tolerance;
+    let (first, last) = (*points.first()?, *points.last()?);
+    let single = (!hull_sized || (last - first).norm() <= params.hull_length + margin)
+        .then(|| line_fit(points).rms);
+    let chord = last - first;
+    let corner = (1..points.len().saturating_sub(1)).max_by(|&a, &b| {
+        let da = chord.perp(&(points[a] - first)).abs();
+        let db = chord.perp(&(points[b] - first)).abs();
+        da.total_cmp(&db)
+    });
+    // The corner return belongs to one face or the other: try it with each.
+    let double = corner
+        .into_iter()
+        .flat_map(|k| [k, k + 1])
+        .filter_map(|split| two_faces(points, split, params, hull_sized))
+        .min_by(f64::total_cmp);
+    match (single, double) {
+        (Some(x), Some(y)) => Some(x.min(y)),
+        (x, y) => x.or(y),
+    }
+}
+
+/// RMS residual of `points[..split]` and `points[split..]` on two perpendicular faces no
+/// longer than a hull's sides (a face of one return fits any line).
+fn two_faces(
     points: &[Vector2<f64>],
-    fit: &super::hull_fit::HullFit,
+    split: usize,
     params: &PerceptionParams,
-) -> f64 {
-    let (s, c) = fit.yaw.sin_cos();
-    let (e1, e2) = (Vector2::new(c, s), Vector2::new(-s, c));
-    let (ha, hb) = (0.5 * params.hull_length, 0.5 * params.hull_width);
+    hull_sized: bool,
+) -> Option<f64> {
+    let margin = params.fit_tolerance;
+    let (a, b) = (points.get(..split)?, points.get(split..)?);
+    let extent = |f: &[Vector2<f64>]| match (f.first(), f.last()) {
+        (Some(x), Some(y)) => (y - x).norm(),
+        _ => 0.0,
+    };
+    if a.is_empty() || b.is_empty() {
+        return None;
+    }
+    let (ea, eb) = (extent(a), extent(b));
+    if hull_sized
+        && (ea.max(eb) > params.hull_length + margin || ea.min(eb) > params.hull_width + margin)
+    {
+        return None;
+    }
+    let (la, lb) = (line_fit(a), line_fit(b));
+    if a.len() >= 2 && b.len() >= 2 && la.direction.dot(&lb.direction).abs() > 20f64.to_radians().sin() {
+        return None;
+    }
+    let ss = la.rms * la.rms * a.len() as f64 + lb.rms * lb.rms * b.len() as f64;
+    Some((ss / points.len() as f64).sqrt())
+}
+
+/// A total-least-squares line: unit direction and RMS distance of the points to it.
+struct Line {
+    direction: Vector2<f64>,
+    rms: f64,
+}
+
+fn line_fit(points: &[Vector2<f64>]) -> Line {
+    let n = points.len().max(1) as f64;
+    let m = points.iter().sum::<Vector2<f64>>() / n;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in points {
+        let d = p - m;
+        sxx += d.x * d.x;
+        sxy += d.x * d.y;
+        syy += d.y * d.y;
+    }
+    let (sxx, sxy, syy) = (sxx / n, sxy / n, syy / n);
+    // Eigenvalues of [[sxx, sxy], [sxy, syy]]: the smaller is the mean squared distance.
+    let half_trace = 0.5 * (sxx + syy);
+    let root = (0.25 * (sxx - syy) * (sxx - syy) + sxy * sxy).sqrt();
+    let small = (half_trace - root).max(0.0);
+    let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    Line {
+        direction: Vector2::new(angle.cos(), angle.sin()),
+        rms: small.sqrt(),
+    }
+}
+
+/// Whether the returns are better explained by an arc than by hull faces: at least 5
+/// returns, and a free circle fits them with under 60% of the rectilinear residual
+/// `rectilinear_rms`, bulging from their chord by more than `2 · fit_tolerance` (a
+/// cylinder of radius r ≥ 0.5 m bulges by most of r). A hull's corner fits no circle; a
+/// noisy flat face fits only a flat arc.
+pub fn curved(points: &[Vector2<f64>], rectilinear_rms: f64, params: &PerceptionParams) -> bool {
+    let (Some(first), Some(last)) = (points.first(), points.last()) else {
+        return false;
+    };
+    if points.len() < 5 {
+        return false;
+    }
+    let half_chord = 0.5 * (last - first).norm();
+    free_circle(points).is_some_and(|(_, radius, rms)| {
+        let sag = radius - (radius * radius - half_chord * half_chord).max(0.0).sqrt();
+        sag > 2.0 * params.fit_tolerance && rms < 0.6 * rectilinear_rms
+    })
+}
+
+/// Algebraic (Kåsa) circle fit: centre, radius and the RMS of the geometric residual
+/// `|p − c| − r`; None when the points are collinear to rounding.
+pub fn free_circle(points: &[Vector2<f64>]) -> Option<(Vector2<f64>, f64, f64)> {
+    let n = points.len() as f64;
+    let m = points.iter().sum::<Vector2<f64>>() / n.max(1.0);
+    // Least squares of u² + v² + a·u + b·v + c = 0 in coordinates about the centroid.
+    let mut ata = nalgebra::Matrix3::<f64>::zeros();
+    let mut atb = nalgebra::Vector3::<f64>::zeros();
+    for p in points {
+        let q = p - m;
+        let row = nalgebra::Vector3::new(q.x, q.y, 1.0);
+        ata += row * row.transpose();
+        atb += row * -(q.x * q.x + q.y * q.y);
+    }
+    let sol = ata.try_inverse()? * atb;
+    let c = Vector2::new(-0.5 * sol.x, -0.5 * sol.y);
+    let r2 = c.norm_squared() - sol.z;
+    if !(r2 > 0.0) || !r2.is_finite() {
+        return None;
+    }
+    let r = r2.sqrt();
     let ss: f64 = points
         .iter()
         .map(|p| {
-            let q = p - fit.centre;
-            let dx = q.dot(&e1).abs() - ha;
-            let dy = q.dot(&e2).abs() - hb;
-            if dx > 0.0 || dy > 0.0 {
-                let (ox, oy) = (dx.max(0.0), dy.max(0.0));
-                ox * ox + oy * oy
-            } else {
-                let inside = dx.max(dy);
-                inside * inside
-            }
+            let e = (p - m - c).norm() - r;
+            e * e
         })
         .sum();
-    (ss / points.len().max(1) as f64).sqrt()
+    Some((m + c, r, (ss / n).sqrt()))
 }
 
 #[cfg(test)]

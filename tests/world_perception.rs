@@ -1,0 +1,310 @@
+//! Perception in a world with obstacles and a target ([`perceive`]), on synthetic scans,
+//! and the scenario side of obstacles and targets. Each test name states its property.
+
+use formation_core::nalgebra::Vector2;
+use formation_core::perception::{LidarScan, PerceptionParams, detect, perceive};
+use formation_tests::{Hull, ray_hits};
+use proptest::prelude::*;
+use std::f64::consts::{PI, TAU};
+
+/// Something the synthetic lidar sees, sensor frame.
+#[derive(Debug, Clone, Copy)]
+enum Shape {
+    /// A rectangle (a tank hull when 2.4 × 1.4, else a box or a wall).
+    Rect(Hull),
+    /// A circle: centre, radius.
+    Circle(Vector2<f64>, f64),
+}
+
+fn ray_circle(c: Vector2<f64>, r: f64, angle: f64) -> Option<f64> {
+    let d = Vector2::new(angle.cos(), angle.sin());
+    let b = d.dot(&c);
+    let disc = b * b - (c.norm_squared() - r * r);
+    if disc < 0.0 {
+        return None;
+    }
+    let t = b - disc.sqrt();
+    (t > 0.0).then_some(t)
+}
+
+/// A full-circle scan of `shapes` (360 beams, 40 m), `noise(k)` added to beam k.
+fn scan_of(shapes: &[Shape], noise: impl Fn(usize) -> f64) -> LidarScan {
+    let beams = 360;
+    let increment = TAU / beams as f64;
+    let angle_min = -PI;
+    let ranges = (0..beams)
+        .map(|k| {
+            let a = angle_min + k as f64 * increment;
+            shapes
+                .iter()
+                .filter_map(|s| match s {
+                    Shape::Rect(h) => ray_hits(h, a),
+                    Shape::Circle(c, r) => ray_circle(*c, *r, a),
+                })
+                .fold(None, |m: Option<f64>, t| Some(m.map_or(t, |m| m.min(t))))
+                .filter(|t| *t <= 40.0)
+                .map_or(f64::INFINITY, |t| t + noise(k))
+        })
+        .collect();
+    LidarScan {
+        angle_min,
+        angle_increment: increment,
+        range_max: 40.0,
+        ranges,
+    }
+}
+
+fn polar(range: f64, bearing: f64) -> Vector2<f64> {
+    Vector2::new(range * bearing.cos(), range * bearing.sin())
+}
+
+/// Stated tolerance of a hull's centre (as `detect`'s in core_properties, 3–25 m).
+const HULL_CENTRE_TOLERANCE_M: f64 = 0.6;
+/// Stated tolerance of the target's centre, 4–20 m, ±3 cm noise.
+const TARGET_CENTRE_TOLERANCE_M: f64 = 0.25;
+
+/// What sits in one of six 60° slots around the sensor: each object stays inside its
+/// slot (angular half-width ≤ 20° about a bearing ±10° off the slot's centre), so no
+/// object hides another (a partly hidden face is genuinely ambiguous).
+#[derive(Debug, Clone)]
+enum Object {
+    Tank { yaw: f64 },
+    Target,
+    BoxObstacle { long: f64, short: f64, yaw: f64 },
+    Cylinder { radius: f64 },
+    Wall { length: f64, thickness: f64, yaw: f64 },
+}
+
+fn object() -> impl Strategy<Value = Object> {
+    prop_oneof![
+        (0.0..PI).prop_map(|yaw| Object::Tank { yaw }),
+        Just(Object::Target),
+        (4.4..9.0f64, 0.3..4.0f64, 0.0..PI).prop_map(|(long, short, yaw)| Object::BoxObstacle {
+            long,
+            short,
+            yaw
+        }),
+        (0.5..3.0f64).prop_map(|radius| Object::Cylinder { radius }),
+        (4.4..12.0f64, 0.2..0.8f64, 0.0..PI).prop_map(|(length, thickness, yaw)| {
+            Object::Wall {
+                length,
+                thickness,
+                yaw,
+            }
+        }),
+    ]
+}
+
+/// A placed scene: shapes, the tanks' centres, the target's centre and radius.
+struct Scene {
+    shapes: Vec<Shape>,
+    tanks: Vec<Vector2<f64>>,
+    target: Option<(Vector2<f64>, f64)>,
+    obstacles: Vec<Shape>,
+}
+
+/// Place `objects` (one per slot) at `ranges` (fractions of the room each slot allows).
+fn place(objects: &[Object], jitter: &[f64], fraction: &[f64], target_radius: f64) -> Scene {
+    let mut scene = Scene {
+        shapes: Vec::new(),
+        tanks: Vec::new(),
+        target: None,
+        obstacles: Vec::new(),
+    };
+    let half_width = 20f64.to_radians().sin();
+    for (slot, o) in objects.iter().enumerate() {
+        let bearing = slot as f64 * PI / 3.0 + jitter[slot];
+        let bound = match *o {
+            Object::Tank { .. } => 0.5 * 2.4f64.hypot(1.4),
+            Object::Target => target_radius,
+            Object::BoxObstacle { long, short, .. } => 0.5 * long.hypot(short),
+            Object::Cylinder { radius } => radius,
+            Object::Wall {
+                length, thickness, ..
+            } => 0.5 * length.hypot(thickness),
+        };
+        // Far enough for the slot to hold it, near enough to see it (≤ 20 m centre).
+        let nearest = (bound / half_width).max(4.0);
+        let range = nearest + fraction[slot] * (20.0 - nearest).max(0.0);
+        let c = polar(range, bearing);
+        // Boxes and walls are turned so that the faces the sensor sees meet its line of
+        // sight at most 70° from their normals (at their centres): see the test's note.
+        let face_on = |yaw: f64| {
+            let quarter = PI / 2.0;
+            let phi = (bearing - yaw).rem_euclid(quarter);
+            bearing - phi.clamp(20f64.to_radians(), 70f64.to_radians())
+        };
+        let rect = |length: f64, width: f64, yaw: f64| {
+            Shape::Rect(Hull {
+                centre: c,
+                yaw,
+                length,
+                width,
+            })
+        };
+        match *o {
+            Object::Tank { yaw } => {
+                scene.shapes.push(rect(2.4, 1.4, yaw));
+                scene.tanks.push(c);
+            }
+            Object::Target => {
+                if scene.target.is_none() {
+                    scene.shapes.push(Shape::Circle(c, target_radius));
+                    scene.target = Some((c, target_radius));
+                }
+            }
+            Object::BoxObstacle { long, short, yaw } => {
+                let s = rect(long, short, face_on(yaw));
+                scene.shapes.push(s);
+                scene.obstacles.push(s);
+            }
+            Object::Cylinder { radius } => {
+                // Cylinders are kept 0.3 m off the target's radius (the scenario rule).
+                let radius = if (radius - target_radius).abs() < 0.3 {
+                    target_radius + 0.3
+                } else {
+                    radius
+                };
+                let s = Shape::Circle(c, radius);
+                scene.shapes.push(s);
+                scene.obstacles.push(s);
+            }
+            Object::Wall {
+                length,
+                thickness,
+                yaw,
+            } => {
+                let s = rect(length, thickness, face_on(yaw));
+                scene.shapes.push(s);
+                scene.obstacles.push(s);
+            }
+        }
+    }
+    scene
+}
+
+/// Distance from `p` to the boundary of `shape`, m.
+fn boundary_distance(shape: &Shape, p: Vector2<f64>) -> f64 {
+    match *shape {
+        Shape::Circle(c, r) => ((p - c).norm() - r).abs(),
+        Shape::Rect(h) => {
+            let q = formation_core::nalgebra::Rotation2::new(-h.yaw) * (p - h.centre);
+            let dx = q.x.abs() - h.length / 2.0;
+            let dy = q.y.abs() - h.width / 2.0;
+            if dx > 0.0 || dy > 0.0 {
+                dx.max(0.0).hypot(dy.max(0.0))
+            } else {
+                -dx.max(dy)
+            }
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(512))]
+
+    /// Over random scenes of up to six unoccluded objects 4–20 m away (tanks, a target,
+    /// boxes and walls at least 2 m longer than a hull, cylinders of radius 0.5–3 m off
+    /// the target's): every tank is a hull (its centre within 0.6 m), every hull is a
+    /// tank, the target is found within 0.25 m of its centre, and every obstacle leaves
+    /// obstacle returns. Boxes and walls show their faces at most 70° from face-on (at
+    /// their centres): a face seen at a more grazing angle thins out into sparse returns,
+    /// and a short run of them is genuinely ambiguous with a partly hidden hull.
+    #[test]
+    fn perceive_tells_tanks_the_target_and_obstacles_apart(
+        objects in prop::collection::vec(object(), 1..=6),
+        jitter in prop::collection::vec(-0.17..0.17f64, 6),
+        fraction in prop::collection::vec(0.0..1.0f64, 6),
+        target_radius in prop_oneof![0.5..0.55f64, 0.85..2.0f64],
+        noise in prop::collection::vec(-0.03..0.03f64, 360),
+    ) {
+        let scene = place(&objects, &jitter, &fraction, target_radius);
+        let scan = scan_of(&scene.shapes, |k| noise[k]);
+        let params = PerceptionParams {
+            target_radius: Some(target_radius),
+            ..PerceptionParams::default()
+        };
+        let seen = perceive(&scan, &params);
+        for tank in &scene.tanks {
+            prop_assert!(
+                seen.hulls.iter().any(|h| (h.centre_in_body - tank).norm() < HULL_CENTRE_TOLERANCE_M),
+                "tank at {:?} not among hulls {:?}", tank, seen.hulls
+            );
+        }
+        for h in &seen.hulls {
+            prop_assert!(
+                scene.tanks.iter().any(|t| (h.centre_in_body - t).norm() < HULL_CENTRE_TOLERANCE_M),
+                "hull at {:?} is no tank (tanks {:?})", h.centre_in_body, scene.tanks
+            );
+        }
+        prop_assert_eq!(seen.hulls.len(), scene.tanks.len());
+        match (scene.target, seen.target) {
+            (Some((c, _)), Some(s)) => {
+                let err = (s.centre_in_body - c).norm();
+                prop_assert!(err < TARGET_CENTRE_TOLERANCE_M, "target off by {} m", err);
+            }
+            (None, None) => {}
+            (truth, seen) => prop_assert!(false, "target {:?}, seen {:?}", truth, seen),
+        }
+        for o in &scene.obstacles {
+            prop_assert!(
+                seen.obstacles.iter().any(|p| boundary_distance(o, *p) < 0.1),
+                "obstacle {:?} left no obstacle return", o
+            );
+        }
+    }
+
+    /// With only tanks in view (teams of 2–6 in a 30 m square, hulls at least 3.5 m
+    /// apart, occluding each other as they may), `perceive`'s hulls are `detect`'s and
+    /// nothing is taken for the target.
+    #[test]
+    fn perceive_equals_detect_when_only_tanks_are_in_view(
+        team in prop::collection::vec((0.0..30.0f64, 0.0..30.0f64, 0.0..PI), 2..=6),
+        noise in prop::collection::vec(-0.03..0.03f64, 360),
+    ) {
+        let centres: Vec<Vector2<f64>> = team.iter().map(|t| Vector2::new(t.0, t.1)).collect();
+        for i in 0..centres.len() {
+            for j in i + 1..centres.len() {
+                prop_assume!((centres[i] - centres[j]).norm() >= 3.5);
+            }
+        }
+        let shapes: Vec<Shape> = team[1..]
+            .iter()
+            .map(|t| Shape::Rect(Hull {
+                centre: Vector2::new(t.0, t.1) - centres[0],
+                yaw: t.2,
+                length: 2.4,
+                width: 1.4,
+            }))
+            .collect();
+        let scan = scan_of(&shapes, |k| noise[k]);
+        let params = PerceptionParams {
+            target_radius: Some(1.0),
+            ..PerceptionParams::default()
+        };
+        let seen = perceive(&scan, &params);
+        if seen.hulls != detect(&scan, &params) {
+            for seg in formation_core::perception::segment::segments(&scan, &params) {
+                let rr = formation_core::perception::classify::rectilinear_residual(&seg, &params);
+                let fc = formation_core::perception::classify::free_circle(&seg);
+                let cv = rr.map(|r| formation_core::perception::classify::curved(&seg, r, &params));
+                eprintln!("DBG n {} pts {:?}\n rect {:?} circle {:?} curved {:?}", seg.len(), seg, rr, fc, cv);
+            }
+        }
+        prop_assert_eq!(&seen.hulls, &detect(&scan, &params));
+        prop_assert!(seen.target.is_none(), "tank taken for the target: {:?}", seen.target);
+    }
+}
+
+/// Without a target radius, nothing is ever reported as the target, even a perfect
+/// circle.
+#[test]
+fn no_target_is_reported_when_none_is_expected() {
+    let scan = scan_of(&[Shape::Circle(Vector2::new(8.0, 0.0), 1.0)], |_| 0.0);
+    let seen = perceive(&scan, &PerceptionParams::default());
+    assert!(seen.target.is_none());
+    assert!(seen.hulls.is_empty());
+    assert!(!seen.obstacles.is_empty());
+}
+
+
