@@ -9,7 +9,8 @@
 //!
 //! Perception tells an obstacle from a tank by its shape against the known hull size, so
 //! an obstacle the size of a hull would be a hull to the lidar: boxes and walls must be
-//! longer than a hull by [`HULL_MARGIN_M`] on their long side, cylinders at least
+//! longer than a hull by [`HULL_MARGIN_M`] on their long side (and a box's short side
+//! under `hull.width − 0.4` m or at least `hull.length + 1` m), cylinders at least
 //! [`MIN_CYLINDER_RADIUS_M`] in radius and clearly off the target's radius.
 
 use formation_core::FormationError;
@@ -182,7 +183,10 @@ pub struct TargetSpec {
     #[serde(deserialize_with = "finite_pair")]
     pub position: [f64; 2],
     /// Radius, m (default 1).
-    #[serde(default = "default_target_radius", deserialize_with = "crate::units::metres")]
+    #[serde(
+        default = "default_target_radius",
+        deserialize_with = "crate::units::metres"
+    )]
     pub radius: f64,
     /// Constant velocity, m/s (default at rest).
     #[serde(default, deserialize_with = "finite_pair")]
@@ -375,7 +379,17 @@ fn check_obstacle(o: &ObstacleSpec, hull: &HullSpec, target: Option<&TargetSpec>
             if !yaw.is_finite() {
                 return bad("obstacles.box.yaw", yaw, "must be finite");
             }
-            long_enough("obstacles.box.size", size[0].max(size[1]))
+            long_enough("obstacles.box.size", size[0].max(size[1]))?;
+            // A face as long as a hull's, seen alone, looks like a partly hidden hull.
+            let short = size[0].min(size[1]);
+            if short > hull.width - 0.4 && short < hull.length + HULL_MARGIN_M / 2.0 {
+                return bad(
+                    "obstacles.box.size",
+                    short,
+                    "the short side must be under hull.width - 0.4 m or at least hull.length + 1 m: a face the size of a hull's could be taken for a tank",
+                );
+            }
+            Ok(())
         }
         ObstacleSpec::Cylinder { centre, radius } => {
             coordinate("obstacles.cylinder.centre", centre[0])?;
@@ -465,7 +479,11 @@ fn check_field(f: &ObstacleFieldSpec, hull: &HullSpec, target: Option<&TargetSpe
         }
     }
     let keep = f.keep_clear;
-    units::check::<units::NonNegative>("obstacle_field.keep_clear", keep, units::NonNegative::RULE)?;
+    units::check::<units::NonNegative>(
+        "obstacle_field.keep_clear",
+        keep,
+        units::NonNegative::RULE,
+    )?;
     if keep > limits::MAX_LENGTH_M {
         return bad("obstacle_field.keep_clear", keep, units::Metres::RULE);
     }

@@ -811,7 +811,8 @@ impl Scenario {
                 .max(PerceptionParams::default().max_extent),
             target_radius: self.target.as_ref().map(|t| t.radius),
             // Returns of a hull or the target lie on its shape up to the range noise.
-            fit_tolerance: (4.0 * self.lidar.noise_sigma).max(PerceptionParams::default().fit_tolerance),
+            fit_tolerance: (4.0 * self.lidar.noise_sigma)
+                .max(PerceptionParams::default().fit_tolerance),
             ..PerceptionParams::default()
         }
     }

@@ -7,20 +7,21 @@
 //!   returns, an extent of at most the target's diameter plus two beam spacings, a
 //!   circle of the known radius fitted to them ([`fit_circle`]) with an RMS residual of
 //!   at most half [`PerceptionParams::fit_tolerance`], the circle's centre behind the
-//!   returns, and (from 6 returns on) a free circle's radius within 0.15 m of the known;
+//!   returns, and (from 10 returns on) a free circle's radius within 0.25 m of the known;
 //! - **hull**: what [`detect`](super::detect) accepts (at least `min_returns` returns,
 //!   an extent of at most `max_extent`) *and* whose returns lie on one straight face no
 //!   longer than a hull, or two perpendicular faces no longer than a hull's sides, with
-//!   an RMS distance of at most `fit_tolerance`, *and* that no free circle (of radius
-//!   under three hull lengths) fits markedly better ([`free_circle`]: a cylinder's arc),
+//!   an RMS distance of at most `fit_tolerance`, *and* that no free circle that bulges
+//!   clearly fits better ([`free_circle`]: a cylinder's arc),
 //!   *and*, when nothing nearer hides either end, at least about a hull's width across
 //!   the line of sight (free space: a thin wall seen end-on is not a hull);
 //! - **obstacle**: every other return, single returns included (a wall seen at a grazing
 //!   angle breaks into sparse returns, and the safety barrier needs them all).
 //!
-//! A segment that passes both the target and the hull test is the target only when the
-//! circle's residual is under 60% of the hull faces' (a hull seen nearly end-on, its
-//! corners rounded by noise, fits a circle of about its width almost as well). A tank is a hull here exactly when `detect` finds it and its returns fit the
+//! A segment that passes both the target and the hull test is the target unless the
+//! hull faces fit it clearly better (the circle's residual over 1.5 × theirs): the
+//! target's test is the stricter (a known radius, checked against the arc's own), and
+//! a small arc fits two faces about as well as its circle. A tank is a hull here exactly when `detect` finds it and its returns fit the
 //! faces within the tolerance, which a whole or partly hidden hull does up to noise:
 //! with no obstacle or target in view, [`perceive`]'s hulls are `detect`'s (two hulls
 //! touching, seen as one segment, are the exception: `detect` reports one wrong hull,
@@ -85,12 +86,18 @@ pub fn perceive(scan: &LidarScan, params: &PerceptionParams) -> Perceived {
             .target_radius
             .and_then(|r| target_fit(&ordered, r, spacing, params));
         match (hull, target) {
-            (Some((_, hull_rms)), Some((c, rms))) if rms < 0.6 * hull_rms => {
-                keep_best(&mut best_target, sighting(c, rms, &points_in_sensor, params));
+            (Some((_, hull_rms)), Some((c, rms))) if rms < 1.5 * hull_rms => {
+                keep_best(
+                    &mut best_target,
+                    sighting(c, rms, &points_in_sensor, params),
+                );
             }
             (Some((d, _)), _) => out.hulls.push(d),
             (None, Some((c, rms))) => {
-                keep_best(&mut best_target, sighting(c, rms, &points_in_sensor, params));
+                keep_best(
+                    &mut best_target,
+                    sighting(c, rms, &points_in_sensor, params),
+                );
             }
             (None, None) => out.obstacles.extend(
                 points_in_sensor
@@ -113,7 +120,10 @@ fn wide_enough(points: &[Vector2<f64>], scan: &LidarScan, params: &PerceptionPar
         return true;
     };
     let n = scan.ranges.len() as i64;
-    let nearest = points.iter().map(|p| p.norm()).fold(f64::INFINITY, f64::min);
+    let nearest = points
+        .iter()
+        .map(|p| p.norm())
+        .fold(f64::INFINITY, f64::min);
     let beam_of = |p: &Vector2<f64>| {
         ((p.y.atan2(p.x) - scan.angle_min) / scan.angle_increment)
             .round()
@@ -138,7 +148,8 @@ fn wide_enough(points: &[Vector2<f64>], scan: &LidarScan, params: &PerceptionPar
     let m = points.iter().sum::<Vector2<f64>>();
     let across = Vector2::new(-m.y, m.x) / m.norm().max(1e-12);
     let span = (last - first).dot(&across).abs();
-    let spacing = beam_spacing(points, scan.angle_increment) * (1 + params.max_missing_beams) as f64;
+    let spacing =
+        beam_spacing(points, scan.angle_increment) * (1 + params.max_missing_beams) as f64;
     span + 2.0 * spacing >= params.hull_width - params.fit_tolerance
 }
 
@@ -152,8 +163,8 @@ fn in_bearing_order(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
         .iter()
         .map(|p| {
             let a = p.y.atan2(p.x) - about;
-            let a = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-                - std::f64::consts::PI;
+            let a =
+                (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
             (a, *p)
         })
         .collect();
@@ -161,13 +172,15 @@ fn in_bearing_order(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
     keyed.into_iter().map(|(_, p)| p).collect()
 }
 
-/// Consecutive segments that are one surface sampled sparsely, joined for the shape tests
-/// (a long face seen at a grazing angle breaks where its returns grow further apart than
-/// the segmenter allows, and a piece of it can look like a hull's face): one of the two
-/// is *grazing* (its returns are more than 2.5 beam spacings apart somewhere), the gap
-/// between them is at most 1.5 × that piece's largest spacing (and a hull length), and
-/// together they lie on one line, or (each of at least 3 returns) on two perpendicular
-/// lines, within `fit_tolerance` (two hulls' returns do so only by coincidence).
+/// A sparse piece joined to the surface it continues, for the shape tests (a long face
+/// seen at a grazing angle breaks where its returns grow further apart than the
+/// segmenter allows, and a short piece of it can look like a hull's face): the piece is
+/// *grazing* (its returns are more than 2.5 beam spacings apart somewhere), the gap to
+/// its neighbour is at most 1.5 × that spacing (and a hull length), the neighbour is
+/// longer than `max_extent` (no hull), and the piece continues the neighbour's end in a
+/// straight line within `fit_tolerance` (the far face of a box round its corner). Two
+/// pieces that are each short are never joined, so a hull is never joined to a hull; a
+/// hull that close to the end of an obstacle and in line with it is judged with it.
 /// A joined segment keeps every return; `detect`'s own segments are never altered.
 fn join_sparse(
     segments: Vec<(Vec<Vector2<f64>>, Vec<Vector2<f64>>)>,
@@ -189,14 +202,24 @@ fn join_sparse(
             _ => return false,
         };
         let widest = sparse(a).into_iter().chain(sparse(b)).fold(0.0, f64::max);
-        gap <= (1.5 * widest).min(params.hull_length) && {
-            let both: Vec<Vector2<f64>> = a.iter().chain(b).copied().collect();
-            line_fit(&both).rms <= params.fit_tolerance
-                || (a.len() >= 3
-                    && b.len() >= 3
-                    && faces_residual(&both, params, false)
-                        .is_some_and(|r| r <= params.fit_tolerance))
-        }
+        let extent = |f: &[Vector2<f64>]| match (f.first(), f.last()) {
+            (Some(x), Some(y)) => (y - x).norm(),
+            _ => 0.0,
+        };
+        // A sparse piece that continues, in a straight line, the end of a surface too
+        // long for a hull: the rest of that surface round a corner.
+        let turns_corner =
+            |long: &[Vector2<f64>], end: Option<&Vector2<f64>>, piece: &[Vector2<f64>]| {
+                extent(long) > params.max_extent
+                    && sparse(piece).is_some()
+                    && end.is_some_and(|e| {
+                        let line: Vec<Vector2<f64>> =
+                            std::iter::once(*e).chain(piece.iter().copied()).collect();
+                        line_fit(&line).rms <= params.fit_tolerance
+                    })
+            };
+        gap <= (1.5 * widest).min(params.hull_length)
+            && (turns_corner(a, a.last(), b) || turns_corner(b, b.first(), a))
     };
     let mut out: Vec<(Vec<Vector2<f64>>, Vec<Vector2<f64>>)> = Vec::with_capacity(segments.len());
     for (raw, ordered) in segments {
@@ -209,21 +232,12 @@ fn join_sparse(
         }
         out.push((raw, ordered));
     }
-    // Across the seam of a full circle, the last segment may continue into the first:
-    // sparsely, as above, or densely (the segmenter joins the two sides of the seam only
-    // when they fit in `max_extent`, so a long wall across it arrives in two pieces).
+    // Across the seam of a full circle, the last segment may continue into the first.
+    // (A surface that crosses the seam densely but spans more than `max_extent` arrives
+    // from the segmenter in two pieces, and is judged as two: a known limitation.)
     if scan.is_full_circle() && out.len() >= 2 {
         let joins = match (out.last(), out.first()) {
-            (Some((_, tail)), Some((_, head))) => {
-                let dense = match (tail.last(), head.first()) {
-                    (Some(x), Some(y)) => {
-                        let r = 0.5 * (x.norm() + y.norm());
-                        (y - x).norm() <= params.segment_gap.max(4.0 * r * increment.abs())
-                    }
-                    _ => false,
-                };
-                dense || continues(tail, head)
-            }
+            (Some((_, tail)), Some((_, head))) => continues(tail, head),
             _ => false,
         };
         if joins {
@@ -278,11 +292,14 @@ fn target_fit(
         return None;
     }
     let (centre, rms) = fit_circle(points, radius)?;
-    let nearest = points.iter().map(|p| p.norm()).fold(f64::INFINITY, f64::min);
+    let nearest = points
+        .iter()
+        .map(|p| p.norm())
+        .fold(f64::INFINITY, f64::min);
     // With enough returns the arc's own radius is measured too: a cylinder of another
     // radius fits the known circle fairly well, but not its radius.
-    let own_radius_agrees = points.len() < 6
-        || free_circle(points).is_none_or(|(_, r, _)| (r - radius).abs() <= 0.15);
+    let own_radius_agrees =
+        points.len() < 10 || free_circle(points).is_none_or(|(_, r, _)| (r - radius).abs() <= 0.25);
     (rms <= 0.5 * params.fit_tolerance && centre.norm() > nearest && own_radius_agrees)
         .then_some((centre, rms))
 }
@@ -333,16 +350,20 @@ pub fn fit_circle(points: &[Vector2<f64>], radius: f64) -> Option<(Vector2<f64>,
 }
 
 /// How well the returns lie on one face or on two perpendicular faces of a hull: the
-/// RMS distance to the best line, or to two lines (at 90° ± 20°) that split the returns
+/// RMS distance to the best line, or to two lines (at 90° ± 25°) that split the returns
 /// next to the one farthest from the chord, m; None when a face is longer than the
 /// hull's by more than `fit_tolerance` (returns lie on a face, so they never span more
 /// than it, up to noise).
-pub fn rectilinear_residual(points: &[Vector2<f64>], params: &PerceptionParams) -> Option<f64> {
+fn rectilinear_residual(points: &[Vector2<f64>], params: &PerceptionParams) -> Option<f64> {
     faces_residual(points, params, true)
 }
 
 /// [`rectilinear_residual`], with the faces' lengths bounded by the hull's or not.
-fn faces_residual(points: &[Vector2<f64>], params: &PerceptionParams, hull_sized: bool) -> Option<f64> {
+fn faces_residual(
+    points: &[Vector2<f64>],
+    params: &PerceptionParams,
+    hull_sized: bool,
+) -> Option<f64> {
     let margin = params.fit_tolerance;
     let (first, last) = (*points.first()?, *points.last()?);
     let single = (!hull_sized || (last - first).norm() <= params.hull_length + margin)
@@ -389,7 +410,13 @@ fn two_faces(
         return None;
     }
     let (la, lb) = (line_fit(a), line_fit(b));
-    if a.len() >= 2 && b.len() >= 2 && la.direction.dot(&lb.direction).abs() > 20f64.to_radians().sin() {
+    // A short face's direction is mostly noise: the angle is checked between faces of
+    // at least 3 returns over 0.6 m.
+    let measured = |f: &[Vector2<f64>], e: f64| f.len() >= 3 && e >= 0.6;
+    if measured(a, ea)
+        && measured(b, eb)
+        && la.direction.dot(&lb.direction).abs() > 25f64.to_radians().sin()
+    {
         return None;
     }
     let ss = la.rms * la.rms * a.len() as f64 + lb.rms * lb.rms * b.len() as f64;
@@ -425,11 +452,11 @@ fn line_fit(points: &[Vector2<f64>]) -> Line {
 }
 
 /// Whether the returns are better explained by an arc than by hull faces: at least 5
-/// returns, and a free circle fits them with under 60% of the rectilinear residual
-/// `rectilinear_rms`, bulging from their chord by more than `2 · fit_tolerance` (a
-/// cylinder of radius r ≥ 0.5 m bulges by most of r). A hull's corner fits no circle; a
-/// noisy flat face fits only a flat arc.
-pub fn curved(points: &[Vector2<f64>], rectilinear_rms: f64, params: &PerceptionParams) -> bool {
+/// returns, and a free circle fits them within half `fit_tolerance` (RMS) and better
+/// than the faces (`rectilinear_rms`), bulging from their chord by more than
+/// `2 · fit_tolerance` (a cylinder of radius r ≥ 0.5 m bulges by most of r). A hull's
+/// corner fits no circle; a noisy flat face fits only a flat arc.
+fn curved(points: &[Vector2<f64>], rectilinear_rms: f64, params: &PerceptionParams) -> bool {
     let (Some(first), Some(last)) = (points.first(), points.last()) else {
         return false;
     };
@@ -439,7 +466,9 @@ pub fn curved(points: &[Vector2<f64>], rectilinear_rms: f64, params: &Perception
     let half_chord = 0.5 * (last - first).norm();
     free_circle(points).is_some_and(|(_, radius, rms)| {
         let sag = radius - (radius * radius - half_chord * half_chord).max(0.0).sqrt();
-        sag > 2.0 * params.fit_tolerance && rms < 0.6 * rectilinear_rms
+        sag > 2.0 * params.fit_tolerance
+            && rms <= 0.5 * params.fit_tolerance
+            && rms < rectilinear_rms
     })
 }
 

@@ -2,8 +2,8 @@
 //! walls, cylinders for cylinders) and the target (a red cylinder), in the world frame.
 //! A world with neither adds no entity, so its log is the same as before they existed.
 
-use foxglove::schemas::{CubePrimitive, CylinderPrimitive, SceneEntity, Vector3};
 use formation_core::nalgebra::Vector2;
+use foxglove::schemas::{CubePrimitive, CylinderPrimitive, SceneEntity, Vector3};
 
 use super::{pose, rgba, timestamp};
 use crate::obstacles::Footprint;
