@@ -609,3 +609,60 @@ pub fn parry_shape(f: &Footprint) -> (Box<dyn parry2d::shape::Shape>, parry2d::m
         ),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario_file::ScenarioFile;
+
+    fn load(extra: &str) -> Result<Scenario, String> {
+        let text = format!("[formation]\nbuiltin = \"defensive\"\n{extra}");
+        ScenarioFile::parse(&text, "t.toml")
+            .and_then(|f| f.into_scenario("t.toml"))
+            .map_err(|e| e.to_string())
+    }
+
+    /// The example file parses, its field draws 12 obstacles clear of the spawn box and
+    /// the target, and the same seed draws the same field.
+    #[test]
+    fn the_example_file_loads_and_its_field_replays() {
+        let text = include_str!("../../../scenarios/variants/obstacles.toml");
+        let s = ScenarioFile::parse(text, "obstacles.toml")
+            .and_then(|f| f.into_scenario("obstacles.toml"))
+            .expect("the example loads");
+        let a = obstacles_of(&s).expect("draws");
+        assert_eq!(a.len(), 3 + 12);
+        assert_eq!(a, obstacles_of(&s).expect("draws"));
+        let other = Scenario { seed: 1, ..s.clone() };
+        assert_ne!(a, obstacles_of(&other).expect("draws"));
+    }
+
+    /// Every obstacle kind parses; an unknown field, an obstacle over the spawn box and a
+    /// box the size of a hull are refused with the field named.
+    #[test]
+    fn obstacle_errors_name_the_field() {
+        let ok = load(
+            "[[obstacles]]\nbox = { centre = [50.0, 0.0], size = [5.0, 0.5] }\n\
+             [[obstacles]]\ncylinder = { centre = [60.0, 0.0], radius = 1.5 }\n\
+             [[obstacles]]\nwall = { from = [70.0, 0.0], to = [70.0, 10.0], thickness = 0.3 }\n",
+        )
+        .expect("valid");
+        assert_eq!(ok.obstacles.len(), 3);
+        let e = load("[[obstacles]]\nbox = { centre = [50.0, 0.0], size = [5.0, 0.5], spin = 1 }\n")
+            .expect_err("unknown field");
+        assert!(e.contains("t.toml") && e.contains("spin"), "{e}");
+        let e = load("[[obstacles]]\ncylinder = { centre = [15.0, 15.0], radius = 2.0 }\n")
+            .expect_err("over the spawn");
+        assert!(e.contains("obstacles") && e.contains("spawn"), "{e}");
+        let e = load("[[obstacles]]\nbox = { centre = [50.0, 0.0], size = [2.4, 1.4] }\n")
+            .expect_err("hull-sized");
+        assert!(e.contains("obstacles.box.size = 2.4"), "{e}");
+        let e = load("[target]\nposition = [50.0, 0.0]\nradius = -1.0\n").expect_err("radius");
+        assert!(e.contains("radius"), "{e}");
+        let e = load(
+            "[target]\nposition = [50.0, 0.0]\n[[obstacles]]\ncylinder = { centre = [60.0, 0.0], radius = 1.1 }\n",
+        )
+        .expect_err("cylinder like the target");
+        assert!(e.contains("obstacles.cylinder.radius = 1.1"), "{e}");
+    }
+}

@@ -241,8 +241,9 @@ impl World {
                     .physics
                     .colliders
                     .get(other)
+                    // Obstacles and the target carry a tag above every tank id.
+                    .filter(|o| o.user_data < n as u128)
                     .map(|o| o.user_data as usize)
-                    .filter(|&j| j < n)
                 else {
                     continue;
                 };

@@ -509,7 +509,7 @@ mod tests {
 
     #[test]
     fn fit_circle_recovers_the_centre_of_an_exact_arc() {
-        let c = Vector2::new(10.0, 3.0);
+        let c = Vector2::new(10.0_f64, 3.0);
         let towards_sensor = (-c).normalize();
         let base = towards_sensor.y.atan2(towards_sensor.x);
         let points: Vec<_> = (-5..=5)

@@ -228,8 +228,8 @@ mod tests {
     use crate::world::Pose2D;
     use formation_core::law::DriveCommand;
 
-    /// A tank driven into a wall makes one contact, and its clearance to the wall falls
-    /// to 0; the clearance between hulls is not affected by the wall.
+    /// A tank driven into a wall makes a contact when it reaches it, named as the wall,
+    /// and its clearance to the wall falls to 0.
     #[test]
     fn a_tank_driven_into_a_wall_makes_a_contact() {
         let poses = [Pose2D {
@@ -249,9 +249,13 @@ mod tests {
             forward: 1.0,
             ..DriveCommand::STOP
         };
-        for _ in 0..200 {
+        let mut steps = 0;
+        while w.contacts() == 0 && steps < 400 {
             w.step(&[go], &[0.0]);
+            steps += 1;
         }
+        // About (4.75 − 1.2) m at up to 1 m/s, after the acceleration.
+        assert!(steps < 100, "{steps} steps");
         assert_eq!(w.contacts(), 1);
         assert_eq!(w.touching_things(), vec![(0, Thing::Obstacle(0))]);
         assert!(w.min_obstacle_clearance().expect("a wall") < 0.05);
