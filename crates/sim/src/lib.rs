@@ -2,9 +2,11 @@
 //!
 //! - [`scenario`]: everything a run is made of (formation, hulls, drive, lidar, radio,
 //!   spawn, law, timing, seed), with validation that names the bad field.
-//! - [`world`]: the rapier2d world of tank hulls (zero gravity, real contacts) and the
-//!   drive model that turns commands into body velocities with limits.
-//! - [`lidar`]: parry ray casts against the *other* hulls, with noise, dropout, bias,
+//! - [`world`]: the rapier2d world of tank hulls, static obstacles and a target (zero
+//!   gravity, real contacts) and the drive model that turns commands into body
+//!   velocities with limits.
+//! - [`lidar`]: parry ray casts against the *other* hulls, the obstacles and the
+//!   target, with noise, dropout, bias,
 //!   and an angular broad-phase so that only beams that can hit are cast.
 //! - [`radio`]: lossy, delayed broadcast of what robots measured.
 //! - [`obstacles`]: static obstacles, a seeded obstacle field and a target, with checks.

@@ -633,7 +633,10 @@ mod tests {
         let a = obstacles_of(&s).expect("draws");
         assert_eq!(a.len(), 3 + 12);
         assert_eq!(a, obstacles_of(&s).expect("draws"));
-        let other = Scenario { seed: 1, ..s.clone() };
+        let other = Scenario {
+            seed: 1,
+            ..s.clone()
+        };
         assert_ne!(a, obstacles_of(&other).expect("draws"));
     }
 
@@ -648,8 +651,9 @@ mod tests {
         )
         .expect("valid");
         assert_eq!(ok.obstacles.len(), 3);
-        let e = load("[[obstacles]]\nbox = { centre = [50.0, 0.0], size = [5.0, 0.5], spin = 1 }\n")
-            .expect_err("unknown field");
+        let e =
+            load("[[obstacles]]\nbox = { centre = [50.0, 0.0], size = [5.0, 0.5], spin = 1 }\n")
+                .expect_err("unknown field");
         assert!(e.contains("t.toml") && e.contains("spin"), "{e}");
         let e = load("[[obstacles]]\ncylinder = { centre = [15.0, 15.0], radius = 2.0 }\n")
             .expect_err("over the spawn");

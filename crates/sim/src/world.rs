@@ -4,6 +4,8 @@
 //! for a holonomic robot) is approached at most `max_accel · dt`, the yaw rate is clamped,
 //! and the body's velocity is set before rapier steps. Contacts between hulls are real
 //! rapier contacts; the world counts every new touching pair and never hides one.
+//! Obstacles and the target ([`things`]) are bodies of their own; a hull touching one is
+//! a contact too.
 
 use formation_core::law::DriveCommand;
 use formation_core::nalgebra::Vector2;

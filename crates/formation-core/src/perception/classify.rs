@@ -172,6 +172,9 @@ fn in_bearing_order(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
     keyed.into_iter().map(|(_, p)| p).collect()
 }
 
+/// A segment as the segmenter gave it, and its returns in bearing order.
+type Piece = (Vec<Vector2<f64>>, Vec<Vector2<f64>>);
+
 /// A sparse piece joined to the surface it continues, for the shape tests (a long face
 /// seen at a grazing angle breaks where its returns grow further apart than the
 /// segmenter allows, and a short piece of it can look like a hull's face): the piece is
@@ -182,11 +185,7 @@ fn in_bearing_order(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
 /// pieces that are each short are never joined, so a hull is never joined to a hull; a
 /// hull that close to the end of an obstacle and in line with it is judged with it.
 /// A joined segment keeps every return; `detect`'s own segments are never altered.
-fn join_sparse(
-    segments: Vec<(Vec<Vector2<f64>>, Vec<Vector2<f64>>)>,
-    scan: &LidarScan,
-    params: &PerceptionParams,
-) -> Vec<(Vec<Vector2<f64>>, Vec<Vector2<f64>>)> {
+fn join_sparse(segments: Vec<Piece>, scan: &LidarScan, params: &PerceptionParams) -> Vec<Piece> {
     let increment = scan.angle_increment;
     let sparse = |seg: &[Vector2<f64>]| -> Option<f64> {
         let widest = seg
@@ -221,7 +220,7 @@ fn join_sparse(
         gap <= (1.5 * widest).min(params.hull_length)
             && (turns_corner(a, a.last(), b) || turns_corner(b, b.first(), a))
     };
-    let mut out: Vec<(Vec<Vector2<f64>>, Vec<Vector2<f64>>)> = Vec::with_capacity(segments.len());
+    let mut out: Vec<Piece> = Vec::with_capacity(segments.len());
     for (raw, ordered) in segments {
         if let Some((prev_raw, prev)) = out.last_mut() {
             if continues(prev, &ordered) {
@@ -309,7 +308,7 @@ fn target_fit(
 /// `|p − c| − radius`. Gauss–Newton from the centroid pushed away from the sensor;
 /// None when the points are degenerate (fewer than 2, or the step does not settle).
 pub fn fit_circle(points: &[Vector2<f64>], radius: f64) -> Option<(Vector2<f64>, f64)> {
-    if points.len() < 2 || !(radius > 0.0) {
+    if points.len() < 2 || radius.is_nan() || radius <= 0.0 {
         return None;
     }
     let m = points.iter().sum::<Vector2<f64>>() / points.len() as f64;
@@ -489,7 +488,7 @@ pub fn free_circle(points: &[Vector2<f64>]) -> Option<(Vector2<f64>, f64, f64)> 
     let sol = ata.try_inverse()? * atb;
     let c = Vector2::new(-0.5 * sol.x, -0.5 * sol.y);
     let r2 = c.norm_squared() - sol.z;
-    if !(r2 > 0.0) || !r2.is_finite() {
+    if !r2.is_finite() || r2 <= 0.0 {
         return None;
     }
     let r = r2.sqrt();
