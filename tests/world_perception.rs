@@ -334,3 +334,69 @@ fn no_target_is_reported_when_none_is_expected() {
     assert!(seen.hulls.is_empty());
     assert!(!seen.obstacles.is_empty());
 }
+
+/// A run of the example scenario builds its obstacles and target into the world: the
+/// summary reports the clearance to them and the distance to the target, and the target
+/// moves along its path (0.1 m/s east for 10 s).
+#[test]
+fn a_run_with_obstacles_reports_their_clearance_and_the_target_distance() {
+    struct Nothing;
+    impl formation_sim::Observer for Nothing {}
+    let text = include_str!("../scenarios/variants/obstacles.toml");
+    let mut s = formation_sim::scenario_file::ScenarioFile::parse(text, "obstacles.toml")
+        .and_then(|f| f.into_scenario("obstacles.toml"))
+        .expect("the example loads");
+    s.steps = 200;
+    let summary = formation_sim::run(&s, &mut Nothing).expect("runs");
+    let clearance = summary
+        .min_obstacle_clearance
+        .expect("obstacles in the world");
+    assert!(clearance > 0.0 && clearance.is_finite(), "{clearance}");
+    let distance = summary.target_distance_m.expect("a target in the world");
+    assert!(distance > 10.0 && distance < 60.0, "{distance}");
+    let mut w = formation_sim::world::World::new(&[], &s.hull, &s.drive, s.dt);
+    w.add_target(s.target.as_ref().expect("a target"));
+    for _ in 0..200 {
+        w.step(&[], &[]);
+    }
+    let p = w.target_position().expect("a target");
+    assert!((p - Vector2::new(43.0, 38.0)).norm() < 1e-3, "{p:?}");
+}
+
+/// The simulated lidar sees a cylinder obstacle where it stands: the nearest return is
+/// its distance minus its radius, and `perceive` reports it as obstacle returns only.
+#[test]
+fn the_lidar_sees_a_cylinder_and_perceive_calls_it_an_obstacle() {
+    use formation_sim::world::{Pose2D, World};
+    let scenario = formation_sim::Scenario::new(
+        formation_core::Formation::builtin("defensive", 8.0)
+            .expect("built-in")
+            .expect("valid"),
+    );
+    let pose = Pose2D {
+        x: 0.0,
+        y: 0.0,
+        heading: 0.0,
+    };
+    let mut w = World::new(&[pose], &scenario.hull, &scenario.drive, scenario.dt);
+    w.add_obstacles(&[formation_sim::obstacles::ObstacleSpec::Cylinder {
+        centre: [10.0, 0.0],
+        radius: 1.5,
+    }]);
+    let spec = formation_sim::scenario::LidarSpec {
+        noise_sigma: 0.0,
+        dropout: 0.0,
+        ..formation_sim::scenario::LidarSpec::default()
+    };
+    let mut lidar = formation_sim::lidar::Lidar::new(
+        &spec,
+        formation_sim::seeds::stream(0, formation_sim::seeds::Purpose::Lidar(0)),
+    );
+    let (scan, _) = lidar.scan(&w, 0, &pose);
+    let nearest = scan.ranges.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!((nearest - 8.5).abs() < 1e-3, "{nearest}");
+    let seen = perceive(&scan, &scenario.perception());
+    assert!(seen.hulls.is_empty(), "{:?}", seen.hulls);
+    assert!(seen.target.is_none());
+    assert!(!seen.obstacles.is_empty());
+}
