@@ -4,7 +4,7 @@
 //! Every obstacle is a rectangle or a circle on the ground: a `box` (centre, size, yaw),
 //! a `cylinder` (centre, radius) or a `wall` (a segment `from` → `to` with a thickness,
 //! built as the rectangle around it). The field's obstacles are drawn from the run seed's
-//! own stream ([`Purpose::Obstacles`](crate::seeds::Purpose::Obstacles)), so a scenario
+//! own stream ([`crate::seeds::Purpose::Obstacles`]), so a scenario
 //! without a field draws nothing and replays as before.
 //!
 //! Perception tells an obstacle from a tank by its shape against the known hull size, so

@@ -1,6 +1,6 @@
 //! Telling apart, in one scan, the tank hulls, the target and everything else.
 //!
-//! Each segment of returns ([`segment`](super::segment)) is judged by its shape against
+//! Each segment of returns ([`segment`]) is judged by its shape against
 //! the two shapes a robot knows:
 //!
 //! - **target** (only when [`PerceptionParams::target_radius`] is set): at least 3
