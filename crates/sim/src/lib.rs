@@ -2,11 +2,14 @@
 //!
 //! - [`scenario`]: everything a run is made of (formation, hulls, drive, lidar, radio,
 //!   spawn, law, timing, seed), with validation that names the bad field.
-//! - [`world`]: the rapier2d world of tank hulls (zero gravity, real contacts) and the
-//!   drive model that turns commands into body velocities with limits.
-//! - [`lidar`]: parry ray casts against the *other* hulls, with noise, dropout, bias,
+//! - [`world`]: the rapier2d world of tank hulls, static obstacles and a target (zero
+//!   gravity, real contacts) and the drive model that turns commands into body
+//!   velocities with limits.
+//! - [`lidar`]: parry ray casts against the *other* hulls, the obstacles and the
+//!   target, with noise, dropout, bias,
 //!   and an angular broad-phase so that only beams that can hit are cast.
 //! - [`radio`]: lossy, delayed broadcast of what robots measured.
+//! - [`obstacles`]: static obstacles, a seeded obstacle field and a target, with checks.
 //! - [`odometry`]: each robot's wheel odometry, exact or with seeded errors.
 //! - [`motion_watch`]: whether a team ordered to move kept its shape and went as told.
 //! - [`actor`]: one named OS thread per robot, lockstep over channels.
@@ -32,6 +35,7 @@ pub mod log;
 pub mod log_reader;
 pub mod mcap_walk;
 pub mod motion_watch;
+pub mod obstacles;
 pub mod odometry;
 pub mod profile;
 pub mod radio;

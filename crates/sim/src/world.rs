@@ -4,12 +4,16 @@
 //! for a holonomic robot) is approached at most `max_accel · dt`, the yaw rate is clamped,
 //! and the body's velocity is set before rapier steps. Contacts between hulls are real
 //! rapier contacts; the world counts every new touching pair and never hides one.
+//! Obstacles and the target ([`things`]) are bodies of their own; a hull touching one is
+//! a contact too.
 
 use formation_core::law::DriveCommand;
 use formation_core::nalgebra::Vector2;
 use rapier2d::prelude::*;
 
 use crate::scenario::{DriveKind, DriveSpec, HullSpec};
+
+pub mod things;
 
 /// A tank's ground-truth pose (sim only), world frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -52,6 +56,8 @@ pub struct World {
     dt: f64,
     /// Tanks destroyed: fixed bodies that no command moves.
     wrecked: Vec<bool>,
+    /// Static obstacles and the target (empty without any: nothing else changes).
+    things: things::Things,
 }
 
 impl World {
@@ -91,6 +97,7 @@ impl World {
             contacts: 0,
             dt,
             wrecked: vec![false; n],
+            things: things::Things::default(),
         }
     }
 
@@ -213,8 +220,10 @@ impl World {
             body.set_linvel(v, true);
             body.set_angvel(s.yaw_rate as f32, true);
         }
+        self.move_target_for_next_step();
         self.physics.step();
         self.count_contacts();
+        self.count_thing_contacts();
     }
 
     fn count_contacts(&mut self) {
@@ -234,8 +243,9 @@ impl World {
                     .physics
                     .colliders
                     .get(other)
+                    // Obstacles and the target carry a tag above every tank id.
+                    .filter(|o| o.user_data < n as u128)
                     .map(|o| o.user_data as usize)
-                    .filter(|&j| j < n)
                 else {
                     continue;
                 };
@@ -252,7 +262,7 @@ impl World {
         self.touching = now;
     }
 
-    /// Hull-to-hull contacts started so far.
+    /// Contacts started so far: hull with hull, and hull with an obstacle or the target.
     pub fn contacts(&self) -> u64 {
         self.contacts
     }
