@@ -624,7 +624,19 @@ fn print_summary(r: &RunSummary) {
         });
         println!("  survivors {:?} ({agree}); {reformed}", r.survivors);
     }
-    if let Some(m) = &r.motion {
+    if let Some(m) = r.motion.as_ref().filter(|m| m.on_target) {
+        let reached = m.target_reached_s.map_or("target NOT reached".to_owned(), |t| {
+            format!("target reached at {t:.1} s")
+        });
+        println!(
+            "  moving from {:.1} s: {reached}; at the end the centre is {:.1} m from it, the front {:.1}° off it; max error p99 {:.2}% of S (worst {:.2}%)",
+            m.from_s,
+            m.target_distance_m.unwrap_or(f64::NAN),
+            m.target_off_front_deg.unwrap_or(f64::NAN),
+            100.0 * m.max_error_rel_p99,
+            100.0 * m.max_error_rel_max,
+        );
+    } else if let Some(m) = &r.motion {
         println!(
             "  moving from {:.1} s: {}; max error p99 {:.2}% of S (worst {:.2}%), path {:.1} m of {:.1} m, turned {:.1}° of {:.1}°",
             m.from_s,

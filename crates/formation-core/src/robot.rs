@@ -14,7 +14,7 @@ use crate::{
         motion::{FormationPose, Motion, MotionControl},
     },
     orientation::{self, TurretMode, TurretParams},
-    perception::{Detection, LidarScan, PerceptionParams, detect},
+    perception::{Detection, LidarScan, PerceptionParams, detect, perceive},
 };
 
 /// How the robot moves.
@@ -488,9 +488,18 @@ impl Robot {
             .and_then(|s| s.update(input.tick, &input.inbox, &self.config.formation, ordered));
         self.hear(input.tick, input.inbox);
         probe(Stage::Radio);
-        let detections = detect(&input.scan, &self.config.perception);
-        let target_seen: Option<nalgebra::Vector2<f64>> = None;
-        let obstacle_returns: Vec<nalgebra::Vector2<f64>> = Vec::new();
+        let params = &self.config.perception;
+        let (detections, target_seen, obstacle_returns) =
+            if params.expect_obstacles || params.target_radius.is_some() {
+                let seen = perceive(&input.scan, params);
+                (
+                    seen.hulls,
+                    seen.target.map(|t| t.centre_in_body),
+                    seen.obstacles,
+                )
+            } else {
+                (detect(&input.scan, params), None, Vec::new())
+            };
         probe(Stage::Perception);
         let reports: Vec<&PeerReport> = self.latest.values().map(|h| &*h.report).collect();
         let mut identities = self
@@ -615,7 +624,7 @@ impl Robot {
                 DriveMode::Tracked(limits) => {
                     let mut c = limits.tracked(v);
                     let heading_goal =
-                        pose.and_then(|p| self.motion.aligning_toward(&p, self.config.advance));
+                        pose.and_then(|p| self.motion.aligning_toward(&p));
                     if let Some(direction) = heading_goal {
                         // Setting off: turn onto the direction of travel first.
                         c.yaw_rate = limits.yaw_toward(direction);

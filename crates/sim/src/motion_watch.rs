@@ -57,6 +57,8 @@ pub struct MotionSummary {
     pub turned_deg: f64,
     /// The turn the orders ask for: ∫ patrol_rate dt, degrees, ramped likewise.
     pub commanded_turn_deg: f64,
+    /// Whether the last order to move was an advance on the target.
+    pub on_target: bool,
     /// Under an order to advance on the target: when the team reached it (the first
     /// tick of the held window), s; None if it never did.
     pub target_reached_s: Option<f64>,
@@ -217,6 +219,7 @@ impl MotionWatch {
             commanded_path_m: self.commanded_path_m,
             turned_deg,
             commanded_turn_deg,
+            on_target: self.approach.is_some(),
             target_reached_s: self.reached_tick.map(|t| t as f64 * dt),
             target_distance_m: self.last_target.map(|(d, _)| d),
             target_off_front_deg: self.last_target.map(|(_, a)| a),

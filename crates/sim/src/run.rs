@@ -666,6 +666,13 @@ pub fn run_with(
         let clearance = world.min_clearance();
         let obstacle_clearance = world.min_obstacle_clearance();
         let target_now = world.target_position();
+        if let Some(target) = target_now {
+            let live_ids: Vec<(usize, Vector2<f64>)> = (0..n)
+                .filter(|&i| damage.alive[i])
+                .map(|i| (i, positions[i]))
+                .collect();
+            motion.target(target, &formation, &live_ids, scenario.dt);
+        }
         timing.metrics_s += lap(&mut clock);
         let (outputs, late_failures) = team.collect(tick, timeout);
         newly_failed.extend(late_failures);

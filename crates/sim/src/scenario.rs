@@ -644,6 +644,22 @@ impl Scenario {
             }
             finite("schedule.patrol_rate", o.order.patrol_rate)?;
             finite("schedule.advance", o.order.advance)?;
+            if let Some(a) = &o.order.approach {
+                if self.target.is_none() {
+                    return bad(
+                        "schedule.target_stand_off",
+                        a.stand_off,
+                        "needs a [target] to advance on",
+                    );
+                }
+                if !(a.stand_off.is_finite() && a.stand_off > 0.0) {
+                    return bad(
+                        "schedule.target_stand_off",
+                        a.stand_off,
+                        "must be a finite distance > 0",
+                    );
+                }
+            }
             if o.order.advance.abs() > self.drive.max_speed {
                 return bad(
                     "schedule.advance",
@@ -818,6 +834,7 @@ impl Scenario {
             max_extent: (self.hull.length.hypot(self.hull.width) + 0.5)
                 .max(PerceptionParams::default().max_extent),
             target_radius: self.target.as_ref().map(|t| t.radius),
+            expect_obstacles: !self.obstacles.is_empty() || self.obstacle_field.is_some(),
             // Returns of a hull or the target lie on its shape up to the range noise.
             fit_tolerance: (4.0 * self.lidar.noise_sigma)
                 .max(PerceptionParams::default().fit_tolerance),

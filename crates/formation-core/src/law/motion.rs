@@ -95,20 +95,23 @@ pub struct MotionControl {
     pub change: Motion,
     /// Ticks of turning onto the direction of travel still to go.
     aligning: u32,
-    /// Whether the current advance has had its turn onto the direction of travel.
+    /// Whether the current motion has had its turn onto the direction of travel.
     aligned: bool,
+    /// The motion last commanded.
+    commanded: Motion,
 }
 
 impl MotionControl {
     /// One tick of `period_s` toward the `commanded` motion.
     pub fn update(&mut self, commanded: Motion, period_s: f64) {
-        if commanded.advance == 0.0 && self.now.advance == 0.0 {
+        if commanded.is_still() && self.now.is_still() {
             self.aligned = false;
             self.aligning = 0;
-        } else if !self.aligned && self.now.advance == 0.0 {
+        } else if !self.aligned && self.now.is_still() {
             self.aligned = true;
             self.aligning = (ALIGN_S / period_s).ceil() as u32;
         }
+        self.commanded = commanded;
         let step = |now: f64, goal: f64, rate: f64| {
             let limit = rate * period_s;
             if (goal - now).abs() <= limit {
@@ -122,8 +125,8 @@ impl MotionControl {
             self.aligning -= 1;
         } else {
             self.now.advance = step(self.now.advance, commanded.advance, ADVANCE_ACCEL);
+            self.now.turn_rate = step(self.now.turn_rate, commanded.turn_rate, TURN_ACCEL);
         }
-        self.now.turn_rate = step(self.now.turn_rate, commanded.turn_rate, TURN_ACCEL);
         self.change = Motion {
             advance: (self.now.advance - before.advance) / period_s,
             turn_rate: (self.now.turn_rate - before.turn_rate) / period_s,
@@ -149,13 +152,11 @@ impl MotionControl {
     }
 
     /// While the hulls turn onto the direction of travel: that direction, in the body
-    /// frame (the formation's forward axis, or its back when it is to back).
-    pub fn aligning_toward(
-        &self,
-        pose: &FormationPose,
-        commanded_advance: f64,
-    ) -> Option<Vector2<f64>> {
-        (self.aligning > 0).then(|| pose.forward_in_body() * commanded_advance.signum())
+    /// frame (my share of the commanded motion: along the forward axis for an advance,
+    /// the tangent for a turn in place).
+    pub fn aligning_toward(&self, pose: &FormationPose) -> Option<Vector2<f64>> {
+        let course = self.commanded.velocity_in_body(pose);
+        (self.aligning > 0 && course.norm() > 1e-9).then_some(course)
     }
 }
 
@@ -199,16 +200,16 @@ mod tests {
         let ticks = |s: f64| (s / 0.05f64).round() as usize;
         for _ in 0..ticks(ALIGN_S) {
             m.update(goal, 0.05);
-            assert_eq!(m.now.advance, 0.0);
+            assert_eq!(m.now, Motion::default());
         }
-        // The turn rate ramps from the order on: 0.05 rad/s in 5 s at 0.01 rad/s².
-        assert!((m.now.turn_rate + 0.05).abs() < 1e-12);
-        assert!(m.aligning_toward(&pose, 1.0).is_none());
+        assert_eq!(m.now.turn_rate, 0.0);
+        assert!(m.aligning_toward(&pose).is_none());
         for _ in 0..ticks(5.0) {
             m.update(goal, 0.05);
         }
-        // 5 s at 0.1 m/s²: half the speed.
+        // 5 s at 0.1 m/s² and 0.01 rad/s²: half the speed, the whole turn rate.
         assert!((m.now.advance - 0.5).abs() < 1e-9, "{m:?}");
+        assert!((m.now.turn_rate + 0.05).abs() < 1e-12);
         for _ in 0..ticks(10.0) {
             m.update(goal, 0.05);
         }
@@ -221,7 +222,7 @@ mod tests {
             },
             0.05,
         );
-        assert!(m.now.advance < 1.0 && m.aligning_toward(&pose, 0.5).is_none());
+        assert!(m.now.advance < 1.0 && m.aligning_toward(&pose).is_none());
     }
 
     #[test]
@@ -268,7 +269,7 @@ mod tests {
     }
 
     #[test]
-    fn while_aligning_a_team_to_back_faces_its_back() {
+    fn while_aligning_a_team_to_back_faces_its_back_and_one_to_turn_the_tangent() {
         let mut m = MotionControl::default();
         m.update(
             Motion {
@@ -279,11 +280,20 @@ mod tests {
         );
         let pose = FormationPose {
             rotation: (1.0, 0.0),
-            centre_in_body: Vector2::zeros(),
+            centre_in_body: Vector2::new(-5.0, 0.0),
         };
-        assert_eq!(
-            m.aligning_toward(&pose, -1.0),
-            Some(Vector2::new(0.0, -1.0))
+        assert_eq!(m.aligning_toward(&pose), Some(Vector2::new(0.0, -1.0)));
+        // Turning in place about a centre 5 m behind me: my course is to my left.
+        let mut m = MotionControl::default();
+        m.update(
+            Motion {
+                advance: 0.0,
+                turn_rate: 0.1,
+            },
+            0.05,
         );
+        let course = m.aligning_toward(&pose).unwrap();
+        assert!(course.x.abs() < 1e-12 && course.y > 0.0, "{course:?}");
+        assert_eq!(m.now, Motion::default());
     }
 }

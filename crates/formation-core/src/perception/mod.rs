@@ -101,6 +101,11 @@ pub struct PerceptionParams {
     /// Largest RMS distance of a segment's returns to the hull rectangle or the target
     /// circle for [`perceive`] to take it for that shape, m (a few range-noise σ).
     pub fit_tolerance: f64,
+    /// Whether the world may hold obstacles. A robot that expects neither obstacles nor a
+    /// target takes every segment of hull size for a hull ([`detect`], with which every
+    /// result in a world of tanks only was measured); otherwise it tells hulls, the
+    /// target and obstacles apart ([`perceive`]).
+    pub expect_obstacles: bool,
 }
 
 impl Default for PerceptionParams {
@@ -115,6 +120,7 @@ impl Default for PerceptionParams {
             mount: Mount::default(),
             target_radius: None,
             fit_tolerance: 0.1,
+            expect_obstacles: false,
         }
     }
 }
