@@ -241,7 +241,11 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             }
             let progress = Progress::new(!quiet && std::io::stderr().is_terminal(), s.steps);
             // Only `--plot` keeps anything per tick (a decimated record).
-            let mut recorder = plot.as_ref().map(|_| plot::PlotRecorder::default());
+            let mut recorder = plot
+                .as_ref()
+                .map(|_| plot::PlotRecorder::for_world(&s))
+                .transpose()
+                .map_err(|e| Failure::BadInput(anyhow::anyhow!(formation_sim::scenario::describe(&e))))?;
             let mut observers = (logger, (progress, &mut recorder));
             // After the logger thread started, so that it alone may use another core.
             if pin {

@@ -1,13 +1,14 @@
 //! `--plot`: an SVG of a run like the source report's figures: every tank's trajectory
 //! from spawn to final pose (hull heading and turret drawn), the target shape aligned on
-//! the final positions, and panels of max distance error and V over time. plotters' SVG
+//! the final positions, the obstacles and the target's path, and panels of max distance
+//! error and V over time. plotters' SVG
 //! backend writes text as SVG `<text>`, so no system fonts are needed.
 
 use std::path::Path;
 
 use anyhow::Context;
 use formation_core::Formation;
-use formation_sim::{Observer, TickRecord, run::Event};
+use formation_sim::{Observer, TickRecord, obstacles::Footprint, run::Event};
 use plotters::prelude::*;
 
 /// Samples of the time series and tracks the recorder keeps at most: when full, every
@@ -26,11 +27,31 @@ pub struct PlotRecorder {
     last_turrets: Vec<f64>,
     /// The formation of the last scheduled order, if any was sent.
     pub last_formation: Option<Formation>,
+    /// The world's static obstacles, drawn as they are (set before the run).
+    pub obstacles: Vec<Footprint>,
+    /// The target's radius, m (set before the run; None: no target).
+    pub target_radius: Option<f64>,
+    /// The target's centre at each kept sample.
+    target_track: Vec<(f64, f64)>,
     /// Ticks per kept sample (a power of two; 0 before the first tick).
     stride: u64,
 }
 
 impl PlotRecorder {
+    /// A recorder for a run of `scenario`, which knows its obstacles and target.
+    pub fn for_world(
+        scenario: &formation_sim::Scenario,
+    ) -> Result<Self, formation_core::FormationError> {
+        Ok(Self {
+            obstacles: formation_sim::obstacles::obstacles_of(scenario)?
+                .iter()
+                .map(|o| o.footprint())
+                .collect(),
+            target_radius: scenario.target.as_ref().map(|t| t.radius),
+            ..Self::default()
+        })
+    }
+
     /// Keep every other sample and double the stride.
     fn halve(&mut self) {
         fn every_other<T: Copy>(v: &mut Vec<T>) {
@@ -40,6 +61,7 @@ impl PlotRecorder {
         every_other(&mut self.times);
         every_other(&mut self.max_error);
         every_other(&mut self.lyapunov);
+        every_other(&mut self.target_track);
         self.tracks.iter_mut().for_each(every_other);
         self.stride *= 2;
     }
@@ -68,6 +90,9 @@ impl Observer for PlotRecorder {
         for (track, p) in self.tracks.iter_mut().zip(r.poses) {
             track.push((p.x, p.y));
         }
+        if let Some(t) = r.target {
+            self.target_track.push((t.x, t.y));
+        }
     }
     fn on_event(&mut self, event: &Event) {
         if let Event::OrderSent { order, .. } = event {
@@ -75,6 +100,9 @@ impl Observer for PlotRecorder {
         }
     }
 }
+
+const OBSTACLE_COLOUR: RGBColor = RGBColor(150, 150, 150);
+const TARGET_COLOUR: RGBColor = RGBColor(200, 0, 0);
 
 const COLOURS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
@@ -141,6 +169,12 @@ fn draw(
         };
         (Swatch::Line(COLOURS[i % colours]), label)
     }));
+    if !rec.obstacles.is_empty() {
+        entries.push((Swatch::Block, "obstacle".to_owned()));
+    }
+    if rec.target_radius.is_some() {
+        entries.push((Swatch::Ring(TARGET_COLOUR), "target (and its path)".to_owned()));
+    }
     entries.push((Swatch::Cross, "start".to_owned()));
     entries.push((Swatch::Triangle, "final pose, hull heading".to_owned()));
     entries.push((Swatch::Turret, "turret".to_owned()));
@@ -150,7 +184,13 @@ fn draw(
     draw_legend(&legend, &entries)?;
 
     // Trajectories, with equal axis scales.
-    let all: Vec<(f64, f64)> = rec.tracks.iter().flatten().copied().collect();
+    let all: Vec<(f64, f64)> = rec
+        .tracks
+        .iter()
+        .flatten()
+        .chain(&rec.target_track)
+        .copied()
+        .collect();
     let (mut x0, mut x1, mut y0, mut y1) = all.iter().fold(
         (
             f64::INFINITY,
@@ -179,6 +219,43 @@ fn draw(
         .x_desc("x (m)")
         .y_desc("y (m)")
         .draw()?;
+
+    for obstacle in &rec.obstacles {
+        let outline: Vec<(f64, f64)> = match *obstacle {
+            Footprint::Rectangle { centre, half, yaw } => {
+                let (s, c) = yaw.sin_cos();
+                [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)]
+                    .iter()
+                    .map(|(a, b)| {
+                        let (x, y) = (a * half[0], b * half[1]);
+                        (centre.x + c * x - s * y, centre.y + s * x + c * y)
+                    })
+                    .collect()
+            }
+            Footprint::Circle { centre, radius } => (0..24)
+                .map(|k| {
+                    let a = k as f64 * std::f64::consts::TAU / 24.0;
+                    (centre.x + radius * a.cos(), centre.y + radius * a.sin())
+                })
+                .collect(),
+        };
+        chart.draw_series([Polygon::new(outline, OBSTACLE_COLOUR.filled())])?;
+    }
+    if let Some(radius) = rec.target_radius {
+        chart.draw_series(LineSeries::new(
+            rec.target_track.iter().copied(),
+            TARGET_COLOUR.stroke_width(1),
+        ))?;
+        if let Some(&(x, y)) = rec.target_track.last() {
+            let outline: Vec<(f64, f64)> = (0..24)
+                .map(|k| {
+                    let a = k as f64 * std::f64::consts::TAU / 24.0;
+                    (x + radius * a.cos(), y + radius * a.sin())
+                })
+                .collect();
+            chart.draw_series([Polygon::new(outline, TARGET_COLOUR.filled())])?;
+        }
+    }
 
     // Target shape, aligned (same labels, best rotation) on the final positions.
     if rec.last_poses.len() == formation.len() {
@@ -285,6 +362,8 @@ enum Swatch {
     Triangle,
     /// A turret direction.
     Turret,
+    /// An obstacle.
+    Block,
 }
 
 const LEGEND_COLUMN_PX: u32 = 190;
@@ -320,6 +399,10 @@ fn draw_legend(
             Swatch::Turret => area.draw(&PathElement::new(
                 [(x, y), (x + 20, y)],
                 BLACK.stroke_width(1),
+            ))?,
+            Swatch::Block => area.draw(&Rectangle::new(
+                [(x + 4, y - 6), (x + 16, y + 6)],
+                OBSTACLE_COLOUR.filled(),
             ))?,
         }
         area.draw(&Text::new(

@@ -7,7 +7,7 @@ use formation_sim::{Scenario, scenario_file::ScenarioFile};
 use crate::ScenarioArgs;
 
 /// Built-in scenarios: the files of `scenarios/`, so that a user copies one and edits it.
-pub const BUILTINS: [(&str, &str); 12] = [
+pub const BUILTINS: [(&str, &str); 13] = [
     (
         "defensive",
         include_str!("../../../scenarios/defensive.toml"),
@@ -32,6 +32,7 @@ pub const BUILTINS: [(&str, &str); 12] = [
     ("damaged", include_str!("../../../scenarios/damaged.toml")),
     ("jammed", include_str!("../../../scenarios/jammed.toml")),
     ("advance", include_str!("../../../scenarios/advance.toml")),
+    ("assault", include_str!("../../../scenarios/assault.toml")),
 ];
 
 /// The scenario a user asked for, validated.
