@@ -143,3 +143,85 @@ fn a_16_tank_grid_advances_and_turns_as_one_body() {
     assert_eq!(r.contacts, 0);
     assert!(m.carried_out, "{m:?}");
 }
+
+/// The last tick's poses, turrets and the target (ground truth).
+#[derive(Default)]
+struct LastTick {
+    poses: Vec<(Vector2<f64>, f64)>,
+    turrets: Vec<f64>,
+    target: Option<Vector2<f64>>,
+}
+
+impl Observer for LastTick {
+    fn on_tick(&mut self, r: &TickRecord<'_>) {
+        self.poses = r.poses.iter().map(|p| (p.position(), p.heading)).collect();
+        self.turrets = r.turrets.to_vec();
+        self.target = r.target;
+    }
+}
+
+fn scenario_file(path: &str, seed: u64) -> Scenario {
+    let path = format!("{}/../{path}", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).expect("the scenario file is in the repository");
+    let mut file = formation_sim::scenario_file::ScenarioFile::parse(&text, &path)
+        .expect("the scenario file parses");
+    file.seed = Some(seed);
+    file.into_scenario(&path)
+        .expect("the scenario file is valid")
+}
+
+/// `scenarios/variants/target_open.toml`: the trapezium, formed, is ordered to advance on
+/// a target 135–165 m away that none of it may see yet; it finds the target with its
+/// lidar, shares it by radio, and stops with its centre 25 m from the target (within 2 m)
+/// and its front facing it (within 5°), held 5 s, with no contact; every turret points
+/// at the target (offensive mode) within 5°.
+#[test]
+fn a_formation_advances_on_the_target_it_finds_and_faces_it_turrets_on_it() {
+    for seed in [1, 2] {
+        let s = scenario_file("scenarios/variants/target_open.toml", seed);
+        let mut last = LastTick::default();
+        let r = run(&s, &mut last).expect("a valid scenario runs");
+        let m = r.motion.expect("the team was ordered to move");
+        println!("seed {seed}: {m:?}");
+        assert_eq!(r.contacts, 0, "seed {seed}");
+        assert!(m.on_target && m.carried_out, "seed {seed}: {m:?}");
+        let target = last.target.expect("the world has a target");
+        for (i, ((p, heading), turret)) in last.poses.iter().zip(&last.turrets).enumerate() {
+            let to = target - p;
+            let aim = heading + turret;
+            let off = (to.y.atan2(to.x) - aim)
+                .sin()
+                .atan2((to.y.atan2(to.x) - aim).cos());
+            assert!(
+                off.abs().to_degrees() < 5.0,
+                "seed {seed}: robot {i}'s turret is {:.1}° off the target",
+                off.to_degrees()
+            );
+        }
+    }
+}
+
+/// The built-in `assault` for one fixed seed (1) that its sweep counts as a success: the
+/// trapezium reaches the target through the obstacle field, with no contact with a tank,
+/// an obstacle or the target. The sweep's rate over seeds is in the README; this guards
+/// the whole chain (perception of obstacles and target, the radio, the approach, the
+/// obstacle barrier) against breaking.
+#[test]
+fn the_assault_reaches_the_target_through_the_obstacle_field_for_a_fixed_seed() {
+    let path = format!("{}/../scenarios/assault.toml", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).expect("the built-in is in the repository");
+    let mut file = formation_sim::scenario_file::ScenarioFile::parse(&text, &path)
+        .expect("the built-in parses");
+    file.seed = Some(1);
+    let s = file.into_scenario(&path).expect("the built-in is valid");
+    let r = run(&s, &mut formation_sim::run::NoObserver).expect("a valid scenario runs");
+    let m = r.motion.expect("the team was ordered to move");
+    println!("{m:?}, obstacle clearance {:?}", r.min_obstacle_clearance);
+    assert_eq!(r.contacts, 0);
+    assert!(m.carried_out, "{m:?}");
+    assert!(
+        r.min_obstacle_clearance.is_some_and(|c| c > 0.1),
+        "{:?}",
+        r.min_obstacle_clearance
+    );
+}

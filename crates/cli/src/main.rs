@@ -245,7 +245,9 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                 .as_ref()
                 .map(|_| plot::PlotRecorder::for_world(&s))
                 .transpose()
-                .map_err(|e| Failure::BadInput(anyhow::anyhow!(formation_sim::scenario::describe(&e))))?;
+                .map_err(|e| {
+                    Failure::BadInput(anyhow::anyhow!(formation_sim::scenario::describe(&e)))
+                })?;
             let mut observers = (logger, (progress, &mut recorder));
             // After the logger thread started, so that it alone may use another core.
             if pin {
@@ -629,9 +631,11 @@ fn print_summary(r: &RunSummary) {
         println!("  survivors {:?} ({agree}); {reformed}", r.survivors);
     }
     if let Some(m) = r.motion.as_ref().filter(|m| m.on_target) {
-        let reached = m.target_reached_s.map_or("target NOT reached".to_owned(), |t| {
-            format!("target reached at {t:.1} s")
-        });
+        let reached = m
+            .target_reached_s
+            .map_or("target NOT reached".to_owned(), |t| {
+                format!("target reached at {t:.1} s")
+            });
         println!(
             "  moving from {:.1} s: {reached}; at the end the centre is {:.1} m from it, the front {:.1}° off it; max error p99 {:.2}% of S (worst {:.2}%)",
             m.from_s,

@@ -173,7 +173,10 @@ fn draw(
         entries.push((Swatch::Block, "obstacle".to_owned()));
     }
     if rec.target_radius.is_some() {
-        entries.push((Swatch::Ring(TARGET_COLOUR), "target (and its path)".to_owned()));
+        entries.push((
+            Swatch::Ring(TARGET_COLOUR),
+            "target (and its path)".to_owned(),
+        ));
     }
     entries.push((Swatch::Cross, "start".to_owned()));
     entries.push((Swatch::Triangle, "final pose, hull heading".to_owned()));

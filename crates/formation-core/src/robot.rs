@@ -623,8 +623,7 @@ impl Robot {
             match &self.config.drive {
                 DriveMode::Tracked(limits) => {
                     let mut c = limits.tracked(v);
-                    let heading_goal =
-                        pose.and_then(|p| self.motion.aligning_toward(&p));
+                    let heading_goal = pose.and_then(|p| self.motion.aligning_toward(&p));
                     if let Some(direction) = heading_goal {
                         // Setting off: turn onto the direction of travel first.
                         c.yaw_rate = limits.yaw_toward(direction);
