@@ -549,6 +549,9 @@ fn print_inspection(file: &std::path::Path, r: &formation_sim::log_reader::Inspe
             e.shape_error,
             e.lyapunov
         );
+        if let Some(d) = e.target_distance_m {
+            println!("  final distance from the team's centre to the target: {d:.2} m");
+        }
     }
     if r.chunks_dropped > 0 || !r.finished {
         println!(

@@ -20,7 +20,7 @@
 //! | `/robot_{i}/command` | JSON | its desired velocity, drive command, identities |
 //! | `/scene` | `foxglove.SceneUpdate` | hulls, turrets, formation edges coloured by error |
 //! | `/metrics` | JSON | V, max/RMS distance error, shape error, contacts, clearance |
-//! | `/ground_truth` | JSON | poses of every robot (what `formation inspect` recomputes from) |
+//! | `/ground_truth` | JSON | poses of every robot and turret, the target's centre if any (what `formation inspect` recomputes from) |
 //! | `/log` | `foxglove.Log` | events: converged, contact, robot failed, order sent, tank destroyed, a robot's survivor set changed |
 //!
 //! The file's metadata record `formation` holds the target distances, edges and scale.
@@ -330,7 +330,8 @@ const JSON_METRICS_SCHEMA: &str = r#"{"type":"object","properties":{
 const JSON_TRUTH_SCHEMA: &str = r#"{"type":"object","properties":{
 "tick":{"type":"integer","minimum":0},
 "poses":{"type":"array","description":"ground-truth pose of every robot, in id order","items":{"type":"object","properties":{"x":{"type":"number","description":"m, world frame"},"y":{"type":"number","description":"m, world frame"},"heading":{"type":"number","description":"rad, world frame"}}}},
-"turrets":{"type":"array","description":"turret angle of every robot relative to its hull, rad","items":{"type":"number"}}}}"#;
+"turrets":{"type":"array","description":"turret angle of every robot relative to its hull, rad","items":{"type":"number"}},
+"target":{"type":"object","description":"ground-truth centre of the target (absent without one)","properties":{"x":{"type":"number","description":"m, world frame"},"y":{"type":"number","description":"m, world frame"}}}}}"#;
 
 /// Every JSON schema the logger writes, by schema name (for tests and tools).
 pub const JSON_SCHEMAS: [(&str, &str); 3] = [
@@ -957,7 +958,7 @@ fn encode_tick(enc: &TickEncoder, r: &TickData, emit: &mut dyn FnMut(u16, u64, V
         metrics["shape_error"] = json!(shape);
     }
     json_message(emit, ch.metrics, t, &metrics);
-    let truth = json!({
+    let mut truth = json!({
         "tick": r.tick,
         "poses": r
             .poses
@@ -966,6 +967,9 @@ fn encode_tick(enc: &TickEncoder, r: &TickData, emit: &mut dyn FnMut(u16, u64, V
             .collect::<Vec<_>>(),
         "turrets": r.turrets,
     });
+    if let Some(target) = r.target {
+        truth["target"] = json!({"x": target.x, "y": target.y});
+    }
     json_message(emit, ch.ground_truth, t, &truth);
 }
 

@@ -44,6 +44,9 @@ pub struct FinalErrors {
     pub shape_error: f64,
     /// Shape error / S.
     pub shape_error_rel: f64,
+    /// Distance from the centroid of the judged robots to the target's centre, m (None:
+    /// the log has no target).
+    pub target_distance_m: Option<f64>,
 }
 
 /// What `formation inspect` reports. Stable, snake_case.
@@ -300,5 +303,12 @@ fn recompute(
         rms_error: e.rms_error,
         shape_error: shape,
         shape_error_rel: shape / f.scale(),
+        target_distance_m: truth["target"]["x"]
+            .as_f64()
+            .zip(truth["target"]["y"].as_f64())
+            .map(|(x, y)| {
+                let centre = positions.iter().sum::<Vector2<f64>>() / positions.len() as f64;
+                (Vector2::new(x, y) - centre).norm()
+            }),
     })
 }
