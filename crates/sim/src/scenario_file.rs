@@ -563,3 +563,44 @@ fn with_index(s: &Scenario, e: &formation_core::FormationError) -> String {
     }
     crate::scenario::describe(e)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(extra: &str) -> Result<Scenario, String> {
+        let text = format!("[formation]\nbuiltin = \"defensive\"\n{extra}");
+        ScenarioFile::parse(&text, "t.toml")
+            .and_then(|f| f.into_scenario("t.toml"))
+            .map_err(|e| e.to_string())
+    }
+
+    /// An order to move without `formation` keeps the formation in force; the moving
+    /// fields are checked where they are given, each error naming file, field and value.
+    #[test]
+    fn orders_to_move_keep_the_formation_and_bad_ones_name_their_field() {
+        let s = load("[[schedule]]\nat_s = 10.0\nadvance = 1.0\npatrol_rate = 0.05\n")
+            .expect("an order to move");
+        let order = &s.schedule[0].order;
+        assert_eq!(order.formation, s.formation);
+        assert_eq!((order.advance, order.patrol_rate), (1.0, 0.05));
+        let e = load("[[schedule]]\nat_s = 10.0\nadvance = 3.0\n").expect_err("too fast");
+        assert!(
+            e.contains("t.toml") && e.contains("schedule.advance") && e.contains('3'),
+            "{e}"
+        );
+        let e = load("[[schedule]]\nat_s = 10.0\nadvance = 1.0\ntarget_stand_off = 20.0\n")
+            .expect_err("no target");
+        assert!(
+            e.contains("schedule.target_stand_off") && e.contains("[target]"),
+            "{e}"
+        );
+        let e = load(
+            "[target]\nposition = [80.0, 0.0]\n[[schedule]]\nat_s = 10.0\ntarget_stand_off = 20.0\n",
+        )
+        .expect_err("no speed");
+        assert!(e.contains("schedule[0].advance"), "{e}");
+        let e = load("[[schedule]]\nat_s = 10.0\n").expect_err("an empty entry");
+        assert!(e.contains("schedule[0]"), "{e}");
+    }
+}
