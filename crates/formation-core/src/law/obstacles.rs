@@ -74,13 +74,16 @@ mod tests {
     }
 
     #[test]
-    fn heading_straight_at_a_wall_a_robot_slides_along_it_and_never_closes_within_reach() {
-        let wall = [Vector2::new(2.0, 0.0)];
-        let v = avoid(Vector2::new(1.0, 0.0), &wall, 1.8);
-        // Nothing left toward the wall, the rest turned to the right.
-        assert!(v.x <= 1e-12 && v.y < -0.5, "{v:?}");
-        // Far from it, nothing changes.
-        let v = avoid(Vector2::new(1.0, 0.0), &[Vector2::new(10.0, 0.0)], 1.8);
-        assert_eq!(v, Vector2::new(1.0, 0.0));
+    fn heading_straight_at_a_wall_a_robot_turns_right_along_it_and_stops_closing_at_the_distance() {
+        let v = Vector2::new(1.0, 0.0);
+        // At the obstacle distance, nothing toward the wall is left; it goes right instead.
+        let at = avoid(v, &[Vector2::new(1.8, 0.0)], 1.8);
+        assert!(at.x.abs() < 1e-12 && (at.y + 1.0).abs() < 1e-12, "{at:?}");
+        // Half way through the slide margin, half of it.
+        let half = avoid(v, &[Vector2::new(1.8 + 0.5 * SLIDE_MARGIN, 0.0)], 1.8);
+        assert!((half - Vector2::new(0.5, -0.5)).norm() < 1e-12, "{half:?}");
+        // Beyond the margin, nothing changes.
+        let far = avoid(v, &[Vector2::new(10.0, 0.0)], 1.8);
+        assert_eq!(far, v);
     }
 }
