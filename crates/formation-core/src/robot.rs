@@ -240,6 +240,10 @@ pub struct Robot {
     approach_motion: Motion,
 }
 
+/// A robot turns its hull onto its course before the team sets off (see
+/// [`crate::law::motion`]) only while it stands within this fraction of S of its slot.
+pub const ALIGN_IN_PLACE: f64 = 0.05;
+
 /// Ticks a robot keeps driving to its last slot after losing sight of every named
 /// robot (20 s at 20 Hz).
 pub const SLOT_MEMORY_TICKS: u32 = 400;
@@ -623,7 +627,12 @@ impl Robot {
             match &self.config.drive {
                 DriveMode::Tracked(limits) => {
                     let mut c = limits.tracked(v);
-                    let heading_goal = pose.and_then(|p| self.motion.aligning_toward(&p));
+                    // Only a robot at its slot turns onto its course: one still forming
+                    // (a patrol ordered from the start) steers by its law.
+                    let in_place = slot.is_some_and(|s| s.norm() < ALIGN_IN_PLACE * f.scale());
+                    let heading_goal = pose
+                        .filter(|_| in_place)
+                        .and_then(|p| self.motion.aligning_toward(&p));
                     if let Some(direction) = heading_goal {
                         // Setting off: turn onto the direction of travel first.
                         c.yaw_rate = limits.yaw_toward(direction);
