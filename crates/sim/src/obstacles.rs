@@ -613,14 +613,7 @@ pub fn parry_shape(f: &Footprint) -> (Box<dyn parry2d::shape::Shape>, parry2d::m
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scenario_file::ScenarioFile;
-
-    fn load(extra: &str) -> Result<Scenario, String> {
-        let text = format!("[formation]\nbuiltin = \"defensive\"\n{extra}");
-        ScenarioFile::parse(&text, "t.toml")
-            .and_then(|f| f.into_scenario("t.toml"))
-            .map_err(|e| e.to_string())
-    }
+    use crate::scenario_file::{ScenarioFile, tests::load};
 
     /// The example file parses, its field draws 12 obstacles clear of the spawn box and
     /// the target, and the same seed draws the same field.

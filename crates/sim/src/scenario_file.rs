@@ -565,10 +565,11 @@ fn with_index(s: &Scenario, e: &formation_core::FormationError) -> String {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn load(extra: &str) -> Result<Scenario, String> {
+    /// The defensive square with `extra` appended, built as file `t.toml`.
+    pub(crate) fn load(extra: &str) -> Result<Scenario, String> {
         let text = format!("[formation]\nbuiltin = \"defensive\"\n{extra}");
         ScenarioFile::parse(&text, "t.toml")
             .and_then(|f| f.into_scenario("t.toml"))

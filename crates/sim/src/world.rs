@@ -222,13 +222,16 @@ impl World {
         }
         self.move_target_for_next_step();
         self.physics.step();
-        self.count_contacts();
-        self.count_thing_contacts();
+        // One walk of the narrow phase serves hull pairs and hull–thing pairs alike.
+        let touching = self.touching_tags();
+        self.count_contacts(&touching);
+        self.count_thing_contacts(&touching);
     }
 
-    fn count_contacts(&mut self) {
-        let n = self.len();
-        let mut now = Vec::new();
+    /// Every (hull, collider tag) in active contact now: a tag below the team size is a
+    /// hull's id; obstacles and the target carry tags above every tank id.
+    fn touching_tags(&self) -> Vec<(usize, u128)> {
+        let mut out = Vec::new();
         for (i, &c) in self.colliders.iter().enumerate() {
             for pair in self.physics.narrow_phase.contact_pairs_with(c) {
                 if !pair.has_any_active_contact() {
@@ -239,27 +242,35 @@ impl World {
                 } else {
                     pair.collider1
                 };
-                let Some(j) = self
-                    .physics
-                    .colliders
-                    .get(other)
-                    // Obstacles and the target carry a tag above every tank id.
-                    .filter(|o| o.user_data < n as u128)
-                    .map(|o| o.user_data as usize)
-                else {
-                    continue;
-                };
-                now.push((i.min(j), i.max(j)));
+                if let Some(o) = self.physics.colliders.get(other) {
+                    out.push((i, o.user_data));
+                }
             }
         }
+        out
+    }
+
+    fn count_contacts(&mut self, touching: &[(usize, u128)]) {
+        let n = self.len();
+        let now: Vec<(usize, usize)> = touching
+            .iter()
+            .filter(|(_, tag)| *tag < n as u128)
+            .map(|&(i, tag)| (i.min(tag as usize), i.max(tag as usize)))
+            .collect();
+        let before = std::mem::take(&mut self.touching);
+        self.touching = self.count_started(now, &before);
+    }
+
+    /// `now` sorted and deduplicated, after counting in `contacts` each pair of it not
+    /// in `before` (sorted): the contacts that started this tick.
+    fn count_started<T: Ord>(&mut self, mut now: Vec<T>, before: &[T]) -> Vec<T> {
         now.sort_unstable();
         now.dedup();
-        for pair in &now {
-            if self.touching.binary_search(pair).is_err() {
-                self.contacts += 1;
-            }
-        }
-        self.touching = now;
+        self.contacts += now
+            .iter()
+            .filter(|pair| before.binary_search(pair).is_err())
+            .count() as u64;
+        now
     }
 
     /// Contacts started so far: hull with hull, and hull with an obstacle or the target.

@@ -155,39 +155,17 @@ impl World {
         self.physics.bodies[*b].set_next_kinematic_translation(Vector::new(p.x as f32, p.y as f32));
     }
 
-    pub(super) fn count_thing_contacts(&mut self) {
+    /// `touching`: every (hull, collider tag) in active contact now.
+    pub(super) fn count_thing_contacts(&mut self, touching: &[(usize, u128)]) {
         if !self.has_things() {
             return;
         }
-        let mut now = Vec::new();
-        for (i, &c) in self.colliders.iter().enumerate() {
-            for pair in self.physics.narrow_phase.contact_pairs_with(c) {
-                if !pair.has_any_active_contact() {
-                    continue;
-                }
-                let other = if pair.collider1 == c {
-                    pair.collider2
-                } else {
-                    pair.collider1
-                };
-                if let Some(thing) = self
-                    .physics
-                    .colliders
-                    .get(other)
-                    .and_then(|o| Thing::from_tag(o.user_data))
-                {
-                    now.push((i, thing));
-                }
-            }
-        }
-        now.sort_unstable();
-        now.dedup();
-        for pair in &now {
-            if self.things.touching.binary_search(pair).is_err() {
-                self.contacts += 1;
-            }
-        }
-        self.things.touching = now;
+        let now: Vec<(usize, Thing)> = touching
+            .iter()
+            .filter_map(|&(i, tag)| Thing::from_tag(tag).map(|thing| (i, thing)))
+            .collect();
+        let before = std::mem::take(&mut self.things.touching);
+        self.things.touching = self.count_started(now, &before);
     }
 
     /// Pairs (tank, obstacle or target) touching now.
