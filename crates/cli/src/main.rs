@@ -9,6 +9,7 @@ mod plot;
 mod scale;
 mod scenarios;
 mod sweep;
+mod zenoh_cmd;
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -19,7 +20,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use formation_core::law::Law;
-use formation_sim::{Observer, RunSummary, TickRecord, log::McapLogger, run::run_with};
+use formation_sim::{Observer, RunSummary, TickRecord, log::McapLogger};
 
 /// Decentralized, lidar-only formation control: run, sweep, check, benchmark.
 #[derive(Parser)]
@@ -81,7 +82,12 @@ enum Command {
         /// Simulated seconds per wall-clock second in the live view.
         #[arg(long, default_value_t = 1.0, requires = "live")]
         live_speed: f64,
+        #[command(flatten)]
+        transport: zenoh_cmd::TransportArgs,
     },
+    /// Run one robot's brain as its own process, a client of a `run --transport zenoh`
+    /// world at ENDPOINT; it ends when the world stops it or goes away.
+    Robot(zenoh_cmd::RobotArgs),
     /// Run many seeds in parallel and report success rate and failure modes.
     Sweep {
         #[command(flatten)]
@@ -210,6 +216,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             quiet,
             live,
             live_speed,
+            transport,
         } => {
             let s = scenarios::build(&scenario).map_err(Failure::BadInput)?;
             let out = out.unwrap_or_else(|| {
@@ -253,12 +260,12 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             if pin {
                 formation_sim::actor::pin_current_thread(0);
             }
-            let result = run_with(&s, &mut observers, &stop, None);
+            let result = zenoh_cmd::run(&s, &mut observers, &stop, &transport);
             let (logger, (progress, _)) = observers;
             progress.finish();
             // The log is finished whether or not the run succeeded: nothing logged is lost.
             let log_path = logger.finish();
-            let r = result.map_err(|e| Failure::Run(e.into()))?;
+            let r = result?;
             let log_path = log_path.map_err(|e| Failure::Run(e.into()))?;
             if let Some(path) = &summary {
                 let json = serde_json::to_string_pretty(&r).map_err(|e| Failure::Run(e.into()))?;
@@ -317,6 +324,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             }
         }
         Command::Recover { input, output } => recover(&input, &output),
+        Command::Robot(args) => zenoh_cmd::robot(&args),
         Command::Sweep {
             scenario,
             seeds,

@@ -72,6 +72,7 @@ pub struct PeerReport {
 /// How the robot moved during the last tick, in its previous body frame, as its own
 /// odometry measured it (whatever errors that odometry has).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct EgoMotion {
     /// Translation, m, in the previous body frame.
     pub translation: Vector2<f64>,

@@ -50,6 +50,7 @@ pub enum EdgeEstimate {
 
 /// Everything a robot is configured with before it starts.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct RobotConfig {
     /// Its own identity.
     pub id: RobotId,
@@ -128,6 +129,7 @@ impl RobotConfig {
 /// A command from the operator, received over the radio: hold another formation (robot
 /// i takes vertex i of it), patrol at another rate, point the turrets another way.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Order {
     /// The formation to hold from now on; an order for a team of another size is
     /// ignored (it cannot be followed).
@@ -144,6 +146,7 @@ pub struct Order {
 
 /// What a robot receives each tick.
 #[derive(Debug, Clone, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct RobotInput {
     /// The robot's own tick counter (its local clock; no shared clock is implied: in the
     /// simulator each robot thread counts the ticks it was given).
@@ -164,6 +167,7 @@ pub struct RobotInput {
 
 /// What a robot decides each tick.
 #[derive(Debug, Clone, PartialEq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct RobotOutput {
     /// Drive command (body frame).
     pub command: DriveCommand,

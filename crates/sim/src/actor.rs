@@ -1,8 +1,9 @@
-//! One named OS thread per robot, driven in lockstep over channels.
+//! The default [`Transport`]: one named OS thread per robot, driven in lockstep over
+//! channels.
 //!
-//! A robot thread owns its controller and two channel ends: it receives
+//! A robot thread owns its [`RobotLoop`] and two channel ends: it receives
 //! `(tick, RobotInput)` and answers `(tick, RobotOutput)`; the runner's `tick` only pairs
-//! an answer with its question, and the thread sets `RobotInput::tick` from its own
+//! an answer with its question, and the loop sets `RobotInput::tick` from its own
 //! counter of the ticks it was given (no shared clock). Nothing else crosses: the
 //! thread closure captures only the controller and the channels, and `RobotInput` is a
 //! `formation-core` type (scan, radio inbox, odometry) that cannot name the simulator's
@@ -15,16 +16,8 @@ use std::time::Duration;
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, bounded};
 use formation_core::robot::{Controller, RobotInput, RobotOutput};
 
-/// Why a robot did not answer.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum RobotFailure {
-    /// Its thread ended (it panicked); the message is filled in at shutdown.
-    Died,
-    /// It did not answer within the timeout.
-    TimedOut,
-    /// It was destroyed (its thread was stopped and joined).
-    Destroyed,
-}
+pub use crate::transport::RobotFailure;
+use crate::transport::{RobotLoop, Transport};
 
 struct Member {
     input: Option<Sender<(u64, RobotInput)>>,
@@ -42,19 +35,15 @@ impl Team {
     /// Spawn one thread `robot-{id}` per controller (id = index).
     pub fn spawn(controllers: Vec<Box<dyn Controller>>) -> std::io::Result<Team> {
         let mut members = Vec::with_capacity(controllers.len());
-        for (id, mut controller) in controllers.into_iter().enumerate() {
+        for (id, controller) in controllers.into_iter().enumerate() {
             let (in_tx, in_rx) = bounded::<(u64, RobotInput)>(1);
             let (out_tx, out_rx) = bounded::<(u64, RobotOutput)>(1);
             let handle = std::thread::Builder::new()
                 .name(format!("robot-{id}"))
                 .spawn(move || {
-                    // The robot's own clock: it counts the ticks it has been given. The
-                    // runner's tick only pairs an answer with its question.
-                    let mut own_tick = 0u64;
-                    while let Ok((tick, mut input)) = in_rx.recv() {
-                        input.tick = own_tick;
-                        own_tick += 1;
-                        let output = controller.step(input);
+                    let mut robot = RobotLoop::new(controller);
+                    while let Ok((tick, input)) = in_rx.recv() {
+                        let output = robot.answer(input);
                         if out_tx.send((tick, output)).is_err() {
                             break;
                         }
@@ -69,11 +58,13 @@ impl Team {
         }
         Ok(Team { members })
     }
+}
 
+impl Transport for Team {
     /// Send every live robot its input for `tick` (in id order). Returns the robots found
     /// dead while sending. Work done between [`Team::send`] and [`Team::collect`] overlaps
     /// with the robots' own.
-    pub fn send(&mut self, tick: u64, inputs: Vec<RobotInput>) -> Vec<(usize, RobotFailure)> {
+    fn send(&mut self, tick: u64, inputs: Vec<RobotInput>) -> Vec<(usize, RobotFailure)> {
         let mut newly_failed = Vec::new();
         for (id, (m, input)) in self.members.iter_mut().zip(inputs).enumerate() {
             if m.failed.is_some() {
@@ -92,7 +83,7 @@ impl Team {
     /// Collect every live robot's answer to `tick` (in id order). A robot that dies or
     /// does not answer within `timeout` is marked failed, reported once, and gets no more
     /// inputs.
-    pub fn collect(
+    fn collect(
         &mut self,
         tick: u64,
         timeout: Duration,
@@ -130,7 +121,7 @@ impl Team {
     /// Destroy robot `id`: close its input channel and join its thread, which ends at
     /// once (it waits on that channel between ticks). Returns whether the thread ended
     /// (false for a robot already failed or destroyed, or a thread that had panicked).
-    pub fn destroy(&mut self, id: usize) -> bool {
+    fn destroy(&mut self, id: usize) -> bool {
         let Some(m) = self.members.get_mut(id) else {
             return false;
         };
@@ -145,7 +136,7 @@ impl Team {
     /// Close every channel and join every thread. Returns `(id, panic message)` for each
     /// robot whose thread panicked. A thread that timed out and is still running is not
     /// waited for.
-    pub fn shutdown(mut self) -> Vec<(usize, String)> {
+    fn shutdown(mut self: Box<Self>) -> Vec<(usize, String)> {
         let mut panics = Vec::new();
         for m in &mut self.members {
             m.input = None;

@@ -12,7 +12,8 @@
 //! - [`obstacles`]: static obstacles, a seeded obstacle field and a target, with checks.
 //! - [`odometry`]: each robot's wheel odometry, exact or with seeded errors.
 //! - [`motion_watch`]: whether a team ordered to move kept its shape and went as told.
-//! - [`actor`]: one named OS thread per robot, lockstep over channels.
+//! - [`transport`]: the seam between the runner and its robots, and the robot's loop.
+//! - [`actor`]: the default transport, one named OS thread per robot on channels.
 //! - [`log`]: MCAP logging with Foxglove schemas, written on a logger thread.
 //! - [`live`]: the same messages served live over the Foxglove WebSocket protocol.
 //! - [`mcap_walk`]: walking an MCAP file's records, trusting nothing in it.
@@ -44,6 +45,7 @@ pub mod run;
 pub mod scenario;
 pub mod scenario_file;
 pub mod seeds;
+pub mod transport;
 pub mod units;
 pub mod world;
 

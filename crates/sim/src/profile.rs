@@ -19,6 +19,7 @@ use rapier2d::prelude::*;
 
 use crate::Scenario;
 use crate::actor::Team;
+use crate::transport::Transport;
 use crate::run::robot_config;
 use crate::scenario::HullSpec;
 
@@ -127,7 +128,7 @@ pub fn exchange_floor_us(robots: usize, beams: usize, ticks: u64) -> std::io::Re
     let controllers: Vec<Box<dyn Controller>> = (0..robots)
         .map(|_| Box::new(Idle) as Box<dyn Controller>)
         .collect();
-    let mut team = Team::spawn(controllers)?;
+    let mut team: Box<dyn Transport> = Box::new(Team::spawn(controllers)?);
     let scan = LidarScan {
         angle_min: -std::f64::consts::PI,
         angle_increment: std::f64::consts::TAU / beams.max(1) as f64,

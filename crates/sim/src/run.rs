@@ -24,7 +24,8 @@ use serde::Serialize;
 use thiserror::Error;
 
 use crate::{
-    actor::{RobotFailure, Team},
+    actor::Team,
+    transport::{RobotFailure, Transport},
     lidar::{HullGrid, Lidar},
     odometry::Odometer,
     radio::Radio,
@@ -505,16 +506,11 @@ pub fn run_with(
     stop: &AtomicBool,
     controllers: Option<Vec<Box<dyn Controller>>>,
 ) -> Result<RunSummary, RunError> {
-    let started = Instant::now();
     scenario.validate()?;
-    // The formation commanded now: scheduled orders replace it during the run.
-    let mut formation = scenario.formation.clone();
-    let mut next_order = 0;
-    let mut motion = crate::motion_watch::MotionWatch::default();
-    let n = formation.len();
     let controllers = match controllers {
         Some(c) => c,
         None => {
+            let n = scenario.formation.len();
             let mut c: Vec<Box<dyn Controller>> = Vec::with_capacity(n);
             for id in 0..n {
                 c.push(Box::new(Robot::new(robot_config(scenario, id))?));
@@ -522,6 +518,25 @@ pub fn run_with(
             c
         }
     };
+    run_on(scenario, observer, stop, Box::new(Team::spawn(controllers)?))
+}
+
+/// Run with robots behind any [`Transport`] (one per formation vertex, ids `0..n`), with
+/// a stop flag checked every tick. The same seed gives the same run whatever the
+/// transport: it only carries `RobotInput`s and `RobotOutput`s.
+pub fn run_on(
+    scenario: &Scenario,
+    observer: &mut dyn Observer,
+    stop: &AtomicBool,
+    mut team: Box<dyn Transport>,
+) -> Result<RunSummary, RunError> {
+    let started = Instant::now();
+    scenario.validate()?;
+    // The formation commanded now: scheduled orders replace it during the run.
+    let mut formation = scenario.formation.clone();
+    let mut next_order = 0;
+    let mut motion = crate::motion_watch::MotionWatch::default();
+    let n = formation.len();
     let (poses0, spawn_resamples) = spawn_poses(scenario)?;
     let mut world = World::new(&poses0, &scenario.hull, &scenario.drive, scenario.dt);
     world.add_obstacles(&crate::obstacles::obstacles_of(scenario)?);
@@ -548,7 +563,6 @@ pub fn run_with(
             )
         })
         .collect();
-    let mut team = Team::spawn(controllers)?;
     let timeout = Duration::from_millis(scenario.robot_timeout_ms);
     let dt_ns = (scenario.dt * 1e9).round() as u64;
     let hold_ticks = (scenario.convergence.hold_s / scenario.dt).ceil() as u64;

@@ -22,6 +22,7 @@ use nalgebra::Vector2;
 
 /// The formation's pose as one robot estimates it, in its body frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct FormationPose {
     /// Rotation from the formation's frame (the shape's unit coordinates) to the body
     /// frame, as (cos, sin).
