@@ -133,7 +133,7 @@ impl Transport for Team {
         m.handle.take().is_some_and(|h| h.join().is_ok())
     }
 
-    /// Close every channel and join every thread. Returns `(id, panic message)` for each
+    /// Close every channel and join every thread. Returns `(id, "panicked: <message>")` for each
     /// robot whose thread panicked. A thread that timed out and is still running is not
     /// waited for.
     fn shutdown(mut self: Box<Self>) -> Vec<(usize, String)> {
@@ -154,7 +154,7 @@ impl Transport for Team {
                     .map(|s| s.to_string())
                     .or_else(|| payload.downcast_ref::<String>().cloned())
                     .unwrap_or_else(|| "unknown panic".to_owned());
-                panics.push((id, msg));
+                panics.push((id, format!("panicked: {msg}")));
             }
         }
         panics

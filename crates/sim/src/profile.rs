@@ -19,9 +19,9 @@ use rapier2d::prelude::*;
 
 use crate::Scenario;
 use crate::actor::Team;
-use crate::transport::Transport;
 use crate::run::robot_config;
 use crate::scenario::HullSpec;
+use crate::transport::Transport;
 
 /// Time the robots of a run spent in each stage of their steps, summed over robots.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]

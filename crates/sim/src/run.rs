@@ -25,12 +25,12 @@ use thiserror::Error;
 
 use crate::{
     actor::Team,
-    transport::{RobotFailure, Transport},
     lidar::{HullGrid, Lidar},
     odometry::Odometer,
     radio::Radio,
     scenario::{DriveKind, Scenario, SpawnSpec},
     seeds::{Purpose, stream},
+    transport::{RobotFailure, Transport},
     world::{Pose2D, World},
 };
 
@@ -518,7 +518,12 @@ pub fn run_with(
             c
         }
     };
-    run_on(scenario, observer, stop, Box::new(Team::spawn(controllers)?))
+    run_on(
+        scenario,
+        observer,
+        stop,
+        Box::new(Team::spawn(controllers)?),
+    )
 }
 
 /// Run with robots behind any [`Transport`] (one per formation vertex, ids `0..n`), with
@@ -694,7 +699,7 @@ pub fn run_on(
         timing.exchange_s += lap(&mut clock);
         for (robot, why) in newly_failed {
             let reason = match why {
-                RobotFailure::Died => "robot thread ended (panicked)".to_owned(),
+                RobotFailure::Died => team.died_reason().to_owned(),
                 RobotFailure::TimedOut => {
                     format!("no answer within {} ms", scenario.robot_timeout_ms)
                 }
@@ -812,9 +817,9 @@ pub fn run_on(
     }
     for (id, msg) in team.shutdown() {
         if let Some(entry) = failed.iter_mut().find(|(r, _)| *r == id) {
-            entry.1 = format!("panicked: {msg}");
+            entry.1 = msg;
         } else {
-            failed.push((id, format!("panicked: {msg}")));
+            failed.push((id, msg));
         }
     }
     let final_positions: Vec<Vector2<f64>> = final_poses.iter().map(Pose2D::position).collect();

@@ -44,6 +44,11 @@ pub trait Transport {
     /// already failed or destroyed).
     fn destroy(&mut self, id: usize) -> bool;
 
+    /// What a [`RobotFailure::Died`] means here, for the run's report.
+    fn died_reason(&self) -> &'static str {
+        "robot thread ended (panicked)"
+    }
+
     /// Stop every robot. Returns `(id, message)` for each robot that ended abnormally
     /// (a panic, a process killed), as far as the transport can tell.
     fn shutdown(self: Box<Self>) -> Vec<(usize, String)>;

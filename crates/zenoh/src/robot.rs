@@ -167,10 +167,23 @@ pub fn serve(
                 output.put(answer).wait().map_err(zerr)?;
             }
             recv(ends) -> why => break why.unwrap_or(RobotEnd::WorldGone),
+            // A world killed outright sends no word: notice that its link is gone.
+            default(WORLD_CHECK) => if !connected(&session) {
+                break RobotEnd::WorldGone;
+            },
         }
     };
     let _ = session.close().wait();
     Ok(end)
+}
+
+/// How long a robot waits for an input before it checks that the world is still there.
+const WORLD_CHECK: Duration = Duration::from_millis(250);
+
+/// Whether the session still has a link to another node (the world).
+fn connected(session: &zenoh::Session) -> bool {
+    let info = session.info();
+    info.peers_zid().wait().next().is_some() || info.routers_zid().wait().next().is_some()
 }
 
 /// Ask the world for this robot's configuration until it answers or `timeout` passes.
@@ -182,16 +195,12 @@ fn hello(session: &zenoh::Session, keys: &RobotKeys, timeout: Duration) -> Optio
             .timeout(Duration::from_millis(500))
             .wait()
             .ok()?;
-        loop {
-            match replies.recv_timeout(Duration::from_millis(600)) {
-                Ok(Some(reply)) => {
-                    if let Ok(sample) = reply.result()
-                        && let Ok(config) = decode::<RobotConfig>(&sample.payload().to_bytes())
-                    {
-                        return Some(config);
-                    }
-                }
-                Ok(None) | Err(_) => break,
+        // The query ends after its timeout, which ends the replies.
+        while let Ok(Some(reply)) = replies.recv_timeout(Duration::from_millis(600)) {
+            if let Ok(sample) = reply.result()
+                && let Ok(config) = decode::<RobotConfig>(&sample.payload().to_bytes())
+            {
+                return Some(config);
             }
         }
         std::thread::sleep(Duration::from_millis(100));

@@ -110,9 +110,13 @@ fn zerr(e: impl std::fmt::Display) -> WorldError {
 impl ZenohTeam {
     /// Open the world's session on `options.listen`, start the robots it spawns, and wait
     /// until every robot of `configs` (one per robot, ids 0..n) has connected.
-    pub fn start(configs: Vec<RobotConfig>, options: &WorldOptions) -> Result<ZenohTeam, WorldError> {
+    pub fn start(
+        configs: Vec<RobotConfig>,
+        options: &WorldOptions,
+    ) -> Result<ZenohTeam, WorldError> {
         let n = configs.len();
-        let config = session_config(Mode::Peer, Some(&options.listen), None).map_err(WorldError::Zenoh)?;
+        let config =
+            session_config(Mode::Peer, Some(&options.listen), None).map_err(WorldError::Zenoh)?;
         let session = zenoh::open(config).wait().map_err(zerr)?;
         let mut keepalive: Vec<Box<dyn std::any::Any + Send>> = Vec::new();
 
@@ -208,7 +212,13 @@ impl ZenohTeam {
         };
         for &id in &options.spawn {
             let child = Command::new(&options.program)
-                .args(["robot", "--id", &id.to_string(), "--connect", &options.listen])
+                .args([
+                    "robot",
+                    "--id",
+                    &id.to_string(),
+                    "--connect",
+                    &options.listen,
+                ])
                 .stdin(Stdio::null())
                 .stdout(Stdio::null())
                 .spawn()
@@ -291,7 +301,7 @@ impl ZenohTeam {
         loop {
             match child.try_wait() {
                 Ok(Some(status)) if status.success() => return None,
-                Ok(Some(status)) => return Some(format!("robot process {status}")),
+                Ok(Some(status)) => return Some(format!("robot process ended: {status}")),
                 Ok(None) if Instant::now() < deadline => {
                     std::thread::sleep(Duration::from_millis(5))
                 }
@@ -323,10 +333,15 @@ impl Transport for ZenohTeam {
             // rmw_zenoh numbers a publisher's samples from 1.
             let sequence = tick as i64 + 1;
             let attached = attachment(sequence, time_ns as i64, gid(b's', id));
-            let sent = m.scan.put(scan).attachment(attached).wait().and_then(|()| match m.kind {
-                Kind::Brain => m.input.put(step).wait(),
-                Kind::Twist => Ok(()),
-            });
+            let sent = m
+                .scan
+                .put(scan)
+                .attachment(attached)
+                .wait()
+                .and_then(|()| match m.kind {
+                    Kind::Brain => m.input.put(step).wait(),
+                    Kind::Twist => Ok(()),
+                });
             if sent.is_err() {
                 m.failed = Some(RobotFailure::Died);
                 newly_failed.push((id, RobotFailure::Died));
@@ -386,6 +401,10 @@ impl Transport for ZenohTeam {
         (outputs, newly_failed)
     }
 
+    fn died_reason(&self) -> &'static str {
+        "robot process ended (its Zenoh session closed)"
+    }
+
     fn destroy(&mut self, id: usize) -> bool {
         match self.members.get_mut(id) {
             Some(m) if m.failed.is_none() => m.failed = Some(RobotFailure::Destroyed),
@@ -425,4 +444,3 @@ pub fn free_loopback_endpoint() -> std::io::Result<String> {
     let listener = std::net::TcpListener::bind("127.0.0.1:0")?;
     Ok(format!("tcp/{}", listener.local_addr()?))
 }
-
