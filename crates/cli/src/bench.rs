@@ -12,7 +12,11 @@
 //!    measured in this binary: the same lockstep exchange with robots that do nothing,
 //!    plus parry's ray casts alone for the rays the run cast.
 //!
-//! Robots are [`formation_sim::profile`]'s profiled robots, which time their own stages
+//! 3. Transports: the same runs with the robots as threads and as `formation robot`
+//!    processes over Zenoh (`--transport zenoh`), plain robots in both: the cost of a
+//!    tick's exchange on each.
+//!
+//! Robots of parts 1 and 2 are [`formation_sim::profile`]'s profiled robots, which time their own stages
 //! (a clock read per stage, a few hundred ns per robot-step) and decide exactly as the
 //! plain ones do.
 
@@ -167,7 +171,92 @@ fn phases(m: &Measured, per: f64) -> Vec<(&'static str, f64)> {
 pub fn bench(repeat: usize, pin: bool) -> anyhow::Result<()> {
     paper_run(repeat, pin)?;
     println!();
-    sizes(repeat, pin)
+    sizes(repeat, pin)?;
+    println!();
+    transports(repeat, pin)
+}
+
+/// Part 3: threads against processes over Zenoh, on the paper's run and a 16-ring.
+fn transports(repeat: usize, pin: bool) -> anyhow::Result<()> {
+    println!(
+        "transports: medians of {repeat} runs, no log; round trip = send to last answer, robots' work included"
+    );
+    println!(
+        "scenario                 robots  ticks  transport  wall_s  round_trip_us/tick  vs_threads"
+    );
+    for (name, s) in [
+        ("defensive (paper run)", paper_scenario()?),
+        ("ring", sized(16, 1000)?),
+    ] {
+        let mut threads_us = f64::NAN;
+        for zenoh in [false, true] {
+            let mut runs = Vec::with_capacity(repeat);
+            for _ in 0..repeat {
+                runs.push(std::thread::scope(|scope| {
+                    scope
+                        .spawn(|| transport_run(&s, zenoh, pin))
+                        .join()
+                        .map_err(|_| anyhow::anyhow!("a transport run panicked"))?
+                })?);
+            }
+            runs.sort_by(|a, b| a.timing.wall_s.total_cmp(&b.timing.wall_s));
+            let r = &runs[runs.len() / 2];
+            let us = r.timing.actor_round_trip_us;
+            if !zenoh {
+                threads_us = us;
+            }
+            println!(
+                "{name:<24} {:>6}  {:>5}  {:>9}  {:>6.3}  {us:>18.1}  {:>9.2}x",
+                r.robots,
+                r.steps,
+                if zenoh { "zenoh" } else { "threads" },
+                r.timing.wall_s,
+                us / threads_us
+            );
+        }
+    }
+    Ok(())
+}
+
+/// One run of `s` with plain robots as threads, or as processes over Zenoh.
+fn transport_run(s: &Scenario, zenoh: bool, pin: bool) -> anyhow::Result<RunSummary> {
+    if pin {
+        formation_sim::actor::pin_current_thread(0);
+    }
+    let never = std::sync::atomic::AtomicBool::new(false);
+    let observer = &mut formation_sim::run::NoObserver;
+    if !zenoh {
+        return Ok(formation_sim::run::run_with(s, observer, &never, None)?);
+    }
+    let configs = (0..s.formation.len())
+        .map(|id| formation_sim::run::robot_config(s, id))
+        .collect();
+    let options = formation_zenoh::world::WorldOptions {
+        listen: formation_zenoh::world::free_loopback_endpoint()?,
+        spawn: (0..s.formation.len()).collect(),
+        program: std::env::current_exe()?,
+        connect_timeout: std::time::Duration::from_secs(60),
+        period_s: s.dt,
+    };
+    let team = formation_zenoh::world::ZenohTeam::start(configs, &options)?;
+    Ok(formation_sim::run::run_on(
+        s,
+        observer,
+        &never,
+        Box::new(team),
+    )?)
+}
+
+/// The paper's run: `formation run defensive --seed 1 --steps 4000`.
+fn paper_scenario() -> anyhow::Result<Scenario> {
+    let (_, text) = crate::scenarios::BUILTINS
+        .iter()
+        .find(|(name, _)| *name == "defensive")
+        .ok_or_else(|| anyhow::anyhow!("no built-in defensive scenario"))?;
+    let mut file = formation_sim::scenario_file::ScenarioFile::parse(text, "defensive")?;
+    file.seed = Some(1);
+    file.steps = Some(4000);
+    Ok(file.into_scenario("defensive")?)
 }
 
 /// Part 1: the size table and its breakdown.
@@ -246,14 +335,7 @@ fn print_breakdown(rows: &[(usize, Vec<(&'static str, f64)>)]) {
 
 /// Part 2: the paper's run with its log, by phase, against the floor.
 fn paper_run(repeat: usize, pin: bool) -> anyhow::Result<()> {
-    let (_, text) = crate::scenarios::BUILTINS
-        .iter()
-        .find(|(name, _)| *name == "defensive")
-        .ok_or_else(|| anyhow::anyhow!("no built-in defensive scenario"))?;
-    let mut file = formation_sim::scenario_file::ScenarioFile::parse(text, "defensive")?;
-    file.seed = Some(1);
-    file.steps = Some(4000);
-    let s = file.into_scenario("defensive")?;
+    let s = paper_scenario()?;
     let dir = std::env::temp_dir().join(format!("formation-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let path = dir.join("bench.mcap");
