@@ -38,7 +38,8 @@ struct Cli {
 /// Options shared by every command that builds a scenario.
 #[derive(clap::Args, Clone)]
 struct ScenarioArgs {
-    /// Built-in scenario (defensive, offensive, offensive1, patrol, switching) or a TOML file.
+    /// Built-in scenario (defensive, offensive, ring, advance, …: the README's table) or a
+    /// TOML file.
     scenario: String,
     /// Run seed (spawn, lidar noise, radio loss all derive from it).
     #[arg(long)]

@@ -143,3 +143,59 @@ impl Mode {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cdr::{decode, encode};
+
+    /// `msg/formation.idl`'s worked example: a default `StepOutput` is 124 body bytes,
+    /// with the broadcast's `from` at body offset 64 and 4 bytes of padding before its
+    /// `turret_in_body` at 96.
+    #[test]
+    fn the_idl_worked_example_is_the_real_layout() {
+        let mut step = StepOutput {
+            world_tick: 7,
+            output: RobotOutput::default(),
+        };
+        step.output.broadcast.from = 3;
+        step.output.broadcast.turret_in_body = 0.5;
+        let bytes = encode(&step);
+        assert_eq!(bytes.len(), 4 + 124);
+        let body = &bytes[4..];
+        assert_eq!(&body[0..8], &7u64.to_le_bytes());
+        assert_eq!(&body[64..72], &3u64.to_le_bytes());
+        assert_eq!(&body[92..96], &[0, 0, 0, 0]);
+        assert_eq!(&body[96..104], &0.5f64.to_le_bytes());
+        assert_eq!(decode::<StepOutput>(&bytes), Ok(step));
+    }
+
+    /// A robot's whole input crosses the wire exactly (f64 scans, NaN and ∞ included),
+    /// which is what keeps the log byte-identical.
+    #[test]
+    fn a_step_input_round_trips_bit_for_bit() {
+        let mut input = RobotInput::default();
+        input.scan.ranges = vec![1.25, f64::INFINITY, f64::NAN, 1e-300];
+        input.odometry.rotation = -0.1;
+        let step = StepInput {
+            world_tick: 42,
+            input,
+        };
+        let back: StepInput = decode(&encode(&step)).expect("decodes");
+        assert_eq!(back.world_tick, 42);
+        let bits = |v: &[f64]| v.iter().map(|r| r.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&back.input.scan.ranges), bits(&step.input.scan.ranges));
+        assert_eq!(back.input.odometry, step.input.odometry);
+    }
+
+    /// Bytes that are not a message are an error, never a panic.
+    #[test]
+    fn garbage_is_an_error() {
+        assert!(decode::<StepInput>(&[]).is_err());
+        assert!(decode::<StepInput>(&[0, 1, 0, 0, 9]).is_err());
+        assert!(decode::<StepInput>(&[0, 0, 0, 0, 0, 0, 0, 0]).is_err());
+        let mut huge = vec![0, 1, 0, 0];
+        huge.extend_from_slice(&[0xff; 64]);
+        assert!(decode::<StepInput>(&huge).is_err());
+    }
+}

@@ -87,6 +87,9 @@ struct Member {
     scan: Publisher<'static>,
     heard: Receiver<Heard>,
     twists: Receiver<Twist>,
+    /// The subscriber on the robot's `cmd_vel`: kept only for a Twist-driven robot (a
+    /// brain's Twists then reach no one here, and cost the lockstep nothing).
+    twist_subscriber: Option<zenoh::pubsub::Subscriber<()>>,
     kind: Kind,
     child: Option<Child>,
     failed: Option<RobotFailure>,
@@ -177,7 +180,6 @@ impl ZenohTeam {
                 })
                 .wait()
                 .map_err(zerr)?;
-            keepalive.push(Box::new(twists));
             first_twist.push(seen_rx);
             let publisher = |key: String| {
                 session
@@ -191,6 +193,7 @@ impl ZenohTeam {
                 scan: publisher(keys.scan)?,
                 heard: heard_rx,
                 twists: twist_rx,
+                twist_subscriber: Some(twists),
                 kind: Kind::Brain,
                 child: None,
                 failed: None,
@@ -232,6 +235,13 @@ impl ZenohTeam {
             }
         }
         team.wait_for_hellos(&hello_rx, &first_twist, options)?;
+        for m in &mut team.members {
+            if m.kind == Kind::Brain
+                && let Some(subscriber) = m.twist_subscriber.take()
+            {
+                let _ = subscriber.undeclare().wait();
+            }
+        }
         Ok(team)
     }
 
