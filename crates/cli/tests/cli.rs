@@ -763,6 +763,53 @@ mod conformance {
         }
         assert_eq!(n, 416);
     }
+
+    /// A sound file whose chunks are lz4-compressed (MCAP's other compression; the suite
+    /// has none), written by the `mcap` crate's writer, is read whole: not damaged.
+    #[test]
+    fn an_lz4_compressed_file_is_read_exactly() {
+        let dir = temp_dir("lz4");
+        let path = dir.join("lz4.mcap");
+        let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Lz4))
+            .chunk_size(Some(1024))
+            .create(file)
+            .unwrap();
+        let schema = writer.add_schema("demo", "jsonschema", b"{}").unwrap();
+        let channel = writer
+            .add_channel(schema, "/demo", "json", &Default::default())
+            .unwrap();
+        for k in 0..500u32 {
+            let header = mcap::records::MessageHeader {
+                channel_id: channel,
+                sequence: k,
+                log_time: u64::from(k) * 1_000,
+                publish_time: u64::from(k) * 1_000,
+            };
+            let data = format!(
+                "{{\"k\": {k}, \"pad\": \"{}\"}}",
+                "x".repeat(k as usize % 40)
+            );
+            writer
+                .write_to_known_channel(&header, data.as_bytes())
+                .unwrap();
+        }
+        writer.finish().unwrap();
+        drop(writer);
+        let out = formation()
+            .arg("inspect")
+            .arg(&path)
+            .arg("--json")
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(0), "{stderr}");
+        let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(report["messages"], 500, "{report}");
+        assert!(report["chunks"].as_u64().unwrap() > 1, "{report}");
+        assert_eq!(report["problems"], serde_json::json!([]), "{report}");
+    }
 }
 
 mod damaged_logs {
