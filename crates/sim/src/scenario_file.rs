@@ -140,6 +140,120 @@ pub struct ScheduleSpec {
     pub turret: Option<formation_core::orientation::TurretMode>,
 }
 
+/// `[gains]`: formation-core's [`LawParams`], each field parsed through its rule (so a
+/// bad value is an error at its line and column). The one cross-field rule
+/// (`safe_distance` below `repulsion_distance`) is `Scenario::validate`'s.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GainsSpec {
+    /// `seed` law gain, 1/s.
+    #[serde(deserialize_with = "crate::units::positive")]
+    pub k_v: f64,
+    /// `squared` law gain, 1/s (divided by S²).
+    #[serde(deserialize_with = "crate::units::positive")]
+    pub k_squared: f64,
+    /// `aligned` law gain, 1/s.
+    #[serde(deserialize_with = "crate::units::positive")]
+    pub k_aligned: f64,
+    /// Speed limit, m/s.
+    #[serde(deserialize_with = "crate::units::positive")]
+    pub max_speed: f64,
+    /// Repulsion threshold between hull centres, m.
+    #[serde(deserialize_with = "crate::units::non_negative")]
+    pub repulsion_distance: f64,
+    /// Repulsion gain relative to the law's.
+    #[serde(deserialize_with = "crate::units::non_negative")]
+    pub repulsion_gain: f64,
+    /// Centre distance the safety layers keep, m.
+    #[serde(deserialize_with = "crate::units::non_negative")]
+    pub safe_distance: f64,
+    /// Deceleration the braking barrier assumes, m/s².
+    #[serde(deserialize_with = "crate::units::positive")]
+    pub barrier_decel: f64,
+    /// Distance from a hull's centre to an obstacle's surface kept, m.
+    #[serde(deserialize_with = "crate::units::positive")]
+    pub obstacle_distance: f64,
+}
+
+impl Default for GainsSpec {
+    fn default() -> Self {
+        let d = LawParams::default();
+        GainsSpec {
+            k_v: d.k_v,
+            k_squared: d.k_squared,
+            k_aligned: d.k_aligned,
+            max_speed: d.max_speed,
+            repulsion_distance: d.repulsion_distance,
+            repulsion_gain: d.repulsion_gain,
+            safe_distance: d.safe_distance,
+            barrier_decel: d.barrier_decel,
+            obstacle_distance: d.obstacle_distance,
+        }
+    }
+}
+
+impl From<GainsSpec> for LawParams {
+    fn from(g: GainsSpec) -> LawParams {
+        LawParams {
+            k_v: g.k_v,
+            k_squared: g.k_squared,
+            k_aligned: g.k_aligned,
+            max_speed: g.max_speed,
+            repulsion_distance: g.repulsion_distance,
+            repulsion_gain: g.repulsion_gain,
+            safe_distance: g.safe_distance,
+            barrier_decel: g.barrier_decel,
+            obstacle_distance: g.obstacle_distance,
+        }
+    }
+}
+
+/// `[association]`: formation-core's [`AssociationParams`], each field parsed through
+/// its rule.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AssociationSpec {
+    /// Largest jump of a tracked neighbour between ticks, m.
+    #[serde(deserialize_with = "crate::units::positive")]
+    pub gate: f64,
+    /// Largest radio range disagreement accepted for a new identity, m.
+    #[serde(deserialize_with = "crate::units::positive")]
+    pub range_tolerance: f64,
+    /// How much better the best radio candidate must be than any other, m.
+    #[serde(deserialize_with = "crate::units::non_negative")]
+    pub ambiguity_margin: f64,
+    /// Ticks a track survives without a detection.
+    pub max_coast_ticks: u32,
+    /// A hull this close to a line of sight may hide one robot from another, m.
+    #[serde(deserialize_with = "crate::units::non_negative")]
+    pub occlusion_radius: f64,
+}
+
+impl Default for AssociationSpec {
+    fn default() -> Self {
+        let d = AssociationParams::default();
+        AssociationSpec {
+            gate: d.gate,
+            range_tolerance: d.range_tolerance,
+            ambiguity_margin: d.ambiguity_margin,
+            max_coast_ticks: d.max_coast_ticks,
+            occlusion_radius: d.occlusion_radius,
+        }
+    }
+}
+
+impl From<AssociationSpec> for AssociationParams {
+    fn from(a: AssociationSpec) -> AssociationParams {
+        AssociationParams {
+            gate: a.gate,
+            range_tolerance: a.range_tolerance,
+            ambiguity_margin: a.ambiguity_margin,
+            max_coast_ticks: a.max_coast_ticks,
+            occlusion_radius: a.occlusion_radius,
+        }
+    }
+}
+
 /// A whole scenario file.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -156,9 +270,9 @@ pub struct ScenarioFile {
     /// Orders during the run.
     #[serde(default)]
     pub schedule: Vec<ScheduleSpec>,
-    /// Gains.
+    /// `[gains]`, each field typed where it is read.
     #[serde(default)]
-    pub gains: LawParams,
+    pub gains: GainsSpec,
     /// Hulls.
     #[serde(default)]
     pub hull: HullSpec,
@@ -180,9 +294,9 @@ pub struct ScenarioFile {
     /// `[survivors]`.
     #[serde(default)]
     pub survivors: SurvivorSpec,
-    /// Association.
+    /// `[association]`, each field typed where it is read.
     #[serde(default)]
-    pub association: AssociationParams,
+    pub association: AssociationSpec,
     /// Turrets.
     #[serde(default)]
     pub turret: TurretSpec,
@@ -334,7 +448,7 @@ impl ScenarioFile {
                 },
             });
         }
-        s.gains = self.gains;
+        s.gains = self.gains.into();
         s.hull = self.hull;
         s.drive = self.drive;
         s.lidar = self.lidar;
@@ -342,7 +456,7 @@ impl ScenarioFile {
         s.odometry = self.odometry;
         s.faults = self.faults;
         s.survivors = self.survivors;
-        s.association = self.association;
+        s.association = self.association.into();
         s.turret = self.turret;
         s.spawn = self.spawn;
         s.obstacles = self.obstacles;
