@@ -21,6 +21,7 @@ Usage: ros2_node.py FORMATION_BINARY WORK_DIR. Exit 0 when every check passes.
 import json
 import math
 import os
+import queue
 import socket
 import struct
 import subprocess
@@ -90,7 +91,8 @@ def main():
             if time.time() > deadline or world.poll() is not None:
                 fail(f"cannot reach the world at {endpoint}: {e}")
             time.sleep(0.2)
-    scans = session.declare_subscriber(scan_key)
+    scans = queue.Queue()
+    _subscriber = session.declare_subscriber(scan_key, scans.put)
     cmd_vel = session.declare_publisher(cmd_key)
     gid = b"python-rosbags-0"
     seq = 0
@@ -102,11 +104,13 @@ def main():
 
     received, last_seq = 0, 0
     while world.poll() is None:
-        sample = scans.recv_timeout(0.1) if hasattr(scans, "recv_timeout") else scans.try_recv()
+        try:
+            sample = scans.get(timeout=0.05)
+        except queue.Empty:
+            sample = None
         if sample is None:
             if received == 0:
                 publish()  # announce until the world starts the lockstep
-                time.sleep(0.05)
             continue
         msg = ts.deserialize_cdr(sample.payload.to_bytes(), "sensor_msgs/msg/LaserScan")
         if len(msg.ranges) != BEAMS:

@@ -261,7 +261,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             if pin {
                 formation_sim::actor::pin_current_thread(0);
             }
-            let result = zenoh_cmd::run(&s, &mut observers, &stop, &transport);
+            let result = zenoh_cmd::run(&s, &mut observers, &stop, &transport, quiet);
             let (logger, (progress, _)) = observers;
             progress.finish();
             // The log is finished whether or not the run succeeded: nothing logged is lost.

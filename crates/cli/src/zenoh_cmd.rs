@@ -51,6 +51,7 @@ pub fn run(
     observer: &mut dyn Observer,
     stop: &AtomicBool,
     args: &TransportArgs,
+    quiet: bool,
 ) -> Result<RunSummary, Failure> {
     if !args.uses_zenoh() {
         if args.zenoh_listen.is_some() || args.external_robots.is_some() {
@@ -87,7 +88,21 @@ pub fn run(
         connect_timeout: Duration::from_secs_f64(args.connect_timeout_s.min(86_400.0)),
         period_s: scenario.dt,
     };
-    eprintln!("zenoh: world listening on {listen}");
+    if listen.ends_with(":0") {
+        return Err(Failure::BadInput(anyhow::anyhow!(
+            "--zenoh-listen {listen}: name a port (robots must know where to connect)"
+        )));
+    }
+    let mut team = ZenohTeam::open(configs, &options).map_err(|e| match e {
+        formation_zenoh::world::WorldError::Zenoh(why) => Failure::BadInput(anyhow::anyhow!(
+            "--zenoh-listen {listen}: zenoh cannot listen there: {why}"
+        )),
+        other => Failure::Run(other.into()),
+    })?;
+    // With external robots someone must be told where to connect, even with --quiet.
+    if !quiet || !external.is_empty() {
+        eprintln!("zenoh: world listening on {listen}");
+    }
     if !external.is_empty() {
         let ids: Vec<String> = external.iter().map(usize::to_string).collect();
         eprintln!(
@@ -95,12 +110,8 @@ pub fn run(
             ids.join(",")
         );
     }
-    let team = ZenohTeam::start(configs, &options).map_err(|e| match e {
-        formation_zenoh::world::WorldError::Zenoh(why) => Failure::BadInput(anyhow::anyhow!(
-            "--zenoh-listen {listen}: zenoh cannot listen there: {why}"
-        )),
-        other => Failure::Run(other.into()),
-    })?;
+    team.wait_for_robots(&options)
+        .map_err(|e| Failure::Run(e.into()))?;
     run_on(scenario, observer, stop, Box::new(team)).map_err(|e| Failure::Run(e.into()))
 }
 

@@ -41,16 +41,12 @@ fn world_waiting_for(ids: &str, steps: u64, summary: &Path, log: &Path) -> (Chil
         .expect("a free port")
         .port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let mut world = Command::new(formation_bin())
-        .args([
-            "run",
-            "defensive",
-            "--seed",
-            "2",
-            "--quiet",
-            "--transport",
-            "zenoh",
-        ])
+    let mut command = Command::new(formation_bin());
+    // Its own process group, as a shell gives a job: Ctrl-C goes to the group.
+    std::os::unix::process::CommandExt::process_group(&mut command, 0);
+    let mut world = command
+        .args(["run", "defensive", "--seed", "2", "--quiet"])
+        .args(["--transport", "zenoh"])
         .args(["--zenoh-listen", &endpoint, "--external-robots", ids])
         .args(["--steps", &steps.to_string(), "--summary"])
         .arg(summary)
@@ -98,9 +94,10 @@ fn wait_with_timeout(child: &mut Child, limit: Duration) -> Option<std::process:
     None
 }
 
+/// Ctrl-C at a terminal: SIGINT to the child's whole process group.
 fn interrupt(child: &Child) {
     let status = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args(["-INT", "--", &format!("-{}", child.id())])
         .status()
         .expect("kill runs");
     assert!(status.success());
@@ -110,14 +107,15 @@ mod same_log {
     use super::*;
 
     /// The transport only carries: a seed gives the same log, byte for byte, with the
-    /// robots as threads or as processes over Zenoh. `switching` sends orders (a new
-    /// formation) over the wire mid-run; `advance` orders the team to move.
+    /// robots as threads or as processes over Zenoh. `switching` sends its first order (a
+    /// new formation) over the wire at 120 s (tick 2400); `advance` orders the team to
+    /// move at 60 s (tick 1200).
     #[test]
     fn a_seed_gives_a_byte_identical_log_over_zenoh_and_over_threads() {
         let dir = temp_dir("same-log");
-        for scenario in ["switching", "advance"] {
-            let threads = run_log(&dir, scenario, 400, &[]);
-            let zenoh = run_log(&dir, scenario, 400, &["--transport", "zenoh"]);
+        for (scenario, steps) in [("switching", 2500), ("advance", 1400)] {
+            let threads = run_log(&dir, scenario, steps, &[]);
+            let zenoh = run_log(&dir, scenario, steps, &["--transport", "zenoh"]);
             assert!(threads.len() > 10_000, "{scenario}: a real log");
             assert!(
                 threads == zenoh,
@@ -133,7 +131,8 @@ mod faults {
     use super::*;
 
     /// A robot process killed mid-run is a failed robot (a wreck) in the summary, and the
-    /// world goes on with the others.
+    /// world goes on with the others; Ctrl-C then stops the world, which stops the robots
+    /// it started (they are not in its process group, so Ctrl-C does not kill them).
     #[test]
     fn a_killed_robot_process_is_a_failed_robot_and_the_world_goes_on() {
         let dir = temp_dir("killed");
@@ -182,6 +181,55 @@ mod faults {
         let status =
             wait_with_timeout(&mut brain, Duration::from_secs(20)).expect("the robot ends");
         assert!(status.success(), "{status}");
+    }
+
+    /// A second process for a robot that is already connected is refused (exit 2, one
+    /// line); the first one goes on.
+    #[test]
+    fn a_second_process_for_the_same_robot_is_refused() {
+        let dir = temp_dir("twice");
+        let summary = dir.join("s.json");
+        let (mut world, endpoint) =
+            world_waiting_for("0", 10_000_000, &summary, &dir.join("w.mcap"));
+        let mut first = robot(0, &endpoint);
+        std::thread::sleep(Duration::from_millis(1000));
+        let second = Command::new(formation_bin())
+            .args(["robot", "--id", "0", "--connect", &endpoint])
+            .output()
+            .expect("robot runs");
+        assert_eq!(second.status.code(), Some(2));
+        let stderr = String::from_utf8_lossy(&second.stderr);
+        assert!(stderr.contains("robot 0 is already connected"), "{stderr}");
+        assert_eq!(
+            first.try_wait().expect("status"),
+            None,
+            "the first one ended"
+        );
+        interrupt(&world);
+        let status = wait_with_timeout(&mut world, Duration::from_secs(30)).expect("ends");
+        assert_eq!(status.code(), Some(1));
+        let status = wait_with_timeout(&mut first, Duration::from_secs(20)).expect("ends");
+        assert!(status.success(), "{status}");
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary"))
+                .expect("JSON");
+        assert_eq!(json["failed_robots"], serde_json::json!([]), "{json}");
+    }
+
+    /// A port of 0 cannot be told to robots: refused before anything starts.
+    #[test]
+    fn listening_on_port_0_is_bad_input() {
+        let out = Command::new(formation_bin())
+            .args(["run", "defensive", "--steps", "10", "--transport", "zenoh"])
+            .args(["--zenoh-listen", "tcp/127.0.0.1:0"])
+            .output()
+            .expect("runs");
+        assert_eq!(out.status.code(), Some(2));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            stderr.contains("--zenoh-listen tcp/127.0.0.1:0"),
+            "{stderr}"
+        );
     }
 
     /// A robot that cannot reach its world says so and exits 2 after its timeout.

@@ -195,7 +195,8 @@ impl<T: Observer> Observer for Option<T> {
 /// Wall-clock figures (the only part of a summary that differs between replays).
 #[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct Timing {
-    /// Wall time of the whole run, s.
+    /// Wall time of the run, s: from building the world (the robots' threads or
+    /// processes are started before) to the summary.
     pub wall_s: f64,
     /// Mean time from sending every robot its input to having every answer, µs (the
     /// runner computes the tick's metrics meanwhile).

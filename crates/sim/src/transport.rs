@@ -44,6 +44,12 @@ pub trait Transport {
     /// already failed or destroyed).
     fn destroy(&mut self, id: usize) -> bool;
 
+    /// Whether robot `id`'s answers carry no radio report (a robot driven from outside
+    /// that only sends drive commands): the runner then broadcasts nothing for it.
+    fn is_silent(&self, _id: usize) -> bool {
+        false
+    }
+
     /// What a [`RobotFailure::Died`] means here, for the run's report.
     fn died_reason(&self) -> &'static str {
         "robot thread ended (panicked)"

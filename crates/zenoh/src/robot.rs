@@ -40,6 +40,16 @@ pub enum RobotError {
         /// For how long.
         seconds: u64,
     },
+    /// Another process already is this robot.
+    #[error("the world at {endpoint} refused robot {id}: {why}")]
+    Refused {
+        /// Where.
+        endpoint: String,
+        /// The id asked for.
+        id: usize,
+        /// The world's reason.
+        why: String,
+    },
     /// The world's configuration for this robot is not one.
     #[error("robot {id}: the world's configuration is invalid: {why}")]
     BadConfig {
@@ -140,11 +150,23 @@ pub fn serve(
         .wait()
         .map_err(zerr)?;
 
-    let world_config = hello(&session, &keys, timeout).ok_or_else(|| RobotError::NoConfig {
-        endpoint: endpoint.to_owned(),
-        id,
-        seconds,
-    })?;
+    let world_config = match hello(&session, &keys, timeout) {
+        Some(Ok(config)) => config,
+        Some(Err(why)) => {
+            return Err(RobotError::Refused {
+                endpoint: endpoint.to_owned(),
+                id,
+                why,
+            });
+        }
+        None => {
+            return Err(RobotError::NoConfig {
+                endpoint: endpoint.to_owned(),
+                id,
+                seconds,
+            });
+        }
+    };
     let config = own_config.unwrap_or(world_config);
     let period_s = config.period_s;
     let robot = Robot::new(config).map_err(|e| RobotError::BadConfig {
@@ -186,8 +208,13 @@ fn connected(session: &zenoh::Session) -> bool {
     info.peers_zid().wait().next().is_some() || info.routers_zid().wait().next().is_some()
 }
 
-/// Ask the world for this robot's configuration until it answers or `timeout` passes.
-fn hello(session: &zenoh::Session, keys: &RobotKeys, timeout: Duration) -> Option<RobotConfig> {
+/// Ask the world for this robot's configuration until it answers or `timeout` passes:
+/// the configuration, or the world's reason for refusing (None: no answer).
+fn hello(
+    session: &zenoh::Session,
+    keys: &RobotKeys,
+    timeout: Duration,
+) -> Option<Result<RobotConfig, String>> {
     let deadline = Instant::now() + timeout;
     while Instant::now() < deadline {
         let replies = session
@@ -197,10 +224,16 @@ fn hello(session: &zenoh::Session, keys: &RobotKeys, timeout: Duration) -> Optio
             .ok()?;
         // The query ends after its timeout, which ends the replies.
         while let Ok(Some(reply)) = replies.recv_timeout(Duration::from_millis(600)) {
-            if let Ok(sample) = reply.result()
-                && let Ok(config) = decode::<RobotConfig>(&sample.payload().to_bytes())
-            {
-                return Some(config);
+            match reply.result() {
+                Ok(sample) => {
+                    if let Ok(config) = decode::<RobotConfig>(&sample.payload().to_bytes()) {
+                        return Some(Ok(config));
+                    }
+                }
+                Err(refusal) => {
+                    let why = refusal.payload().try_to_string().map(|s| s.into_owned());
+                    return Some(Err(why.unwrap_or_else(|_| "refused".into())));
+                }
             }
         }
         std::thread::sleep(Duration::from_millis(100));

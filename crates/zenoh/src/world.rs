@@ -102,6 +102,9 @@ pub struct ZenohTeam {
     period_ns: u64,
     period_s: f64,
     // Kept for the run: dropping them would undeclare the world's token and listeners.
+    /// Hellos and first Twists, until every robot has connected.
+    #[allow(clippy::type_complexity)]
+    hellos: Option<(Receiver<usize>, Vec<Receiver<()>>)>,
     _alive: zenoh::liveliness::LivelinessToken,
     _keepalive: Vec<Box<dyn std::any::Any + Send>>,
 }
@@ -111,9 +114,10 @@ fn zerr(e: impl std::fmt::Display) -> WorldError {
 }
 
 impl ZenohTeam {
-    /// Open the world's session on `options.listen`, start the robots it spawns, and wait
-    /// until every robot of `configs` (one per robot, ids 0..n) has connected.
-    pub fn start(
+    /// Open the world's session on `options.listen` and start the robots it spawns, for
+    /// the robots of `configs` (one per robot, ids 0..n). The world listens once this
+    /// returns; [`ZenohTeam::wait_for_robots`] then waits for every robot to connect.
+    pub fn open(
         configs: Vec<RobotConfig>,
         options: &WorldOptions,
     ) -> Result<ZenohTeam, WorldError> {
@@ -129,9 +133,17 @@ impl ZenohTeam {
         for (id, bytes) in encoded.into_iter().enumerate() {
             let keys = RobotKeys::of(id);
             let hello_tx = hello_tx.clone();
+            // One brain per robot: a second process claiming the id is refused (its
+            // answers would race the first one's).
+            let claimed = std::sync::atomic::AtomicBool::new(false);
             let queryable = session
                 .declare_queryable(keys.config.clone())
                 .callback(move |query| {
+                    if claimed.swap(true, std::sync::atomic::Ordering::SeqCst) {
+                        let why = format!("robot {id} is already connected");
+                        let _ = query.reply_err(why).wait();
+                        return;
+                    }
                     let _ = query.reply(query.key_expr().clone(), bytes.clone()).wait();
                     let _ = hello_tx.send(id);
                 })
@@ -210,11 +222,13 @@ impl ZenohTeam {
             members,
             period_ns: (options.period_s * 1e9).round() as u64,
             period_s: options.period_s,
+            hellos: None,
             _alive: alive,
             _keepalive: keepalive,
         };
         for &id in &options.spawn {
-            let child = Command::new(&options.program)
+            let mut command = Command::new(&options.program);
+            command
                 .args([
                     "robot",
                     "--id",
@@ -223,25 +237,49 @@ impl ZenohTeam {
                     &options.listen,
                 ])
                 .stdin(Stdio::null())
-                .stdout(Stdio::null())
-                .spawn()
-                .map_err(|error| WorldError::Spawn {
-                    robot: id,
-                    program: options.program.display().to_string(),
-                    error,
-                })?;
+                .stdout(Stdio::null());
+            // A process group of its own: Ctrl-C at the terminal reaches the world alone,
+            // which then stops its robots in order (else every robot would die with it
+            // and the run would end with all of them failed).
+            #[cfg(unix)]
+            std::os::unix::process::CommandExt::process_group(&mut command, 0);
+            let child = command.spawn().map_err(|error| WorldError::Spawn {
+                robot: id,
+                program: options.program.display().to_string(),
+                error,
+            })?;
             if let Some(m) = team.members.get_mut(id) {
                 m.child = Some(child);
             }
         }
-        team.wait_for_hellos(&hello_rx, &first_twist, options)?;
-        for m in &mut team.members {
+        team.hellos = Some((hello_rx, first_twist));
+        Ok(team)
+    }
+
+    /// Wait until every robot has connected (see [`ZenohTeam::open`]); then stop
+    /// listening to the `cmd_vel` of robots that have a brain.
+    pub fn wait_for_robots(&mut self, options: &WorldOptions) -> Result<(), WorldError> {
+        let Some((hello_rx, first_twist)) = self.hellos.take() else {
+            return Ok(());
+        };
+        self.wait_for_hellos(&hello_rx, &first_twist, options)?;
+        for m in &mut self.members {
             if m.kind == Kind::Brain
                 && let Some(subscriber) = m.twist_subscriber.take()
             {
                 let _ = subscriber.undeclare().wait();
             }
         }
+        Ok(())
+    }
+
+    /// [`ZenohTeam::open`] then [`ZenohTeam::wait_for_robots`].
+    pub fn start(
+        configs: Vec<RobotConfig>,
+        options: &WorldOptions,
+    ) -> Result<ZenohTeam, WorldError> {
+        let mut team = ZenohTeam::open(configs, options)?;
+        team.wait_for_robots(options)?;
         Ok(team)
     }
 
@@ -303,11 +341,18 @@ impl ZenohTeam {
         self.members.get(id).is_some_and(|m| m.kind == Kind::Twist)
     }
 
-    fn end_process(&mut self, id: usize, grace: Duration) -> Option<String> {
-        let keys = RobotKeys::of(id);
-        let _ = self.session.put(keys.stop, Vec::<u8>::new()).wait();
+    /// Tell robot `id` to stop.
+    fn tell_stop(&self, id: usize) {
+        let _ = self
+            .session
+            .put(RobotKeys::of(id).stop, Vec::<u8>::new())
+            .wait();
+    }
+
+    /// Wait until robot `id`'s process has ended, or kill it at `deadline`. Returns why,
+    /// if it ended abnormally.
+    fn reap(&mut self, id: usize, deadline: Instant) -> Option<String> {
         let child = self.members.get_mut(id)?.child.as_mut()?;
-        let deadline = Instant::now() + grace;
         loop {
             match child.try_wait() {
                 Ok(Some(status)) if status.success() => return None,
@@ -324,6 +369,9 @@ impl ZenohTeam {
         }
     }
 }
+
+/// How long robot processes get to stop once told to.
+const STOP_GRACE: Duration = Duration::from_secs(2);
 
 impl Transport for ZenohTeam {
     fn send(&mut self, tick: u64, inputs: Vec<RobotInput>) -> Vec<(usize, RobotFailure)> {
@@ -411,6 +459,10 @@ impl Transport for ZenohTeam {
         (outputs, newly_failed)
     }
 
+    fn is_silent(&self, id: usize) -> bool {
+        self.driven_by_twist(id)
+    }
+
     fn died_reason(&self) -> &'static str {
         "robot process ended (its Zenoh session closed)"
     }
@@ -420,18 +472,19 @@ impl Transport for ZenohTeam {
             Some(m) if m.failed.is_none() => m.failed = Some(RobotFailure::Destroyed),
             _ => return false,
         }
-        self.end_process(id, Duration::from_secs(2));
-        true
+        self.tell_stop(id);
+        // Like a thread's join: the tick waits (at most the grace) until it has ended.
+        self.reap(id, Instant::now() + STOP_GRACE).is_none()
     }
 
     fn shutdown(mut self: Box<Self>) -> Vec<(usize, String)> {
-        let mut abnormal = Vec::new();
         for id in 0..self.members.len() {
-            if let Some(why) = self.end_process(id, Duration::from_secs(2)) {
-                abnormal.push((id, why));
-            }
+            self.tell_stop(id);
         }
-        abnormal
+        let deadline = Instant::now() + STOP_GRACE;
+        (0..self.members.len())
+            .filter_map(|id| self.reap(id, deadline).map(|why| (id, why)))
+            .collect()
     }
 }
 

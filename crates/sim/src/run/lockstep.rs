@@ -404,7 +404,9 @@ impl<'s> Lockstep<'s> {
         let positions: Vec<Vector2<f64>> = poses.iter().map(Pose2D::position).collect();
         self.radio.place(&positions);
         for (i, out) in outputs.iter().enumerate() {
-            if let Some(out) = out {
+            if let Some(out) = out
+                && !self.team.is_silent(i)
+            {
                 self.radio.broadcast(tick, i, &out.broadcast);
             }
         }
