@@ -33,6 +33,8 @@ pub struct PlotRecorder {
     pub target_radius: Option<f64>,
     /// The target's centre at each kept sample.
     target_track: Vec<(f64, f64)>,
+    /// The judged robots' centroid to the target's centre at each kept sample, m.
+    target_distance: Vec<f64>,
     /// Ticks per kept sample (a power of two; 0 before the first tick).
     stride: u64,
 }
@@ -62,6 +64,7 @@ impl PlotRecorder {
         every_other(&mut self.max_error);
         every_other(&mut self.lyapunov);
         every_other(&mut self.target_track);
+        every_other(&mut self.target_distance);
         self.tracks.iter_mut().for_each(every_other);
         self.stride *= 2;
     }
@@ -92,6 +95,9 @@ impl Observer for PlotRecorder {
         }
         if let Some(t) = r.target {
             self.target_track.push((t.x, t.y));
+        }
+        if let Some(d) = r.target_distance() {
+            self.target_distance.push(d);
         }
     }
     fn on_event(&mut self, event: &Event) {
@@ -146,7 +152,15 @@ fn draw(
 ) -> DrawResult {
     root.fill(&WHITE)?;
     let (left, right) = root.split_horizontally(800);
-    let (top, bottom) = right.split_vertically(400);
+    // With a target, a third panel: the distance to it.
+    let (top, bottom, target_panel) = if rec.target_distance.is_empty() {
+        let (top, bottom) = right.split_vertically(400);
+        (top, bottom, None)
+    } else {
+        let (top, rest) = right.split_vertically(270);
+        let (bottom, third) = rest.split_vertically(265);
+        (top, bottom, Some(third))
+    };
     // The legend gets its own strip under the trajectories: drawn inside the chart, it
     // would cover whichever corner the tracks happen to pass through.
     let mut entries = vec![(
@@ -350,6 +364,24 @@ fn draw(
             .zip(rec.lyapunov.iter().map(|v| v.max(floor))),
         BLUE.stroke_width(2),
     ))?;
+
+    if let Some(area) = target_panel {
+        let d_max = rec.target_distance.iter().copied().fold(1.0_f64, f64::max) * 1.05;
+        let mut distance = ChartBuilder::on(&area)
+            .caption("distance to target (m)", ("sans-serif", 16))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(50)
+            .build_cartesian_2d(0.0..t_end, 0.0..d_max)?;
+        distance.configure_mesh().x_desc("time (s)").draw()?;
+        distance.draw_series(LineSeries::new(
+            rec.times
+                .iter()
+                .copied()
+                .zip(rec.target_distance.iter().copied()),
+            TARGET_COLOUR.stroke_width(2),
+        ))?;
+    }
     Ok(())
 }
 

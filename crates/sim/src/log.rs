@@ -241,6 +241,8 @@ struct TickData {
     clearance: f64,
     /// Ground-truth target centre, m.
     target: Option<formation_core::nalgebra::Vector2<f64>>,
+    /// The judged robots' centroid to the target's centre, m.
+    target_distance: Option<f64>,
 }
 
 impl TickData {
@@ -281,6 +283,7 @@ impl TickData {
             contacts: r.contacts,
             clearance: r.clearance,
             target: r.target,
+            target_distance: r.target_distance(),
         }
     }
 }
@@ -326,7 +329,8 @@ const JSON_METRICS_SCHEMA: &str = r#"{"type":"object","properties":{
 "rms_error":{"type":"number","description":"RMS over edges of d - d*, m"},
 "shape_error":{"type":"number","description":"label-free shape error, m (absent on ticks it is not computed)"},
 "contacts":{"type":"integer","minimum":0,"description":"hull contacts so far"},
-"clearance":{"type":"number","description":"smallest hull-to-hull gap now, m"}}}"#;
+"clearance":{"type":"number","description":"smallest hull-to-hull gap now, m"},
+"target_distance":{"type":"number","description":"centroid of the judged robots to the target's centre, m (absent without a target)"}}}"#;
 const JSON_TRUTH_SCHEMA: &str = r#"{"type":"object","properties":{
 "tick":{"type":"integer","minimum":0},
 "poses":{"type":"array","description":"ground-truth pose of every robot, in id order","items":{"type":"object","properties":{"x":{"type":"number","description":"m, world frame"},"y":{"type":"number","description":"m, world frame"},"heading":{"type":"number","description":"rad, world frame"}}}},
@@ -956,6 +960,9 @@ fn encode_tick(enc: &TickEncoder, r: &TickData, emit: &mut dyn FnMut(u16, u64, V
     // Absent rather than null when not computed: the schema's number has no null.
     if let Some(shape) = r.shape_error {
         metrics["shape_error"] = json!(shape);
+    }
+    if let Some(d) = r.target_distance {
+        metrics["target_distance"] = json!(d);
     }
     json_message(emit, ch.metrics, t, &metrics);
     let mut truth = json!({

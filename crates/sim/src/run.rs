@@ -78,6 +78,24 @@ pub struct TickRecord<'a> {
     pub target: Option<Vector2<f64>>,
 }
 
+impl TickRecord<'_> {
+    /// Distance from the centroid of the robots judged (the survivors of a reduced
+    /// formation, else the whole team) to the target's centre, m (None: no target).
+    pub fn target_distance(&self) -> Option<f64> {
+        let target = self.target?;
+        let judged: Vec<Vector2<f64>> = match self.reduced {
+            Some(r) => r
+                .members
+                .iter()
+                .filter_map(|&i| self.poses.get(i).map(Pose2D::position))
+                .collect(),
+            None => self.poses.iter().map(Pose2D::position).collect(),
+        };
+        let centroid = judged.iter().sum::<Vector2<f64>>() / judged.len().max(1) as f64;
+        Some((centroid - target).norm())
+    }
+}
+
 /// Something notable that happened.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {
