@@ -127,7 +127,78 @@ impl Radio {
     }
 }
 
+/// The jammer of `[radio.bursts]`: clear or jammed, switching each tick with
+/// probability dt / (mean time in the state), drawn from its own stream (so the loss
+/// stream is the same with or without bursts). It starts clear.
+pub struct Bursts {
+    rng: ChaCha8Rng,
+    jammed: bool,
+    /// P(clear → jammed) and P(jammed → clear) per tick.
+    p_start: f64,
+    p_end: f64,
+}
+
+impl Bursts {
+    /// The process of `spec` at `dt` s per tick.
+    pub fn new(spec: &crate::scenario::BurstSpec, dt: f64, rng: ChaCha8Rng) -> Self {
+        Bursts {
+            rng,
+            jammed: false,
+            p_start: (dt / spec.mean_clear_s).min(1.0),
+            p_end: (dt / spec.mean_burst_s).min(1.0),
+        }
+    }
+
+    /// One tick: whether its reports are jammed.
+    pub fn tick(&mut self) -> bool {
+        let p = if self.jammed {
+            self.p_end
+        } else {
+            self.p_start
+        };
+        if self.rng.random::<f64>() < p {
+            self.jammed = !self.jammed;
+        }
+        self.jammed
+    }
+}
+
 /// The grid cell of a point, cells `size` wide.
 fn cell(p: Vector2<f64>, size: f64) -> (i64, i64) {
     ((p.x / size).floor() as i64, (p.y / size).floor() as i64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::BurstSpec;
+    use rand::SeedableRng;
+
+    /// The jammer is on for mean_burst / (mean_clear + mean_burst) of the time, in bursts
+    /// of mean_burst on average (a million ticks of 50 ms, 20 s clear, 4 s jammed).
+    #[test]
+    fn bursts_have_the_stated_mean_length_and_share() {
+        let spec = BurstSpec {
+            mean_clear_s: 20.0,
+            mean_burst_s: 4.0,
+        };
+        let dt = 0.05;
+        let mut b = Bursts::new(&spec, dt, ChaCha8Rng::seed_from_u64(7));
+        let (mut jammed_ticks, mut bursts, mut was) = (0u64, 0u64, false);
+        let ticks = 1_000_000u64;
+        for _ in 0..ticks {
+            let now = b.tick();
+            jammed_ticks += u64::from(now);
+            bursts += u64::from(now && !was);
+            was = now;
+        }
+        let share = jammed_ticks as f64 / ticks as f64;
+        let mean_burst_s = jammed_ticks as f64 * dt / bursts as f64;
+        assert!((share - 4.0 / 24.0).abs() < 0.01, "jammed {share}");
+        assert!(
+            (mean_burst_s - 4.0).abs() < 0.2,
+            "mean burst {mean_burst_s} s"
+        );
+        assert!(bursts > 1500, "{bursts} bursts");
+    }
 }

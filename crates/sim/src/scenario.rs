@@ -157,6 +157,23 @@ pub struct RadioSpec {
     /// lost (from_s ≤ t < to_s).
     #[serde(default, deserialize_with = "crate::units::exact_each")]
     pub blackout: Vec<[f64; 2]>,
+    /// Jamming in bursts (`[radio.bursts]`): absent, none.
+    #[serde(default)]
+    pub bursts: Option<BurstSpec>,
+}
+
+/// A jammer that comes and goes: a two-state (Gilbert–Elliott) process over the whole
+/// team, clear then jammed, with exponentially distributed durations. While jammed every
+/// report sent is lost, as in a blackout; while clear, `loss` applies.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BurstSpec {
+    /// Mean time clear between bursts, s.
+    #[serde(deserialize_with = "crate::units::positive")]
+    pub mean_clear_s: f64,
+    /// Mean length of a burst, s.
+    #[serde(deserialize_with = "crate::units::positive")]
+    pub mean_burst_s: f64,
 }
 
 impl Default for RadioSpec {
@@ -166,6 +183,7 @@ impl Default for RadioSpec {
             delay_ticks: 1,
             range: None,
             blackout: Vec::new(),
+            bursts: None,
         }
     }
 }
@@ -552,6 +570,10 @@ impl Scenario {
                     "a window [from_s, to_s] must end after it starts",
                 );
             }
+        }
+        if let Some(b) = &self.radio.bursts {
+            positive("radio.bursts.mean_clear_s", b.mean_clear_s)?;
+            positive("radio.bursts.mean_burst_s", b.mean_burst_s)?;
         }
         Ok(())
     }

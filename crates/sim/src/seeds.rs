@@ -19,6 +19,8 @@ pub enum Purpose {
     Faults,
     /// The seeded obstacle field (`[obstacle_field]`).
     Obstacles,
+    /// The jammer's bursts (`[radio.bursts]`).
+    RadioBursts,
 }
 
 /// The random stream for `purpose` in the run with `seed`.
@@ -29,6 +31,7 @@ pub fn stream(seed: u64, purpose: Purpose) -> ChaCha8Rng {
         Purpose::Radio => 1,
         Purpose::Faults => 2,
         Purpose::Obstacles => 3,
+        Purpose::RadioBursts => 4,
         Purpose::Lidar(robot) => 1000 + robot as u64,
         Purpose::Odometry(robot) => 1_000_000 + robot as u64,
     };

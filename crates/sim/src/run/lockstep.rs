@@ -40,7 +40,7 @@ use crate::{
     lidar::{HullGrid, Lidar},
     motion_watch::MotionWatch,
     odometry::Odometer,
-    radio::Radio,
+    radio::{Bursts, Radio},
     scenario::Scenario,
     seeds::{Purpose, stream},
     transport::{RobotFailure, Transport},
@@ -65,6 +65,8 @@ pub(super) struct Lockstep<'s> {
     /// How far any lidar reaches, m (the hull grid's cell).
     reach: f64,
     radio: Radio,
+    /// The jammer's bursts, if the scenario has them.
+    bursts: Option<Bursts>,
     odometers: Vec<Odometer>,
     /// Each robot's odometry over the last tick, for its next input.
     odometry: Vec<EgoMotion>,
@@ -148,6 +150,11 @@ impl<'s> Lockstep<'s> {
             lidars,
             reach,
             radio: Radio::new(&scenario.radio, stream(scenario.seed, Purpose::Radio)),
+            bursts: scenario
+                .radio
+                .bursts
+                .as_ref()
+                .map(|b| Bursts::new(b, scenario.dt, stream(scenario.seed, Purpose::RadioBursts))),
             odometers,
             odometry: vec![EgoMotion::default(); n],
             timeout: Duration::from_millis(scenario.robot_timeout_ms),
@@ -219,7 +226,10 @@ impl<'s> Lockstep<'s> {
             self.window_start = None;
             self.converged_step = None;
         }
-        self.radio.jam(self.scenario.radio.jammed_at(t_s));
+        // Drawn every tick, before the blackout check, so the bursts replay whatever the
+        // blackout windows.
+        let burst = self.bursts.as_mut().is_some_and(Bursts::tick);
+        self.radio.jam(burst || self.scenario.radio.jammed_at(t_s));
     }
 
     /// Stage 2: what each robot senses and hears this tick (its scan, radio inbox,
