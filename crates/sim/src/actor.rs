@@ -17,7 +17,7 @@ use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, bounded};
 use formation_core::robot::{Controller, RobotInput, RobotOutput};
 
 pub use crate::transport::RobotFailure;
-use crate::transport::{RobotLoop, Transport};
+use crate::transport::{RobotLoop, Transport, answer_to, collect_answers};
 
 struct Member {
     input: Option<Sender<(u64, RobotInput)>>,
@@ -88,34 +88,23 @@ impl Transport for Team {
         tick: u64,
         timeout: Duration,
     ) -> (Vec<Option<RobotOutput>>, Vec<(usize, RobotFailure)>) {
-        let mut newly_failed = Vec::new();
-        let mut outputs = Vec::with_capacity(self.members.len());
-        for (id, m) in self.members.iter_mut().enumerate() {
-            if m.failed.is_some() {
-                outputs.push(None);
-                continue;
-            }
-            let answer = loop {
-                match m.output.recv_timeout(timeout) {
-                    // A late answer to an earlier tick is dropped.
-                    Ok((t, _)) if t != tick => continue,
-                    Ok((_, out)) => break Ok(out),
-                    Err(RecvTimeoutError::Timeout) => break Err(RobotFailure::TimedOut),
-                    Err(RecvTimeoutError::Disconnected) => break Err(RobotFailure::Died),
-                }
-            };
-            match answer {
-                Ok(out) => outputs.push(Some(out)),
-                Err(why) => {
-                    m.failed = Some(why.clone());
+        collect_answers(
+            &mut self.members,
+            |m| &mut m.failed,
+            |_, m| {
+                let answer = answer_to(tick, || {
+                    m.output.recv_timeout(timeout).map_err(|e| match e {
+                        RecvTimeoutError::Timeout => RobotFailure::TimedOut,
+                        RecvTimeoutError::Disconnected => RobotFailure::Died,
+                    })
+                });
+                if answer.is_err() {
                     // Stop feeding it; a hung thread is left to finish on its own.
                     m.input = None;
-                    newly_failed.push((id, why));
-                    outputs.push(None);
                 }
-            }
-        }
-        (outputs, newly_failed)
+                answer
+            },
+        )
     }
 
     /// Destroy robot `id`: close its input channel and join its thread, which ends at

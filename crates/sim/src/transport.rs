@@ -60,6 +60,47 @@ pub trait Transport {
     fn shutdown(self: Box<Self>) -> Vec<(usize, String)>;
 }
 
+/// What every transport's [`Transport::collect`] shares: for each member not yet failed
+/// (`failed` reads its mark), in id order, `answer` gives its answer or why it has none; a
+/// member with none is marked failed and reported once. Failed members answer None.
+pub fn collect_answers<M>(
+    members: &mut [M],
+    failed: fn(&mut M) -> &mut Option<RobotFailure>,
+    mut answer: impl FnMut(usize, &mut M) -> Result<RobotOutput, RobotFailure>,
+) -> (Vec<Option<RobotOutput>>, Vec<(usize, RobotFailure)>) {
+    let mut newly_failed = Vec::new();
+    let mut outputs = Vec::with_capacity(members.len());
+    for (id, m) in members.iter_mut().enumerate() {
+        if failed(m).is_some() {
+            outputs.push(None);
+            continue;
+        }
+        match answer(id, m) {
+            Ok(out) => outputs.push(Some(out)),
+            Err(why) => {
+                *failed(m) = Some(why.clone());
+                newly_failed.push((id, why));
+                outputs.push(None);
+            }
+        }
+    }
+    (outputs, newly_failed)
+}
+
+/// The answer to `tick` among `(tick, answer)` pairs that `next` receives: a late answer
+/// to an earlier tick is dropped.
+pub fn answer_to(
+    tick: u64,
+    mut next: impl FnMut() -> Result<(u64, RobotOutput), RobotFailure>,
+) -> Result<RobotOutput, RobotFailure> {
+    loop {
+        let (t, out) = next()?;
+        if t == tick {
+            return Ok(out);
+        }
+    }
+}
+
 /// A robot's side of the lockstep, whatever carries it: its controller and its own tick
 /// counter.
 pub struct RobotLoop {

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use crossbeam_channel::{Receiver, RecvTimeoutError, unbounded};
 use formation_core::association::PeerReport;
 use formation_core::robot::{RobotConfig, RobotInput, RobotOutput};
-use formation_sim::transport::{RobotFailure, Transport};
+use formation_sim::transport::{RobotFailure, Transport, answer_to, collect_answers};
 use zenoh::Wait;
 use zenoh::pubsub::Publisher;
 use zenoh::sample::SampleKind;
@@ -413,50 +413,34 @@ impl Transport for ZenohTeam {
         tick: u64,
         timeout: Duration,
     ) -> (Vec<Option<RobotOutput>>, Vec<(usize, RobotFailure)>) {
-        let mut newly_failed = Vec::new();
-        let mut outputs = Vec::with_capacity(self.members.len());
-        for (id, m) in self.members.iter_mut().enumerate() {
-            if m.failed.is_some() {
-                outputs.push(None);
-                continue;
-            }
-            let answer = match m.kind {
-                Kind::Brain => loop {
-                    match m.heard.recv_timeout(timeout) {
-                        // A late answer to an earlier tick is dropped.
-                        Ok(Heard::Step(s)) if s.world_tick != tick => continue,
-                        Ok(Heard::Step(s)) => break Ok(s.output),
-                        Ok(Heard::Gone) | Err(RecvTimeoutError::Disconnected) => {
-                            break Err(RobotFailure::Died);
-                        }
-                        Err(RecvTimeoutError::Timeout) => break Err(RobotFailure::TimedOut),
+        collect_answers(
+            &mut self.members,
+            |m| &mut m.failed,
+            |id, m| match m.kind {
+                Kind::Brain => answer_to(tick, || match m.heard.recv_timeout(timeout) {
+                    Ok(Heard::Step(s)) => Ok((s.world_tick, s.output)),
+                    Ok(Heard::Gone) | Err(RecvTimeoutError::Disconnected) => {
+                        Err(RobotFailure::Died)
                     }
-                },
-                Kind::Twist => match m.twists.recv_timeout(timeout) {
-                    Ok(first) => {
-                        let latest = m.twists.try_iter().last().unwrap_or(first);
-                        Ok(RobotOutput {
-                            command: latest.into(),
-                            broadcast: PeerReport {
-                                from: id,
-                                ..PeerReport::default()
-                            },
-                            ..RobotOutput::default()
-                        })
-                    }
-                    Err(_) => Err(RobotFailure::TimedOut),
-                },
-            };
-            match answer {
-                Ok(out) => outputs.push(Some(out)),
-                Err(why) => {
-                    m.failed = Some(why.clone());
-                    newly_failed.push((id, why));
-                    outputs.push(None);
+                    Err(RecvTimeoutError::Timeout) => Err(RobotFailure::TimedOut),
+                }),
+                Kind::Twist => {
+                    let first = m
+                        .twists
+                        .recv_timeout(timeout)
+                        .map_err(|_| RobotFailure::TimedOut)?;
+                    let latest = m.twists.try_iter().last().unwrap_or(first);
+                    Ok(RobotOutput {
+                        command: latest.into(),
+                        broadcast: PeerReport {
+                            from: id,
+                            ..PeerReport::default()
+                        },
+                        ..RobotOutput::default()
+                    })
                 }
-            }
-        }
-        (outputs, newly_failed)
+            },
+        )
     }
 
     fn is_silent(&self, id: usize) -> bool {

@@ -49,6 +49,8 @@ use crate::{
 
 /// What the runner judged of one tick from ground truth.
 struct Judged {
+    /// Hull centres of the poses judged, m.
+    positions: Vec<Vector2<f64>>,
     errors: DistanceErrors,
     shape_error: Option<f64>,
     clearance: f64,
@@ -196,7 +198,7 @@ impl<'s> Lockstep<'s> {
         let (scans, inputs) = self.sense(tick, &poses, &mut clock, observer);
         let (outputs, judged, newly_failed) = self.exchange(tick, &poses, inputs, &mut clock);
         self.fail(tick, newly_failed, observer);
-        self.hear(tick, &poses, &outputs, observer);
+        self.hear(tick, &poses, &judged.positions, &outputs, observer);
         self.timing.radio_s += lap(&mut clock);
         self.record(tick, &poses, &scans, &outputs, judged, observer);
         self.timing.observer_s += lap(&mut clock);
@@ -211,16 +213,7 @@ impl<'s> Lockstep<'s> {
         let t_s = tick as f64 * self.scenario.dt;
         for (robot, cause) in self.damage.due(self.scenario, tick) {
             let thread_ended = self.team.destroy(robot);
-            self.damage.wreck(
-                &mut self.world,
-                &self.formation,
-                robot,
-                t_s,
-                cause,
-                thread_ended,
-                tick,
-                observer,
-            );
+            self.wreck(tick, robot, cause, thread_ended, observer);
         }
         if self.damage.reduced_changed() {
             self.window_start = None;
@@ -349,6 +342,7 @@ impl<'s> Lockstep<'s> {
                 .target(target, &self.formation, &live_ids, self.scenario.dt);
         }
         Judged {
+            positions,
             errors,
             shape_error,
             clearance,
@@ -365,7 +359,6 @@ impl<'s> Lockstep<'s> {
         newly_failed: Vec<(usize, RobotFailure)>,
         observer: &mut dyn Observer,
     ) {
-        let t_s = tick as f64 * self.scenario.dt;
         for (robot, why) in newly_failed {
             let reason = match why {
                 RobotFailure::Died => self.team.died_reason().to_owned(),
@@ -380,19 +373,31 @@ impl<'s> Lockstep<'s> {
                 reason: reason.clone(),
             });
             let cause = format!("robot failed: {reason}");
-            let ended = why == RobotFailure::Died;
-            self.damage.wreck(
-                &mut self.world,
-                &self.formation,
-                robot,
-                t_s,
-                cause,
-                ended,
-                tick,
-                observer,
-            );
+            self.wreck(tick, robot, cause, why == RobotFailure::Died, observer);
             self.failed.push((robot, reason));
         }
+    }
+
+    /// Make `robot` a wreck at `tick` (see `Damage::wreck`).
+    fn wreck(
+        &mut self,
+        tick: u64,
+        robot: usize,
+        cause: String,
+        thread_ended: bool,
+        observer: &mut dyn Observer,
+    ) {
+        let t_s = tick as f64 * self.scenario.dt;
+        self.damage.wreck(
+            &mut self.world,
+            &self.formation,
+            robot,
+            t_s,
+            cause,
+            thread_ended,
+            tick,
+            observer,
+        );
     }
 
     /// Stage 5: what the robots said. Their survivor sets are recorded, their names
@@ -401,6 +406,7 @@ impl<'s> Lockstep<'s> {
         &mut self,
         tick: u64,
         poses: &[Pose2D],
+        positions: &[Vector2<f64>],
         outputs: &[Option<RobotOutput>],
         observer: &mut dyn Observer,
     ) {
@@ -411,8 +417,7 @@ impl<'s> Lockstep<'s> {
         if !self.damage.destroyed.is_empty() {
             self.wrong_since_damage += wrong;
         }
-        let positions: Vec<Vector2<f64>> = poses.iter().map(Pose2D::position).collect();
-        self.radio.place(&positions);
+        self.radio.place(positions);
         for (i, out) in outputs.iter().enumerate() {
             if let Some(out) = out
                 && !self.team.is_silent(i)
