@@ -31,7 +31,6 @@
 //! configuration was asymmetric survive the symmetric phase through tracking, as long as
 //! no detection is lost for longer than `max_coast_ticks` while neighbours move.
 
-use std::borrow::Borrow;
 
 use nalgebra::{Rotation2, Vector2};
 
@@ -138,10 +137,6 @@ pub struct Associator {
     robots: usize,
     params: AssociationParams,
     tracks: Vec<Track>,
-    /// Each peer's report prepared for matching, by sender, with the fingerprint of the
-    /// report it was prepared from: a report is turned into points once, not once per
-    /// tick.
-    views: std::collections::BTreeMap<RobotId, (u64, PeerView)>,
 }
 
 impl Associator {
@@ -152,7 +147,6 @@ impl Associator {
             robots,
             params,
             tracks: Vec::new(),
-            views: std::collections::BTreeMap::new(),
         }
     }
 
@@ -169,8 +163,19 @@ impl Associator {
         ego: EgoMotion,
         reports: &[R],
     ) -> Vec<Option<RobotId>> {
-        let reports: Vec<&PeerReport> = reports.iter().map(Borrow::borrow).collect();
-        self.prepare_views(&reports);
+        // Views in sender order, each turned into points only when a match needs them:
+        // most reports are only ever asked for a range (the shared edge), or nothing.
+        let mut views: Vec<PeerView> = reports
+            .iter()
+            .map(|r| PeerView::new(r.borrow()))
+            .collect();
+        views.sort_by_key(|v| v.report.from);
+        let view_of = |id: RobotId| {
+            views
+                .binary_search_by_key(&id, |v| v.report.from)
+                .ok()
+                .map(|i| &views[i])
+        };
         for t in &mut self.tracks {
             t.position_in_body = ego.apply(t.position_in_body);
         }
@@ -212,7 +217,7 @@ impl Associator {
         for (k, m) in matched.iter().enumerate() {
             let Some(t) = *m else { continue };
             let track = &mut self.tracks[t];
-            let Some((_, view)) = self.views.get(&track.id) else {
+            let Some(view) = view_of(track.id) else {
                 continue;
             };
             let signature = Signature::of(detections, k, self.params.occlusion_radius);
@@ -230,11 +235,11 @@ impl Associator {
         let free_detections: Vec<usize> = (0..detections.len())
             .filter(|&k| identities[k].is_none())
             .collect();
-        let free_peers: Vec<(RobotId, &PeerView)> = reports
+        let free_peers: Vec<(RobotId, &PeerView)> = views
             .iter()
-            .filter(|r| r.from != self.me && r.from < self.robots)
-            .filter(|r| !self.tracks.iter().any(|t| t.id == r.from))
-            .filter_map(|r| self.views.get(&r.from).map(|(_, view)| (r.from, view)))
+            .map(|v| (v.report.from, v))
+            .filter(|(id, _)| *id != self.me && *id < self.robots)
+            .filter(|(id, _)| !self.tracks.iter().any(|t| t.id == *id))
             .collect();
         if free_detections.is_empty() || free_peers.is_empty() {
             return identities;
@@ -282,9 +287,9 @@ impl Associator {
             return identities;
         }
 
-        // 2b. Geometry. Signatures once per detection, peer views prepared once per peer (ranges sorted
-        // for a binary search of the shared edge, which rejects most pairs before the
-        // costlier geometric check): this match dominates the tick in large teams.
+        // 2b. Geometry. Signatures once per detection; a peer's points only once a shared
+        // edge is found among its ranges, which rejects most pairs before the costlier
+        // geometric check: this match dominates the tick in large teams.
         let signatures: Vec<Signature> = free_detections
             .iter()
             .map(|&k| Signature::of(detections, k, self.params.occlusion_radius))
@@ -337,39 +342,6 @@ fn name(
     });
 }
 
-impl Associator {
-    /// Prepare each report not prepared yet (a new fingerprint), and forget peers that
-    /// sent none of `reports`.
-    fn prepare_views(&mut self, reports: &[&PeerReport]) {
-        self.views
-            .retain(|from, _| reports.iter().any(|r| r.from == *from));
-        for r in reports {
-            let key = fingerprint(r);
-            let fresh = self.views.get(&r.from).is_some_and(|(k, _)| *k == key);
-            if !fresh {
-                self.views.insert(r.from, (key, PeerView::of(r)));
-            }
-        }
-    }
-}
-
-/// A hash of what a report says that matching reads (its sender tick, ranges and
-/// bearings): the same sender tick should mean the same report, but a peer's counter is
-/// its own business, so the content decides.
-fn fingerprint(report: &PeerReport) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    let mut mix = |x: u64| {
-        h ^= x;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    };
-    mix(report.sender_tick);
-    mix(report.ranges.len() as u64);
-    for x in report.ranges.iter().chain(&report.bearings) {
-        mix(x.to_bits());
-    }
-    h
-}
-
 /// Most distances from a candidate to my other detections used in its signature: the
 /// nearest ones, which the candidate is also most likely to see. Bounding it keeps the
 /// radio match O(detections × peers) per tick in large teams.
@@ -378,60 +350,68 @@ const SIGNATURE_LEN: usize = 8;
 /// Nearest detections considered for a signature (its points and what may hide them).
 const SIGNATURE_CANDIDATES: usize = 3 * SIGNATURE_LEN;
 
-/// A peer's report as points: what it saw, in its own body frame.
-#[derive(Debug, Clone)]
-struct PeerView {
-    /// Its finite ranges, ascending.
-    sorted_ranges: Vec<f64>,
-    /// Its detections' centres in its body frame (empty when it radioed no bearings).
+/// A peer's report as matching reads it: what it saw, in its own body frame. Its points
+/// are worked out (a sine and cosine per detection) on first use.
+#[derive(Debug)]
+struct PeerView<'r> {
+    report: &'r PeerReport,
+    geometry: std::cell::OnceCell<PeerGeometry>,
+}
+
+/// A peer's detections as points in its body frame.
+#[derive(Debug)]
+struct PeerGeometry {
+    /// Its detections' centres (empty when it radioed no bearings).
     points: Vec<Vector2<f64>>,
-    /// The detections it has named, with their names, in its body frame: what it says
-    /// the team looks like from where it stands (the observer itself included, under
-    /// the observer's id).
+    /// The detections it has named, with their names: what it says the team looks like
+    /// from where it stands (the observer itself included, under the observer's id).
     named: Vec<(RobotId, Vector2<f64>)>,
 }
 
-impl PeerView {
-    fn of(report: &PeerReport) -> Self {
-        let mut sorted_ranges: Vec<f64> = report
+impl<'r> PeerView<'r> {
+    fn new(report: &'r PeerReport) -> Self {
+        Self {
+            report,
+            geometry: std::cell::OnceCell::new(),
+        }
+    }
+
+    /// Distance from `x` to the nearest of its finite ranges (∞ when it has none).
+    fn nearest_range(&self, x: f64) -> f64 {
+        self.report
             .ranges
             .iter()
-            .copied()
-            .filter(|x| x.is_finite())
-            .collect();
-        sorted_ranges.sort_by(f64::total_cmp);
-        let points = if report.bearings.len() == report.ranges.len() {
-            report
-                .ranges
-                .iter()
-                .zip(&report.bearings)
-                .filter(|(r, b)| r.is_finite() && b.is_finite())
-                .map(|(r, b)| *r * Vector2::new(b.cos(), b.sin()))
-                .collect()
-        } else {
-            Vec::new()
-        };
-        let named = if report.bearings.len() == report.ranges.len()
-            && report.identities.len() == report.ranges.len()
-        {
-            report
-                .identities
-                .iter()
-                .zip(report.ranges.iter().zip(&report.bearings))
-                .filter_map(|(id, (r, b))| {
-                    let id = (*id)?;
-                    (id != report.from && r.is_finite() && b.is_finite())
-                        .then(|| (id, *r * Vector2::new(b.cos(), b.sin())))
-                })
-                .collect()
-        } else {
-            Vec::new()
-        };
-        Self {
-            sorted_ranges,
-            points,
-            named,
-        }
+            .filter(|r| r.is_finite())
+            .map(|r| (r - x).abs())
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    fn geometry(&self) -> &PeerGeometry {
+        self.geometry.get_or_init(|| {
+            let report = self.report;
+            if report.bearings.len() != report.ranges.len() {
+                return PeerGeometry {
+                    points: Vec::new(),
+                    named: Vec::new(),
+                };
+            }
+            let with_names = report.identities.len() == report.ranges.len();
+            let mut points = Vec::with_capacity(report.ranges.len());
+            let mut named = Vec::new();
+            for (k, (r, b)) in report.ranges.iter().zip(&report.bearings).enumerate() {
+                if !(r.is_finite() && b.is_finite()) {
+                    continue;
+                }
+                let p = *r * Vector2::new(b.cos(), b.sin());
+                points.push(p);
+                if let Some(id) = with_names.then(|| report.identities[k]).flatten() {
+                    if id != report.from {
+                        named.push((id, p));
+                    }
+                }
+            }
+            PeerGeometry { points, named }
+        })
     }
 
     /// Where this peer stands in my body frame, from the robots we have both named:
@@ -447,6 +427,7 @@ impl PeerView {
     ) -> Option<Vector2<f64>> {
         // Pairs (its frame, my frame).
         let pairs: Vec<(Vector2<f64>, Vector2<f64>)> = self
+            .geometry()
             .named
             .iter()
             .filter_map(|(id, theirs)| {
@@ -492,7 +473,7 @@ impl PeerView {
         tolerance: f64,
     ) -> bool {
         let (mut agree, mut disagree) = (0usize, 0usize);
-        for (id, theirs) in &self.named {
+        for (id, theirs) in &self.geometry().named {
             let at = placement(theirs);
             let ours = if *id == me {
                 Some(Vector2::zeros())
@@ -600,7 +581,7 @@ impl Signature {
     /// edge is missing from its ranges (by twice the tolerance), or, in the best
     /// placement, most of my other detections it should see are where it sees nothing.
     fn contradicted_by(&self, peer: &PeerView, tolerance: f64) -> bool {
-        if nearest_sorted(&peer.sorted_ranges, self.edge) > 2.0 * tolerance {
+        if peer.nearest_range(self.edge) > 2.0 * tolerance {
             return true;
         }
         let m = self.best_match(peer, 2.0 * tolerance);
@@ -610,7 +591,7 @@ impl Signature {
     /// The best placement of the peer's view on this signature (see
     /// [`Signature::disagreement`]).
     fn best_match(&self, peer: &PeerView, tolerance: f64) -> Match {
-        let edge_error = nearest_sorted(&peer.sorted_ranges, self.edge);
+        let edge_error = peer.nearest_range(self.edge);
         if edge_error > tolerance || self.others.is_empty() {
             return Match {
                 cost: edge_error,
@@ -630,13 +611,10 @@ impl Signature {
             }
             (sum / self.others.len() as f64, unmatched)
         };
-        if peer.points.is_empty() {
-            let (mean, unmatched) = score(
-                &mut self
-                    .others
-                    .iter()
-                    .map(|u| nearest_sorted(&peer.sorted_ranges, u.norm())),
-            );
+        let points = &peer.geometry().points;
+        if points.is_empty() {
+            let (mean, unmatched) =
+                score(&mut self.others.iter().map(|u| peer.nearest_range(u.norm())));
             return Match {
                 cost: edge_error + mean,
                 unmatched,
@@ -649,7 +627,7 @@ impl Signature {
             unmatched: self.others.len(),
             rotation: None,
         };
-        for (a, r_a) in peer.points.iter().enumerate() {
+        for (a, r_a) in points.iter().enumerate() {
             let candidate_edge_error = (r_a.norm() - self.edge).abs();
             if candidate_edge_error > tolerance {
                 continue;
@@ -659,7 +637,7 @@ impl Signature {
             let (c, s) = (dir.dot(&me_dir), dir.perp(&me_dir));
             let rotated = |r: &Vector2<f64>| Vector2::new(c * r.x - s * r.y, s * r.x + c * r.y);
             let (mean, unmatched) = score(&mut self.others.iter().map(|u| {
-                peer.points
+                points
                     .iter()
                     .enumerate()
                     .filter(|&(b, _)| b != a)
@@ -688,15 +666,4 @@ struct Match {
     /// The rotation (cos, sin) from the peer's frame to mine of that placement (the
     /// peer's origin is then my detection k); None when matched on ranges alone.
     rotation: Option<(f64, f64)>,
-}
-
-/// Distance from `x` to the nearest value of an ascending list (∞ when empty).
-fn nearest_sorted(sorted: &[f64], x: f64) -> f64 {
-    let i = sorted.partition_point(|&r| r < x);
-    let above = sorted.get(i).map_or(f64::INFINITY, |r| r - x);
-    let below = i
-        .checked_sub(1)
-        .and_then(|j| sorted.get(j))
-        .map_or(f64::INFINITY, |r| x - r);
-    above.min(below)
 }
