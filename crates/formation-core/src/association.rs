@@ -425,6 +425,18 @@ impl<'r> PeerView<'r> {
         mine: &[(RobotId, Vector2<f64>)],
         tolerance: f64,
     ) -> Option<Vector2<f64>> {
+        // Its names alone bound the number of pairs: most peers fall short of
+        // NAMES_TO_LOCATE without any of their points being worked out.
+        let shared = self
+            .report
+            .identities
+            .iter()
+            .flatten()
+            .filter(|id| **id == me || mine.iter().any(|(m, _)| m == *id))
+            .count();
+        if shared < NAMES_TO_LOCATE {
+            return None;
+        }
         // Pairs (its frame, my frame).
         let pairs: Vec<(Vector2<f64>, Vector2<f64>)> = self
             .geometry()
