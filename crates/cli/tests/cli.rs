@@ -242,7 +242,9 @@ mod logs {
     #[test]
     fn truncated_log_reports_the_problem_and_what_is_readable() {
         let dir = temp_dir("truncated");
-        let log = run_steps(&dir, "run.mcap", 1000, &[]);
+        // Several chunks (a chunk holds about 880 ticks of this run), so that the cut
+        // leaves complete ones before it.
+        let log = run_steps(&dir, "run.mcap", 3000, &[]);
         let bytes = std::fs::read(&log).unwrap();
         let cut = dir.join("cut.mcap");
         std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
@@ -851,7 +853,9 @@ mod damaged_logs {
     #[test]
     fn a_cut_log_ends_inside_a_record() {
         let dir = temp_dir("cut");
-        let log = run_steps(&dir, "run.mcap", 1000, &[]);
+        // Several chunks (a chunk holds about 880 ticks of this run), so that the cut
+        // leaves complete ones before it.
+        let log = run_steps(&dir, "run.mcap", 3000, &[]);
         let bytes = std::fs::read(&log).unwrap();
         let cut = dir.join("cut.mcap");
         std::fs::write(&cut, &bytes[..bytes.len() / 2 + 7]).unwrap();
@@ -952,7 +956,14 @@ mod damaged_logs {
             .arg(&out)
             .spawn()
             .unwrap();
-        std::thread::sleep(std::time::Duration::from_millis(2000));
+        // Until the file holds more than three chunks' worth (a 16 MiB chunk of this run
+        // compresses to about 2.5 MB), so that complete chunks exist whatever the load.
+        let start = std::time::Instant::now();
+        while std::fs::metadata(&out).map_or(0, |m| m.len()) < 8_000_000
+            && start.elapsed().as_secs() < 60
+        {
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
         child.kill().unwrap();
         child.wait().unwrap();
         let (code, damaged, _) = inspect_any(&out);

@@ -31,7 +31,6 @@
 //! configuration was asymmetric survive the symmetric phase through tracking, as long as
 //! no detection is lost for longer than `max_coast_ticks` while neighbours move.
 
-
 use nalgebra::{Rotation2, Vector2};
 
 use crate::{RobotId, assignment::assign, perception::Detection};
@@ -165,10 +164,7 @@ impl Associator {
     ) -> Vec<Option<RobotId>> {
         // Views in sender order, each turned into points only when a match needs them:
         // most reports are only ever asked for a range (the shared edge), or nothing.
-        let mut views: Vec<PeerView> = reports
-            .iter()
-            .map(|r| PeerView::new(r.borrow()))
-            .collect();
+        let mut views: Vec<PeerView> = reports.iter().map(|r| PeerView::new(r.borrow())).collect();
         views.sort_by_key(|v| v.report.from);
         let view_of = |id: RobotId| {
             views

@@ -3,9 +3,10 @@
 //! [`McapLogger`] is an [`Observer`]: on the sim thread it copies what the log needs of
 //! each tick and hands it over a bounded channel to a logger thread that encodes it into
 //! protobuf/JSON messages, compresses and writes them, overlapping the control loop (with
-//! `--live` the messages are encoded on the sim thread, which feeds the viewer). Every `flush_every_ticks` the logger ends
-//! the current chunk and flushes the file, so a killed process leaves every completed
-//! chunk recoverable. [`McapLogger::finish`] writes the summary; dropping the logger
+//! `--live` the messages are encoded on the sim thread, which feeds the viewer). The logger
+//! ends a chunk, and flushes the file, at the first tick boundary after
+//! [`CHUNK_BYTES`] of messages or [`FLUSH_EVERY_TICKS`] ticks, so a killed process leaves
+//! every completed chunk recoverable and every chunk holds whole ticks. [`McapLogger::finish`] writes the summary; dropping the logger
 //! without calling it finishes the file too (on error paths), so what was logged is
 //! never lost. Message log and publish times are simulated time; nothing in the file
 //! depends on the wall clock, so the same seed gives a byte-identical file.
@@ -59,7 +60,47 @@ pub fn messages_per_tick(robots: usize) -> usize {
     3 * robots + 4
 }
 
-/// Records (a tick, an event or a flush each) the queue to the logger thread holds for a
+/// Message bytes after which the logger ends a chunk (at the next tick boundary). The
+/// `mcap` writer keeps one chunk-index record per chunk in memory until the summary is
+/// written (heaptrack: about 0.8 KB each, the only heap that grows with a run), so RSS
+/// grows with the number of chunks: 16 MiB chunks (about 860 ticks of a 4-tank run)
+/// grow it about 4x slower than the 4 MiB ones of before.
+pub const CHUNK_BYTES: u64 = 16 << 20;
+
+/// Ticks after which the logger ends a chunk however small: the most a killed process
+/// can lose (50 simulated s at dt = 0.05 s). Teams of 4 or more fill [`CHUNK_BYTES`] first.
+pub const FLUSH_EVERY_TICKS: u64 = 1000;
+
+/// How full the open chunk is, to end it at a tick boundary.
+#[derive(Default)]
+struct ChunkFill {
+    bytes: u64,
+    ticks: u64,
+    /// Time of the tick being written, ns.
+    tick_ns: Option<u64>,
+}
+
+impl ChunkFill {
+    /// Before a message at `time_ns`: whether it starts a new tick and the chunk is full,
+    /// so that the chunk should end first. Counts the tick and the message's bytes.
+    fn full_before(&mut self, time_ns: u64, bytes: usize) -> bool {
+        let new_tick = self.tick_ns.is_none_or(|t| time_ns > t);
+        let full = new_tick
+            && self.ticks > 0
+            && (self.bytes >= CHUNK_BYTES || self.ticks >= FLUSH_EVERY_TICKS);
+        if full {
+            *self = Self::default();
+        }
+        if new_tick {
+            self.ticks += 1;
+            self.tick_ns = Some(time_ns);
+        }
+        self.bytes += bytes as u64;
+        full
+    }
+}
+
+/// Records (a tick, a message or a metadata record each) the queue to the logger thread holds for a
 /// run of `robots` robots: [`QUEUE_MESSAGES`] worth of ticks, at least 2.
 pub fn queue_capacity(robots: usize) -> usize {
     (QUEUE_MESSAGES / messages_per_tick(robots)).max(2)
@@ -123,7 +164,6 @@ enum Record {
     },
     /// A tick to encode (on the logger thread) into its messages.
     Tick(Box<TickData>),
-    Flush,
     Metadata(mcap::records::Metadata),
 }
 
@@ -190,7 +230,6 @@ pub struct McapLogger {
     thread: Option<JoinHandle<Result<LogStats, LogError>>>,
     stats: LogStats,
     encoder: TickEncoder,
-    flush_every_ticks: u64,
     specs: Vec<ChannelSpec>,
     live: Option<LiveServer>,
     /// The run's constant metadata (law, seed, dt, threshold), repeated with each
@@ -384,9 +423,9 @@ impl McapLogger {
             // against 169 MB/s on the loaded VM); that run's file came out no larger.
             .compression_level(1)
             .profile("")
-            // A chunk ends at 4 MiB or at the next flush, whichever comes first: fewer
-            // chunks, so a smaller chunk index held until the summary is written.
-            .chunk_size(Some(4 << 20))
+            // Chunks end where the logger thread says (see `ChunkFill`), never by size
+            // in mid-tick.
+            .chunk_size(None)
             .create(BufWriter::new(TimedFile {
                 file,
                 spent: std::time::Duration::ZERO,
@@ -507,6 +546,7 @@ impl McapLogger {
                     source,
                 };
                 let mut sequence = 0u32;
+                let mut fill = ChunkFill::default();
                 let mut result = Ok(());
                 let mut stats = LogStats::default();
                 let mut busy = std::time::Duration::ZERO;
@@ -518,6 +558,9 @@ impl McapLogger {
                     }
                     let mut write =
                         |writer: &mut mcap::Writer<_>, channel, time_ns, data: &[u8]| {
+                            if fill.full_before(time_ns, data.len()) {
+                                writer.flush()?;
+                            }
                             sequence = sequence.wrapping_add(1);
                             let header = mcap::records::MessageHeader {
                                 channel_id: channel,
@@ -544,7 +587,6 @@ impl McapLogger {
                             });
                             written
                         }
-                        Record::Flush => writer.flush(),
                         Record::Metadata(m) => writer.write_metadata(&m),
                     };
                     busy += started.elapsed();
@@ -568,7 +610,6 @@ impl McapLogger {
             thread: Some(thread),
             stats: LogStats::default(),
             encoder,
-            flush_every_ticks: 200,
             specs,
             live: None,
             run_metadata,
@@ -999,11 +1040,6 @@ impl Observer for McapLogger {
         } else if let Some(tx) = &self.tx {
             // Encoded on the logger thread, off the control loop.
             let _ = tx.send(Record::Tick(Box::new(data)));
-        }
-        if r.tick % self.flush_every_ticks == self.flush_every_ticks - 1 {
-            if let Some(tx) = &self.tx {
-                let _ = tx.send(Record::Flush);
-            }
         }
     }
 
