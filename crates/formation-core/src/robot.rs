@@ -559,13 +559,24 @@ impl Robot {
             let pose = fit.map(|(at, r)| FormationPose::from_slot(r, at, my_vertex));
             (fit.map(|(at, _)| at), pose)
         };
-        self.target
-            .update(input.odometry, target_seen, &reports, pose.as_ref());
+        self.target.update(
+            input.odometry,
+            target_seen,
+            &reports,
+            pose.as_ref(),
+            self.config.period_s,
+        );
         if let Some(order) = self.config.approach {
             // Without a fit this tick, the last motion stands; without a target, hold.
             match (pose, self.target.in_body()) {
                 (Some(p), Some(t)) => {
-                    self.approach_motion = crate::target::approach(&order, &p, t, f.radius());
+                    self.approach_motion = crate::target::approach(
+                        &order,
+                        &p,
+                        t,
+                        self.target.velocity_in_body(),
+                        f.radius(),
+                    );
                 }
                 (_, None) => self.approach_motion = Motion::default(),
                 (None, Some(_)) => {}

@@ -34,6 +34,10 @@ pub struct TargetReport {
     pub in_formation: [f64; 2],
     /// Ticks since a robot last saw it (0: the sender sees it now).
     pub age_ticks: u32,
+    /// The target's velocity over the ground along the formation's axes, m/s, when the
+    /// sender has one (see [`TargetEstimate::velocity_in_body`]).
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub velocity_in_formation: Option<[f64; 2]>,
 }
 
 /// Ticks an estimate is kept without news (10 s at 20 Hz).
@@ -44,19 +48,93 @@ pub const TARGET_MEMORY_TICKS: u32 = 200;
 pub struct TargetEstimate {
     /// Target in my body frame and the estimate's age, ticks.
     known: Option<(Vector2<f64>, u32)>,
+    /// My own sightings, filtered for the target's velocity.
+    tracker: Option<Tracker>,
+    /// The target's velocity over the ground in my body frame, m/s, and its age, ticks:
+    /// my tracker's once it has settled, else the youngest a peer radioed.
+    velocity: Option<(Vector2<f64>, u32)>,
+}
+
+/// An alpha-beta filter of my own sightings of the target, in my body frame: between
+/// sightings the target keeps its velocity and my odometry carries the frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Tracker {
+    position: Vector2<f64>,
+    /// Over the ground, in my body frame, m/s.
+    velocity: Vector2<f64>,
+    /// Sightings since the filter started.
+    sightings: u32,
+    /// Ticks since the last sighting.
+    missed: u32,
+}
+
+/// Position gain of the target tracker; the velocity gain is the critically damped
+/// alpha² / (2 − alpha): the velocity settles over about 2 s at 20 Hz, and the lidar's
+/// centimetres of noise on the target's centre make about a centimetre per second of it.
+const TRACKER_ALPHA: f64 = 0.1;
+
+/// Sightings before the tracker's velocity is used (the filter's settling time, 2 s).
+const TRACKER_SETTLE: u32 = 40;
+
+/// Ticks without a sighting after which the tracker is dropped (2 s at 20 Hz).
+const TRACKER_COAST: u32 = 40;
+
+/// A sighting this far from the tracker's prediction restarts it, m: a jump no target
+/// makes in one tick, so another object was taken for it, or it was lost and found.
+const TRACKER_RESET: f64 = 2.0;
+
+/// Below this speed, m/s, the target counts as still and the approach has no feedforward
+/// (well above the tracker's noise, so that a still target is approached exactly as
+/// without a tracker).
+pub const STILL_BELOW: f64 = 0.05;
+
+impl Tracker {
+    /// One tick of `dt` s: predict by the target's velocity and my `ego` motion, then
+    /// correct by `seen` (my body frame), if any.
+    fn step(mut self, ego: EgoMotion, seen: Option<Vector2<f64>>, dt: f64) -> Option<Self> {
+        let turn = nalgebra::Rotation2::new(-ego.rotation);
+        self.position = ego.apply(self.position + self.velocity * dt);
+        self.velocity = turn * self.velocity;
+        let Some(seen) = seen else {
+            self.missed += 1;
+            return (self.missed <= TRACKER_COAST).then_some(self);
+        };
+        let residual = seen - self.position;
+        if residual.norm() > TRACKER_RESET {
+            return Some(Self::start(seen));
+        }
+        let beta = TRACKER_ALPHA * TRACKER_ALPHA / (2.0 - TRACKER_ALPHA);
+        self.position += TRACKER_ALPHA * residual;
+        self.velocity += (beta / dt) * residual;
+        self.sightings += 1;
+        self.missed = 0;
+        Some(self)
+    }
+
+    fn start(seen: Vector2<f64>) -> Self {
+        Self {
+            position: seen,
+            velocity: Vector2::zeros(),
+            sightings: 1,
+            missed: 0,
+        }
+    }
 }
 
 impl TargetEstimate {
-    /// One tick: carry the estimate along by my odometry, then take the youngest of it,
-    /// my own sighting (`seen_in_body`) and the peers' reports (read through my fit
-    /// `pose`; without a fit they cannot be read).
+    /// One tick of `dt` s: carry the estimate along by my odometry, then take the
+    /// youngest of it, my own sighting (`seen_in_body`) and the peers' reports (read
+    /// through my fit `pose`; without a fit they cannot be read). The velocity likewise:
+    /// my own tracker's once settled, else the youngest radioed.
     pub fn update(
         &mut self,
         ego: EgoMotion,
         seen_in_body: Option<Vector2<f64>>,
         reports: &[&PeerReport],
         pose: Option<&FormationPose>,
+        dt: f64,
     ) {
+        self.update_velocity(ego, seen_in_body, reports, pose, dt);
         self.known = self
             .known
             .map(|(p, age)| (ego.apply(p), age.saturating_add(1)))
@@ -81,6 +159,53 @@ impl TargetEstimate {
         }
     }
 
+    fn update_velocity(
+        &mut self,
+        ego: EgoMotion,
+        seen_in_body: Option<Vector2<f64>>,
+        reports: &[&PeerReport],
+        pose: Option<&FormationPose>,
+        dt: f64,
+    ) {
+        self.tracker = match self.tracker {
+            Some(t) => t.step(ego, seen_in_body, dt),
+            None => seen_in_body.map(Tracker::start),
+        };
+        let turn = nalgebra::Rotation2::new(-ego.rotation);
+        self.velocity = self
+            .velocity
+            .map(|(v, age)| (turn * v, age.saturating_add(1)))
+            .filter(|(_, age)| *age <= TARGET_MEMORY_TICKS);
+        if let Some(t) = self.tracker.filter(|t| t.sightings >= TRACKER_SETTLE) {
+            self.velocity = Some((t.velocity, 0));
+            return;
+        }
+        let Some(pose) = pose else {
+            return;
+        };
+        for report in reports {
+            let Some(t) = report.target else {
+                continue;
+            };
+            let Some(v) = t
+                .velocity_in_formation
+                .filter(|v| v.iter().all(|x| x.is_finite()))
+            else {
+                continue;
+            };
+            let age = t.age_ticks.saturating_add(1);
+            if self.velocity.is_none_or(|(_, mine)| age < mine) {
+                self.velocity = Some((pose.vector_to_body(Vector2::new(v[0], v[1])), age));
+            }
+        }
+    }
+
+    /// The target's velocity over the ground in my body frame, m/s, if I know it: from
+    /// my own sightings once they have settled a tracker, else as a peer radioed it.
+    pub fn velocity_in_body(&self) -> Option<Vector2<f64>> {
+        self.velocity.map(|(v, _)| v)
+    }
+
     /// The target in my body frame, if I know of it.
     pub fn in_body(&self) -> Option<Vector2<f64>> {
         self.known.map(|(p, _)| p)
@@ -90,10 +215,15 @@ impl TargetEstimate {
     /// estimate).
     pub fn report(&self, pose: Option<&FormationPose>) -> Option<TargetReport> {
         let (p, age) = self.known?;
-        let q = pose?.to_formation(p);
+        let pose = pose?;
+        let q = pose.to_formation(p);
         Some(TargetReport {
             in_formation: [q.x, q.y],
             age_ticks: age,
+            velocity_in_formation: self.velocity.map(|(v, _)| {
+                let v = pose.vector_to_formation(v);
+                [v.x, v.y]
+            }),
         })
     }
 }
@@ -119,20 +249,44 @@ pub const MAX_TURN_RATE: f64 = 0.1;
 /// The motion that brings the formation's centre to `order.stand_off` from the target,
 /// facing it: for a formation whose outermost vertex is `radius` m from its centre, with
 /// the target at `target_in_body` and the formation at `pose` in my body frame.
+///
+/// A target moving at `target_velocity_in_body` (over the ground, m/s; ignored below
+/// [`STILL_BELOW`]) is fed forward: the turn adds the rate at which the target's own
+/// motion swings its bearing, and the advance the rate at which it opens the range, so
+/// that the formation keeps pace with it instead of trailing by speed / gain.
 pub fn approach(
     order: &ApproachOrder,
     pose: &FormationPose,
     target_in_body: Vector2<f64>,
+    target_velocity_in_body: Option<Vector2<f64>>,
     radius: f64,
 ) -> Motion {
     let t = pose.to_formation(target_in_body);
     // Bearing off the forward axis (+y), counter-clockwise positive.
     let bearing = (-t.x).atan2(t.y);
     let max_turn = MAX_TURN_RATE.min(0.8 / radius.max(1e-9));
-    let turn_rate = (TURN_GAIN * bearing).clamp(-max_turn, max_turn);
     let facing = bearing.cos().max(0.0);
-    let advance =
-        (ADVANCE_GAIN * (t.norm() - order.stand_off)).clamp(-order.speed, order.speed) * facing;
+    let moving = target_velocity_in_body
+        .map(|v| pose.vector_to_formation(v))
+        .filter(|v| v.norm() >= STILL_BELOW);
+    let (turn, advance) = match moving {
+        None => (
+            TURN_GAIN * bearing,
+            ADVANCE_GAIN * (t.norm() - order.stand_off),
+        ),
+        Some(v) => {
+            let range2 = t.norm_squared().max(1e-9);
+            // d(bearing)/dt from the target's motion: (t × v) / |t|²; d|t|/dt: v · t̂.
+            let bearing_rate = t.perp(&v) / range2;
+            let range_rate = v.dot(&t) / range2.sqrt();
+            (
+                TURN_GAIN * bearing + bearing_rate,
+                ADVANCE_GAIN * (t.norm() - order.stand_off) + range_rate,
+            )
+        }
+    };
+    let turn_rate = turn.clamp(-max_turn, max_turn);
+    let advance = advance.clamp(-order.speed, order.speed) * facing;
     Motion { advance, turn_rate }
 }
 
@@ -141,6 +295,18 @@ impl FormationPose {
     pub fn to_body(&self, q: Vector2<f64>) -> Vector2<f64> {
         let (c, s) = self.rotation;
         self.centre_in_body + Vector2::new(c * q.x - s * q.y, s * q.x + c * q.y)
+    }
+
+    /// A vector (not a point) along the formation's axes, seen in my body frame.
+    pub fn vector_to_body(&self, v: Vector2<f64>) -> Vector2<f64> {
+        let (c, s) = self.rotation;
+        Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y)
+    }
+
+    /// A vector (not a point) in my body frame, along the formation's axes.
+    pub fn vector_to_formation(&self, v: Vector2<f64>) -> Vector2<f64> {
+        let (c, s) = self.rotation;
+        Vector2::new(c * v.x + s * v.y, -s * v.x + c * v.y)
     }
 
     /// A point of my body frame in the formation frame.
@@ -179,13 +345,14 @@ mod tests {
             Some(body(pi, hi, target)),
             &[],
             Some(&pose_i),
+            0.05,
         );
         let report = PeerReport {
             target: seer.report(Some(&pose_i)),
             ..PeerReport::default()
         };
         let mut other = TargetEstimate::default();
-        other.update(EgoMotion::default(), None, &[&report], Some(&pose_j));
+        other.update(EgoMotion::default(), None, &[&report], Some(&pose_j), 0.05);
         let got = other.in_body().unwrap();
         assert!((got - body(pj, hj, target)).norm() < 1e-9, "{got:?}");
         // Relayed: one tick older than the sighting.
@@ -200,6 +367,7 @@ mod tests {
             target: Some(TargetReport {
                 in_formation: [0.0, 30.0],
                 age_ticks: 50,
+                velocity_in_formation: None,
             }),
             ..PeerReport::default()
         };
@@ -207,13 +375,14 @@ mod tests {
             target: Some(TargetReport {
                 in_formation: [0.0, 20.0],
                 age_ticks: 3,
+                velocity_in_formation: None,
             }),
             ..PeerReport::default()
         };
-        e.update(EgoMotion::default(), None, &[&old, &young], Some(&p));
+        e.update(EgoMotion::default(), None, &[&old, &young], Some(&p), 0.05);
         assert_eq!(e.in_body(), Some(Vector2::new(0.0, 20.0)));
         for _ in 0..=TARGET_MEMORY_TICKS {
-            e.update(EgoMotion::default(), None, &[], Some(&p));
+            e.update(EgoMotion::default(), None, &[], Some(&p), 0.05);
         }
         assert_eq!(e.in_body(), None);
     }
@@ -226,17 +395,118 @@ mod tests {
         };
         let p = pose(0.0, Vector2::zeros());
         // Dead ahead, far: full speed, no turn.
-        let m = approach(&order, &p, Vector2::new(0.0, 100.0), 6.0);
+        let m = approach(&order, &p, Vector2::new(0.0, 100.0), None, 6.0);
         assert!((m.advance - 1.0).abs() < 1e-12 && m.turn_rate.abs() < 1e-12);
         // To the left (the shape's +x is its right): turn counter-clockwise, and do not
         // advance while side-on.
-        let m = approach(&order, &p, Vector2::new(-100.0, 0.0), 6.0);
+        let m = approach(&order, &p, Vector2::new(-100.0, 0.0), None, 6.0);
         assert!(m.turn_rate > 0.0 && m.advance.abs() < 1e-9, "{m:?}");
         // At the stand-off, facing it: nothing to do.
-        let m = approach(&order, &p, Vector2::new(0.0, 20.0), 6.0);
+        let m = approach(&order, &p, Vector2::new(0.0, 20.0), None, 6.0);
         assert!(m.advance.abs() < 1e-12 && m.turn_rate.abs() < 1e-12);
         // A wide formation turns slower: 0.8 m/s at its outer vertex.
-        let m = approach(&order, &p, Vector2::new(100.0, 0.0), 16.0);
+        let m = approach(&order, &p, Vector2::new(100.0, 0.0), None, 16.0);
         assert!((m.turn_rate + 0.05).abs() < 1e-12, "{m:?}");
+    }
+
+    /// A small deterministic noise source (xorshift), ±`amplitude` uniform.
+    fn noise(state: &mut u64, amplitude: f64) -> f64 {
+        *state ^= *state << 13;
+        *state ^= *state >> 7;
+        *state ^= *state << 17;
+        amplitude * (2.0 * (*state >> 11) as f64 / (1u64 << 53) as f64 - 1.0)
+    }
+
+    /// A robot driving and turning sees a target through 3 cm of noise: its estimate of
+    /// the target's velocity over the ground settles on the truth (its own motion
+    /// removed by odometry), and a still target stays below the feedforward's threshold.
+    #[test]
+    fn the_tracker_finds_the_targets_ground_velocity_from_a_moving_robot() {
+        let dt = 0.05;
+        let ego = EgoMotion {
+            translation: Vector2::new(0.04, 0.01),
+            rotation: 0.004,
+        };
+        for truth in [
+            Vector2::new(0.0, 0.25),
+            Vector2::new(-0.6, 0.3),
+            Vector2::zeros(),
+        ] {
+            let mut rng = 7u64;
+            let (mut robot, mut heading) = (Vector2::zeros(), 0.0f64);
+            let mut target = Vector2::new(60.0, 20.0);
+            let mut e = TargetEstimate::default();
+            let mut worst_still = 0.0f64;
+            for tick in 0..400 {
+                // The robot's motion this tick, in its previous body frame.
+                robot += nalgebra::Rotation2::new(heading) * ego.translation;
+                heading += ego.rotation;
+                target += truth * dt;
+                let seen = nalgebra::Rotation2::new(-heading) * (target - robot)
+                    + Vector2::new(noise(&mut rng, 0.03), noise(&mut rng, 0.03));
+                e.update(ego, Some(seen), &[], None, dt);
+                if tick >= 100 {
+                    let got = nalgebra::Rotation2::new(heading) * e.velocity_in_body().unwrap();
+                    worst_still = worst_still.max((got - truth).norm());
+                }
+            }
+            assert!(
+                worst_still < 0.03,
+                "truth {truth:?}: off by {worst_still} m/s"
+            );
+            if truth == Vector2::zeros() {
+                assert!(worst_still < STILL_BELOW, "{worst_still}");
+            }
+        }
+    }
+
+    /// A velocity radioed along the formation's axes lands, for a robot that does not
+    /// see the target, as the same vector over the ground.
+    #[test]
+    fn a_radioed_velocity_is_the_same_vector_for_another_robot() {
+        let a = 0.3f64;
+        let (hi, hj) = (1.0f64, -2.0f64);
+        let pose_i = pose(a - hi, Vector2::new(3.0, 1.0));
+        let pose_j = pose(a - hj, Vector2::new(-2.0, 5.0));
+        let truth = Vector2::new(0.2, -0.1);
+        let mut seer = TargetEstimate {
+            velocity: Some((nalgebra::Rotation2::new(-hi) * truth, 0)),
+            ..TargetEstimate::default()
+        };
+        seer.known = Some((Vector2::new(0.0, 30.0), 0));
+        let report = PeerReport {
+            target: seer.report(Some(&pose_i)),
+            ..PeerReport::default()
+        };
+        let mut other = TargetEstimate::default();
+        other.update(EgoMotion::default(), None, &[&report], Some(&pose_j), 0.05);
+        let got = nalgebra::Rotation2::new(hj) * other.velocity_in_body().unwrap();
+        assert!((got - truth).norm() < 1e-12, "{got:?}");
+    }
+
+    /// At the stand-off and facing a target that drives across the line of sight, the
+    /// approach turns at the rate the target's bearing swings and keeps the range; a
+    /// target slower than the threshold changes nothing.
+    #[test]
+    fn the_approach_feeds_the_targets_motion_forward() {
+        let order = ApproachOrder {
+            stand_off: 20.0,
+            speed: 1.0,
+        };
+        let p = pose(0.0, Vector2::zeros());
+        let ahead = Vector2::new(0.0, 20.0);
+        // Drives to the formation's left (−x) at 0.25 m/s: the bearing grows at v / r.
+        let m = approach(&order, &p, ahead, Some(Vector2::new(-0.25, 0.0)), 6.0);
+        assert!((m.turn_rate - 0.25 / 20.0).abs() < 1e-12, "{m:?}");
+        assert!(m.advance.abs() < 1e-12, "{m:?}");
+        // Drives away: advance at its speed.
+        let m = approach(&order, &p, ahead, Some(Vector2::new(0.0, 0.3)), 6.0);
+        assert!(
+            (m.advance - 0.3).abs() < 1e-12 && m.turn_rate.abs() < 1e-12,
+            "{m:?}"
+        );
+        let still = approach(&order, &p, ahead, None, 6.0);
+        let crawling = approach(&order, &p, ahead, Some(Vector2::new(0.04, 0.0)), 6.0);
+        assert_eq!(still, crawling);
     }
 }
