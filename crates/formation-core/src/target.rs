@@ -11,11 +11,18 @@
 //! odometry (the target is assumed still over that time) and forgets it after
 //! [`TARGET_MEMORY_TICKS`].
 //!
+//! **Its motion.** A robot that sees the target filters its own sightings (an alpha-beta
+//! tracker in its body frame, its own motion removed by odometry) for the target's
+//! velocity over the ground; once settled (2 s of sightings) that velocity is radioed
+//! along the formation's axes with the position, and robots that do not see the target
+//! take the youngest one heard.
+//!
 //! **Advancing on it** ([`approach`]): the formation turns toward the target at a rate
 //! proportional to the target's bearing off its forward axis and advances at a speed
 //! proportional to how far its centre is from the stand-off distance, slowed while it is
-//! not facing the target; the result is an order to move ([`Motion`]), executed with the
-//! same ramps as any other. Every robot computes it from its own estimates, which agree to
+//! not facing the target; a target moving faster than [`STILL_BELOW`] is fed forward (the
+//! rate its motion swings the bearing and opens the range); the result is an order to
+//! move ([`Motion`]), executed with the same ramps as any other. Every robot computes it from its own estimates, which agree to
 //! the lidar's noise, so all ask for nearly the same motion.
 
 use nalgebra::Vector2;
