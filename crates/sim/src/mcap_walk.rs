@@ -15,8 +15,8 @@
 use mcap::records::{self, Record, op};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
-/// A chunk may state at most this many bytes uncompressed (the formation logger writes
-/// 1 MiB chunks; the MCAP tools default to 4 MiB).
+/// A chunk may state at most this many bytes uncompressed (the formation logger ends its
+/// chunks at the first tick boundary after 16 MiB; the MCAP tools default to 4 MiB).
 pub const MAX_CHUNK_UNCOMPRESSED: u64 = 64 << 20;
 
 /// All chunks of one file together may state at most this many bytes uncompressed, plus
