@@ -83,6 +83,11 @@ impl EgoMotion {
     pub fn apply(&self, p_in_old_body: Vector2<f64>) -> Vector2<f64> {
         Rotation2::new(-self.rotation) * (p_in_old_body - self.translation)
     }
+
+    /// How a direction or velocity `v_in_old_body` reads in the new body frame.
+    pub fn turn(&self, v_in_old_body: Vector2<f64>) -> Vector2<f64> {
+        Rotation2::new(-self.rotation) * v_in_old_body
+    }
 }
 
 /// Association settings. SI units.

@@ -99,9 +99,8 @@ impl Tracker {
     /// One tick of `dt` s: predict by the target's velocity and my `ego` motion, then
     /// correct by `seen` (my body frame), if any.
     fn step(mut self, ego: EgoMotion, seen: Option<Vector2<f64>>, dt: f64) -> Option<Self> {
-        let turn = nalgebra::Rotation2::new(-ego.rotation);
         self.position = ego.apply(self.position + self.velocity * dt);
-        self.velocity = turn * self.velocity;
+        self.velocity = ego.turn(self.velocity);
         let Some(seen) = seen else {
             self.missed += 1;
             return (self.missed <= TRACKER_COAST).then_some(self);
@@ -142,28 +141,15 @@ impl TargetEstimate {
         dt: f64,
     ) {
         self.update_velocity(ego, seen_in_body, reports, pose, dt);
-        self.known = self
-            .known
-            .map(|(p, age)| (ego.apply(p), age.saturating_add(1)))
-            .filter(|(_, age)| *age <= TARGET_MEMORY_TICKS);
-        if let Some(p) = seen_in_body {
-            self.known = Some((p, 0));
-            return;
-        }
-        let Some(pose) = pose else {
-            return;
+        let carried = aged(self.known, |p| ego.apply(p));
+        self.known = match (seen_in_body, pose) {
+            (Some(p), _) => Some((p, 0)),
+            (None, Some(pose)) => youngest(carried, reports, |t| {
+                let q = finite(t.in_formation)?;
+                Some(pose.to_body(q))
+            }),
+            (None, None) => carried,
         };
-        for report in reports {
-            let Some(t) = report.target else {
-                continue;
-            };
-            let age = t.age_ticks.saturating_add(1);
-            let finite = t.in_formation.iter().all(|x| x.is_finite());
-            if finite && self.known.is_none_or(|(_, mine)| age < mine) {
-                let q = Vector2::new(t.in_formation[0], t.in_formation[1]);
-                self.known = Some((pose.to_body(q), age));
-            }
-        }
     }
 
     fn update_velocity(
@@ -178,33 +164,16 @@ impl TargetEstimate {
             Some(t) => t.step(ego, seen_in_body, dt),
             None => seen_in_body.map(Tracker::start),
         };
-        let turn = nalgebra::Rotation2::new(-ego.rotation);
-        self.velocity = self
-            .velocity
-            .map(|(v, age)| (turn * v, age.saturating_add(1)))
-            .filter(|(_, age)| *age <= TARGET_MEMORY_TICKS);
-        if let Some(t) = self.tracker.filter(|t| t.sightings >= TRACKER_SETTLE) {
-            self.velocity = Some((t.velocity, 0));
-            return;
-        }
-        let Some(pose) = pose else {
-            return;
+        let carried = aged(self.velocity, |v| ego.turn(v));
+        let settled = self.tracker.filter(|t| t.sightings >= TRACKER_SETTLE);
+        self.velocity = match (settled, pose) {
+            (Some(t), _) => Some((t.velocity, 0)),
+            (None, Some(pose)) => youngest(carried, reports, |t| {
+                let v = finite(t.velocity_in_formation?)?;
+                Some(pose.vector_to_body(v))
+            }),
+            (None, None) => carried,
         };
-        for report in reports {
-            let Some(t) = report.target else {
-                continue;
-            };
-            let Some(v) = t
-                .velocity_in_formation
-                .filter(|v| v.iter().all(|x| x.is_finite()))
-            else {
-                continue;
-            };
-            let age = t.age_ticks.saturating_add(1);
-            if self.velocity.is_none_or(|(_, mine)| age < mine) {
-                self.velocity = Some((pose.vector_to_body(Vector2::new(v[0], v[1])), age));
-            }
-        }
     }
 
     /// The target's velocity over the ground in my body frame, m/s, if I know it: from
@@ -233,6 +202,44 @@ impl TargetEstimate {
             }),
         })
     }
+}
+
+/// An estimate carried one tick on (`carry`) and one tick older; forgotten after
+/// [`TARGET_MEMORY_TICKS`].
+fn aged(
+    estimate: Option<(Vector2<f64>, u32)>,
+    carry: impl Fn(Vector2<f64>) -> Vector2<f64>,
+) -> Option<(Vector2<f64>, u32)> {
+    estimate
+        .map(|(x, age)| (carry(x), age.saturating_add(1)))
+        .filter(|(_, age)| *age <= TARGET_MEMORY_TICKS)
+}
+
+/// The youngest of `mine` and what the peers radioed (each read into my body frame by
+/// `read`, None when it says nothing readable; a radioed estimate is one tick older on
+/// arrival). The first of equally young ones wins.
+fn youngest(
+    mine: Option<(Vector2<f64>, u32)>,
+    reports: &[&PeerReport],
+    read: impl Fn(&TargetReport) -> Option<Vector2<f64>>,
+) -> Option<(Vector2<f64>, u32)> {
+    reports
+        .iter()
+        .filter_map(|r| r.target)
+        .fold(mine, |best, t| {
+            let age = t.age_ticks.saturating_add(1);
+            if best.is_some_and(|(_, b)| age >= b) {
+                return best;
+            }
+            read(&t).map_or(best, |x| Some((x, age)))
+        })
+}
+
+/// Two finite coordinates as a vector.
+fn finite(xy: [f64; 2]) -> Option<Vector2<f64>> {
+    xy.iter()
+        .all(|x| x.is_finite())
+        .then(|| Vector2::new(xy[0], xy[1]))
 }
 
 /// The order to advance on the target.
