@@ -275,6 +275,33 @@ mod jamming {
     }
 }
 
+mod radio_off {
+    use super::*;
+    use formation_sim::run::{NoObserver, run};
+    use formation_sim::scenario::Labels;
+
+    /// With no radio at all (every report lost) no robot can name another; the robots
+    /// fall back to the label-free fit and every built-in shape still forms, judged
+    /// label-free, without contact. Each shape on one fixed seed (the README sweeps 1000).
+    #[test]
+    fn every_built_in_shape_forms_with_the_radio_off() {
+        for name in ["defensive", "offensive", "offensive1"] {
+            let formation = Formation::builtin(name, 8.0).expect("built-in").unwrap();
+            let mut s = Scenario::new(formation);
+            s.law = Law::Aligned;
+            s.seed = 3;
+            s.steps = 1000;
+            s.radio.loss = 1.0;
+            s.convergence.labels = Labels::Free;
+            let r = run(&s, &mut NoObserver).unwrap();
+            assert_eq!(r.radio_lost, r.radio_sent, "{name}: a report got through");
+            assert_eq!(r.named_detections, 0, "{name}: someone was named");
+            assert!(r.converged, "{name}: not formed: {r:?}");
+            assert_eq!(r.contacts, 0, "{name}");
+        }
+    }
+}
+
 mod config {
     use formation_sim::scenario_file::ScenarioFile;
 

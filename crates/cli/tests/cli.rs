@@ -515,6 +515,17 @@ mod bad_input {
                 "spawn.box.max",
             ),
             (
+                "labels",
+                format!("{base}[convergence]\nlabels = \"any\"\n"),
+                "convergence.labels",
+            ),
+            (
+                "labels_free_large",
+                "[formation]\nbuiltin = \"ring\"\nrobots = 16\n[convergence]\nlabels = \"free\"\n"
+                    .into(),
+                "convergence.labels",
+            ),
+            (
                 "small_box",
                 format!("{base}[spawn.box]\nmin = [0, 0]\nmax = [3, 3]\nclearance = 1\n"),
                 "spawn.box",

@@ -41,6 +41,36 @@ pub fn distance_errors(formation: &Formation, positions: &[Vector2<f64>]) -> Dis
     }
 }
 
+/// Largest n for which [`label_free_distance_errors`] is offered (720 labellings).
+pub const LABEL_FREE_ERRORS_MAX: usize = 6;
+
+/// [`distance_errors`] under the labelling of `positions` (any robot at any vertex) with
+/// the smallest max error, for judging teams that cannot name each other. Tries every
+/// labelling; above [`LABEL_FREE_ERRORS_MAX`] robots it keeps robot i at vertex i.
+pub fn label_free_distance_errors(
+    formation: &Formation,
+    positions: &[Vector2<f64>],
+) -> DistanceErrors {
+    let n = formation.len().min(positions.len());
+    if n > LABEL_FREE_ERRORS_MAX {
+        return distance_errors(formation, positions);
+    }
+    let mut perm: Vec<usize> = (0..n).collect();
+    let mut best: Option<DistanceErrors> = None;
+    let mut relabelled = positions[..n].to_vec();
+    permutations(&mut perm, 0, &mut |p| {
+        // Robot k takes vertex p[k].
+        for (k, &v) in p.iter().enumerate() {
+            relabelled[v] = positions[k];
+        }
+        let e = distance_errors(formation, &relabelled);
+        if best.is_none_or(|b| e.max_error < b.max_error) {
+            best = Some(e);
+        }
+    });
+    best.unwrap_or_else(|| distance_errors(formation, positions))
+}
+
 /// Lyapunov function V = ½ Σ_edges (d − d*)², m².
 pub fn lyapunov(formation: &Formation, positions: &[Vector2<f64>]) -> f64 {
     distance_errors(formation, positions).lyapunov
@@ -165,6 +195,21 @@ fn iterative_labelling(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn label_free_errors_forgive_labels_but_not_shape() {
+        let sq = Formation::defensive(8.0).unwrap();
+        let p = sq.target_positions();
+        // Robots 0 and 1 (neighbours on the square) swapped: the shape is right, the
+        // labels are not (a side and a diagonal trade lengths).
+        let swapped = vec![p[1], p[0], p[2], p[3]];
+        assert!(distance_errors(&sq, &swapped).max_error_rel > 0.3);
+        assert!(label_free_distance_errors(&sq, &swapped).max_error < 1e-9);
+        // An 8 m × 12 m rectangle is wrong under every labelling (its diagonals are
+        // 3.1 m longer than the square's, its long sides 4 m longer than a side).
+        let rect: Vec<Vector2<f64>> = p.iter().map(|v| Vector2::new(v.x, 1.5 * v.y)).collect();
+        assert!(label_free_distance_errors(&sq, &rect).max_error > 3.0);
+    }
 
     #[test]
     fn wrong_rectangle_has_large_shape_error_right_shape_other_labels_has_none() {

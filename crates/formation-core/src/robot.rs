@@ -242,11 +242,21 @@ pub struct Robot {
     /// Under an order to advance on the target: the motion that order asked for at the
     /// end of the last tick (from that tick's fit and target estimate).
     approach_motion: Motion,
+    /// The label-free fit's memory, for ticks when the radio has been silent too long to
+    /// name anyone ([`crate::law::label_free`]).
+    label_free: crate::law::label_free::LabelFree,
+    /// My tick when I last heard a peer's report, or my first tick before any.
+    last_heard_tick: Option<u64>,
 }
 
 /// A robot turns its hull onto its course before the team sets off (see
 /// [`crate::law::motion`]) only while it stands within this fraction of S of its slot.
 pub const ALIGN_IN_PLACE: f64 = 0.05;
+
+/// A robot that names no one and has heard no peer for this long, s, falls back to the
+/// label-free fit ([`crate::law::label_free`]): its radio is jammed or there is none.
+/// Long enough that the first reports of a run (or a short loss) never trigger it.
+pub const LABEL_FREE_AFTER_S: f64 = 3.0;
 
 /// Ticks a robot keeps driving to its last slot after losing sight of every named
 /// robot (20 s at 20 Hz).
@@ -303,6 +313,8 @@ impl Robot {
             motion: MotionControl::default(),
             target: crate::target::TargetEstimate::default(),
             approach_motion: Motion::default(),
+            label_free: crate::law::label_free::LabelFree::default(),
+            last_heard_tick: None,
             config,
         })
     }
@@ -352,8 +364,15 @@ impl Robot {
         }
     }
 
-    /// Turret rate for this tick from the named neighbours and the latest reports.
-    fn turret_rate(&self, neighbours: &[NeighbourView], turret_in_body: f64) -> f64 {
+    /// Turret rate for this tick from the named neighbours, the team it sees
+    /// (`team_seen`: the named neighbours, or every hull when it names no one) and the
+    /// latest reports.
+    fn turret_rate(
+        &self,
+        neighbours: &[NeighbourView],
+        team_seen: &[nalgebra::Vector2<f64>],
+        turret_in_body: f64,
+    ) -> f64 {
         let p = &self.config.turret;
         match p.mode {
             TurretMode::Hold => 0.0,
@@ -362,12 +381,10 @@ impl Robot {
                 let t = self.target.in_body().unwrap_or_default();
                 orientation::track(t.y.atan2(t.x), turret_in_body, p.gain, p.max_rate)
             }
-            TurretMode::Defensive => {
-                let seen: Vec<_> = neighbours.iter().map(|n| n.position_in_body).collect();
-                orientation::defensive_target(&seen).map_or(0.0, |target| {
+            TurretMode::Defensive => orientation::defensive_target(team_seen)
+                .map_or(0.0, |target| {
                     orientation::track(target, turret_in_body, p.gain, p.max_rate)
-                })
-            }
+                }),
             TurretMode::Offensive => {
                 // For each named neighbour that named me back: (θ_j − θ_i, τ_j).
                 let me = self.config.id;
@@ -392,14 +409,23 @@ impl Robot {
 }
 
 impl Robot {
+    /// Whether no peer has been heard for [`LABEL_FREE_AFTER_S`] (counted from my first
+    /// tick when none ever was).
+    fn radio_silent(&self, now: u64) -> bool {
+        let since = self.last_heard_tick.unwrap_or(now);
+        now.saturating_sub(since) as f64 * self.config.period_s >= LABEL_FREE_AFTER_S
+    }
+
     /// Keep the freshest report per peer (late deliveries do not overwrite) and forget
     /// peers silent for [`REPORT_EXPIRY_TICKS`] of my own ticks.
     fn hear(&mut self, now: u64, inbox: Vec<std::sync::Arc<PeerReport>>) {
+        self.last_heard_tick.get_or_insert(now);
         for report in inbox {
             let from = report.from;
             if from >= self.config.formation.len() || from == self.config.id {
                 continue;
             }
+            self.last_heard_tick = Some(now);
             let newer = self
                 .latest
                 .get(&from)
@@ -586,7 +612,22 @@ impl Robot {
         // going to the slot it last had (see `RememberedSlot`); others creep to break a
         // symmetric start.
         let lost = neighbours.is_empty() && !(self.frame.is_some() && slot.is_some());
-        let mut v = if lost && !detections.is_empty() {
+        let seen: Vec<_> = detections.iter().map(|d| d.centre_in_body).collect();
+        // Names none and hears no one: hold the shape without names.
+        let label_free = if lost && aligned && !seen.is_empty() && self.radio_silent(input.tick) {
+            self.label_free.update(f, &seen, input.odometry)
+        } else {
+            self.label_free.forget();
+            None
+        };
+        let mut v = if let Some(fit) = label_free {
+            crate::law::guarded(
+                params.k_aligned * fit.goal_in_body,
+                &[],
+                params,
+                params.k_aligned,
+            )
+        } else if lost && !detections.is_empty() {
             symmetry_breaking_velocity(me)
         } else if aligned {
             crate::law::aligned::velocity_toward(slot, f, law_me, &law_neighbours, params)
@@ -599,9 +640,23 @@ impl Robot {
             None => v += crate::law::patrol_velocity(&neighbours, motion.turn_rate),
             Some(_) => {}
         }
-        let seen: Vec<_> = detections.iter().map(|d| d.centre_in_body).collect();
+        let label_free_pose = label_free.map(|fit| {
+            let at = f.target_position(fit.my_vertex).unwrap_or_default();
+            FormationPose::from_slot(fit.rotation, fit.goal_in_body, at)
+        });
+        if let Some(pose) = &label_free_pose {
+            // Turn with the team, but do not advance: which of a symmetric shape's
+            // copies is "forward" is what names would tell (the square has four).
+            let turning = Motion {
+                advance: 0.0,
+                ..motion
+            };
+            v += turning.velocity_in_body(pose);
+        }
         if aligned {
-            let far = slot.is_some_and(|goal| goal.norm() > 0.1 * f.scale());
+            let far = slot
+                .or(label_free.map(|fit| fit.goal_in_body))
+                .is_some_and(|goal| goal.norm() > 0.1 * f.scale());
             let near_within = params.repulsion_distance + 1.0;
             let near: Vec<_> = seen
                 .iter()
@@ -651,11 +706,12 @@ impl Robot {
                     if let Some(direction) = heading_goal {
                         // Setting off: turn onto the direction of travel first.
                         c.yaw_rate = limits.yaw_toward(direction);
-                    } else if !neighbours.is_empty() {
+                    } else if !neighbours.is_empty() || label_free_pose.is_some() {
                         // Turning, the commanded direction turns: feed its rate forward so
                         // the hull does not lag it (a lag is a radial error).
-                        let course_rate =
-                            pose.map_or(motion.turn_rate, |p| self.motion.course_rate(&p));
+                        let course_rate = pose
+                            .or(label_free_pose)
+                            .map_or(motion.turn_rate, |p| self.motion.course_rate(&p));
                         c.yaw_rate = (c.yaw_rate + course_rate)
                             .clamp(-limits.max_yaw_rate, limits.max_yaw_rate);
                     }
@@ -683,7 +739,13 @@ impl Robot {
             }
         }
         // Feed the hull's own turn forward so the turret holds its world direction.
-        let turret_rate = self.turret_rate(&neighbours, input.turret_in_body) - command.yaw_rate;
+        let team_seen: Vec<_> = if label_free.is_some() {
+            seen.clone()
+        } else {
+            neighbours.iter().map(|n| n.position_in_body).collect()
+        };
+        let turret_rate =
+            self.turret_rate(&neighbours, &team_seen, input.turret_in_body) - command.yaw_rate;
         probe(Stage::Law);
         let broadcast = PeerReport {
             from: self.config.id,

@@ -507,6 +507,10 @@ impl McapLogger {
             "max_error_rel_threshold".to_owned(),
             format!("{}", scenario.convergence.max_error_rel),
         );
+        if scenario.convergence.labels == crate::scenario::Labels::Free {
+            // Only when free, so that a log of labelled runs is what it always was.
+            run_metadata.insert("labels".to_owned(), "free".to_owned());
+        }
         let meta = formation_metadata(&scenario.formation, &run_metadata);
         writer
             .write_metadata(&mcap::records::Metadata {

@@ -212,7 +212,13 @@ fn final_errors(
         .get("members")
         .map(|m| serde_json::from_str(m).map_err(|e| format!("metadata members: {e}")))
         .transpose()?;
-    recompute(truth, &formation_from_metadata(meta)?, members.as_deref())
+    let label_free = meta.get("labels").is_some_and(|l| l == "free");
+    recompute(
+        truth,
+        &formation_from_metadata(meta)?,
+        members.as_deref(),
+        label_free,
+    )
 }
 
 /// A log's formation may have at most this many robots (rebuilding it costs O(n³)).
@@ -248,11 +254,13 @@ pub fn formation_from_metadata(meta: &BTreeMap<String, String>) -> Result<Format
 }
 
 /// Final errors of `f` over the ground-truth poses; with `members` (a damaged run's
-/// reduced formation), vertex k is the pose of robot `members[k]`.
+/// reduced formation), vertex k is the pose of robot `members[k]`; `label_free`: under
+/// the labelling with the smallest max error (the run's `[convergence] labels = "free"`).
 fn recompute(
     truth: &serde_json::Value,
     f: &Formation,
     members: Option<&[usize]>,
+    label_free: bool,
 ) -> Result<FinalErrors, String> {
     let tick = truth["tick"].as_u64().ok_or("ground truth without tick")?;
     let poses = truth["poses"]
@@ -293,7 +301,11 @@ fn recompute(
             f.len()
         ));
     }
-    let e = metrics::distance_errors(f, &positions);
+    let e = if label_free {
+        metrics::label_free_distance_errors(f, &positions)
+    } else {
+        metrics::distance_errors(f, &positions)
+    };
     let shape = metrics::shape_error(f, &positions);
     Ok(FinalErrors {
         tick,

@@ -352,6 +352,21 @@ pub struct ConvergenceSpec {
     /// Shape error / S above which a run that stopped moving is a wrong shape.
     #[serde(deserialize_with = "crate::units::positive")]
     pub wrong_shape_rel: f64,
+    /// Whether robot i must hold vertex i (`given`), or any robot may hold any vertex
+    /// (`free`: the distance errors are those of the best labelling; for teams whose
+    /// radio is off, see `formation_core::law::label_free`).
+    pub labels: Labels,
+}
+
+/// Who must hold which vertex for a run to count as converged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Labels {
+    /// Robot i at vertex i.
+    #[default]
+    Given,
+    /// Any robot at any vertex: the labelling with the smallest max distance error.
+    Free,
 }
 
 impl Default for ConvergenceSpec {
@@ -360,6 +375,7 @@ impl Default for ConvergenceSpec {
             max_error_rel: 0.02,
             hold_s: 5.0,
             wrong_shape_rel: 0.05,
+            labels: Labels::Given,
         }
     }
 }
@@ -711,7 +727,18 @@ impl Scenario {
         positive(
             "convergence.wrong_shape_rel",
             self.convergence.wrong_shape_rel,
-        )
+        )?;
+        let n = self.formation.len();
+        if self.convergence.labels == Labels::Free
+            && n > formation_core::metrics::LABEL_FREE_ERRORS_MAX
+        {
+            return bad(
+                "formation.robots",
+                n as f64,
+                "must be at most 6 with convergence.labels = \"free\" (every labelling is tried each tick)",
+            );
+        }
+        Ok(())
     }
 
     /// The `[gains]` table (formation-core names its fields `law.…`; the file says

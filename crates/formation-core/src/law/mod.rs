@@ -8,6 +8,7 @@
 pub mod aligned;
 pub mod drive;
 pub mod frame;
+pub mod label_free;
 pub mod motion;
 pub mod obstacles;
 pub mod seed;

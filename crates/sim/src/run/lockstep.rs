@@ -41,7 +41,7 @@ use crate::{
     motion_watch::MotionWatch,
     odometry::Odometer,
     radio::{Bursts, Radio},
-    scenario::Scenario,
+    scenario::{Labels, Scenario},
     seeds::{Purpose, stream},
     transport::{RobotFailure, Transport},
     world::{Pose2D, World},
@@ -322,8 +322,12 @@ impl<'s> Lockstep<'s> {
     fn judge(&mut self, tick: u64, poses: &[Pose2D]) -> Judged {
         let n = poses.len();
         let positions: Vec<Vector2<f64>> = poses.iter().map(Pose2D::position).collect();
-        let (errors, shape_error) =
-            judged(&self.formation, self.damage.reduced.as_ref(), &positions);
+        let (errors, shape_error) = judged(
+            &self.formation,
+            self.damage.reduced.as_ref(),
+            &positions,
+            self.scenario.convergence.labels,
+        );
         let live: Vec<Vector2<f64>> = (0..n)
             .filter(|&i| self.damage.alive[i])
             .map(|i| positions[i])
@@ -630,13 +634,18 @@ fn judged(
     formation: &Formation,
     reduced: Option<&Reduced>,
     positions: &[Vector2<f64>],
+    labels: Labels,
 ) -> (DistanceErrors, Option<f64>) {
     let (f, at) = match reduced {
         Some(r) => (&r.formation, Cow::Owned(members_at(r, positions))),
         None => (formation, Cow::Borrowed(positions)),
     };
     let shape = (f.len() <= PER_TICK_SHAPE_ERROR_MAX_ROBOTS).then(|| metrics::shape_error(f, &at));
-    (metrics::distance_errors(f, &at), shape)
+    let errors = match labels {
+        Labels::Given => metrics::distance_errors(f, &at),
+        Labels::Free => metrics::label_free_distance_errors(f, &at),
+    };
+    (errors, shape)
 }
 
 /// Named detections of this tick and how many of those names are wrong by ground truth.

@@ -1,0 +1,289 @@
+//! Holding the shape when no one can be named (no radio): any robot may take any vertex.
+//!
+//! Names come from the radio (DESIGN.md fact 5): with the radio jammed from the start a
+//! robot sees hulls but cannot tell which tank is which. On a complete graph it still
+//! sees the whole team: itself at its origin and every other hull. The copy of the shape
+//! best placed on those points, over every way of giving the points distinct vertices
+//! (min over injective σ and proper rigid motions (R, t) of Σ‖R q_σ(p) + t − p‖²), is a
+//! function of the configuration alone, not of who computes it nor of the frame it is
+//! computed in. So every robot that sees the whole team finds the same copy and the same
+//! vertex for every tank, with no message, and drives to where that copy puts its own
+//! point, as the `aligned` law does with names ([`super::aligned`]). The team then flows
+//! down the squared distance to the set of placed copies of the shape, relabellings
+//! included, which vanishes only on the shape.
+//!
+//! Copies related by a symmetry of the shape (the square's quarter turns) put every tank
+//! at the same goal, so those ties do not matter. A near tie between different
+//! assignments is settled by hysteresis: among the fits within [`TIE_MARGIN_REL`]² · S²
+//! of the best, a robot keeps the one whose goal is nearest to its previous goal (carried
+//! along by its own odometry). Robots that see fewer hulls than the team has (one hides
+//! another) fit what they see, each point to a distinct vertex.
+//!
+//! The fit is exhaustive: n!/(n − m)! assignments for m points and n vertices, so it is
+//! offered only for complete graphs of at most [`MAX_ROBOTS`] robots (the 4-tank
+//! built-ins: 24 fits a tick). A role tied to a vertex (`offensive1`'s leader at vertex 0)
+//! goes to whoever the fit puts there.
+
+use nalgebra::Vector2;
+
+use crate::{Formation, RobotId, association::EgoMotion};
+
+/// Largest team the label-free fit serves (720 assignments at 6).
+pub const MAX_ROBOTS: usize = 6;
+
+/// Fits whose residual is within (this · S)² of the best count as tied, and the robot
+/// keeps the goal nearest to its last one (an RMS difference of 0.1 S over the team).
+pub const TIE_MARGIN_REL: f64 = 0.1;
+
+/// Whether robots holding `formation` can fall back to the label-free fit.
+pub fn applies(formation: &Formation) -> bool {
+    formation.is_complete() && (3..=MAX_ROBOTS).contains(&formation.len())
+}
+
+/// The best placed copy of the shape, as one robot computes it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LabelFreeFit {
+    /// Where the copy puts me, body frame, m.
+    pub goal_in_body: Vector2<f64>,
+    /// The vertex the copy gives me.
+    pub my_vertex: RobotId,
+    /// Rotation from the shape's frame to the body frame, (cos, sin).
+    pub rotation: (f64, f64),
+}
+
+/// A robot's memory of its last label-free goal, for the hysteresis.
+#[derive(Debug, Clone, Default)]
+pub struct LabelFree {
+    last_goal_in_body: Option<Vector2<f64>>,
+}
+
+impl LabelFree {
+    /// This tick's fit of `formation` to me (at the origin) and the hulls seen at
+    /// `seen_in_body`, the last goal moved by `ego` into this body frame; None with fewer
+    /// than two hulls seen or a formation the fit does not serve.
+    pub fn update(
+        &mut self,
+        formation: &Formation,
+        seen_in_body: &[Vector2<f64>],
+        ego: EgoMotion,
+    ) -> Option<LabelFreeFit> {
+        let previous = self.last_goal_in_body.map(|g| ego.apply(g));
+        let fit = best_fit(formation, seen_in_body, previous);
+        self.last_goal_in_body = fit.map(|f| f.goal_in_body);
+        fit
+    }
+
+    /// Forget the last goal (names are back, or nothing is seen).
+    pub fn forget(&mut self) {
+        self.last_goal_in_body = None;
+    }
+}
+
+/// The label-free fit (see the module docs): `previous` is the goal to stay near among
+/// tied fits.
+pub fn best_fit(
+    formation: &Formation,
+    seen_in_body: &[Vector2<f64>],
+    previous: Option<Vector2<f64>>,
+) -> Option<LabelFreeFit> {
+    if !applies(formation) {
+        return None;
+    }
+    let n = formation.len();
+    // Me first; then the nearest hulls, at most one per other vertex (a wreck or a
+    // misfit beyond the team's size is left out).
+    let mut points: Vec<Vector2<f64>> = Vec::with_capacity(n);
+    points.push(Vector2::zeros());
+    let mut others = seen_in_body.to_vec();
+    others.sort_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()));
+    points.extend(others.into_iter().take(n - 1));
+    if points.len() < 3 {
+        return None;
+    }
+    let vertices = formation.target_positions();
+    let mut fits = Vec::new();
+    let mut chosen = Vec::with_capacity(points.len());
+    let mut used = vec![false; n];
+    assignments(
+        points.len(),
+        &mut used,
+        &mut chosen,
+        &mut |sigma: &[usize]| fits.push(fit_assignment(&points, &vertices, sigma)),
+    );
+    let best = fits
+        .iter()
+        .map(|(residual, _)| *residual)
+        .fold(f64::INFINITY, f64::min);
+    let margin = (TIE_MARGIN_REL * formation.scale()).powi(2);
+    let tied = fits
+        .iter()
+        .filter(|(residual, _)| *residual <= best + margin);
+    let pick = match previous {
+        Some(p) => tied.min_by(|a, b| {
+            (a.1.goal_in_body - p)
+                .norm_squared()
+                .total_cmp(&(b.1.goal_in_body - p).norm_squared())
+        }),
+        None => tied.min_by(|a, b| a.0.total_cmp(&b.0)),
+    };
+    pick.map(|(_, fit)| *fit)
+}
+
+/// Visit every injective map of `m` points into the vertices, as the list of vertices
+/// given to points 0, 1, ….
+fn assignments(
+    m: usize,
+    used: &mut [bool],
+    chosen: &mut Vec<usize>,
+    visit: &mut impl FnMut(&[usize]),
+) {
+    if chosen.len() == m {
+        visit(chosen);
+        return;
+    }
+    for v in 0..used.len() {
+        if !used[v] {
+            used[v] = true;
+            chosen.push(v);
+            assignments(m, used, chosen, visit);
+            chosen.pop();
+            used[v] = false;
+        }
+    }
+}
+
+/// Residual (m²) of the best proper rigid placement of the vertices `sigma[k]` on
+/// `points[k]`, and where it puts point 0 (me).
+fn fit_assignment(
+    points: &[Vector2<f64>],
+    vertices: &[Vector2<f64>],
+    sigma: &[usize],
+) -> (f64, LabelFreeFit) {
+    let count = points.len() as f64;
+    let p_mean = points.iter().sum::<Vector2<f64>>() / count;
+    let q_mean = sigma.iter().map(|&v| vertices[v]).sum::<Vector2<f64>>() / count;
+    let (mut dot, mut cross, mut norms) = (0.0, 0.0, 0.0);
+    for (p, &v) in points.iter().zip(sigma) {
+        let (p, q) = (p - p_mean, vertices[v] - q_mean);
+        dot += q.dot(&p);
+        cross += q.perp(&p);
+        norms += p.norm_squared() + q.norm_squared();
+    }
+    let norm = dot.hypot(cross);
+    // A configuration collapsed to a point has no best rotation; any will do.
+    let (c, s) = if norm > 1e-12 {
+        (dot / norm, cross / norm)
+    } else {
+        (1.0, 0.0)
+    };
+    let q = vertices[sigma[0]] - q_mean;
+    let goal = Vector2::new(c * q.x - s * q.y, s * q.x + c * q.y) + p_mean;
+    (
+        (norms - 2.0 * norm).max(0.0),
+        LabelFreeFit {
+            goal_in_body: goal,
+            my_vertex: sigma[0],
+            rotation: (c, s),
+        },
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The square's corners as the robot at `me` sees them (axis-aligned body frame).
+    fn seen_from(corners: &[Vector2<f64>], me: usize) -> Vec<Vector2<f64>> {
+        corners
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| *k != me)
+            .map(|(_, c)| c - corners[me])
+            .collect()
+    }
+
+    #[test]
+    fn a_robot_on_the_shape_already_is_at_its_goal_whoever_it_is() {
+        let square = Formation::defensive(8.0).unwrap();
+        let corners = [
+            Vector2::new(10.0, 10.0),
+            Vector2::new(18.0, 10.0),
+            Vector2::new(18.0, 18.0),
+            Vector2::new(10.0, 18.0),
+        ];
+        for me in 0..4 {
+            let fit = best_fit(&square, &seen_from(&corners, me), None).unwrap();
+            assert!(fit.goal_in_body.norm() < 1e-9, "{me}: {fit:?}");
+        }
+    }
+
+    #[test]
+    fn every_robot_finds_the_same_goal_for_every_tank() {
+        // A lopsided start: the goals each robot computes for itself, put back in the
+        // world, must be the goals any other robot's fit gives that tank.
+        let wedge = Formation::offensive1(8.0).unwrap();
+        let start = [
+            Vector2::new(0.0, 0.0),
+            Vector2::new(9.0, 2.0),
+            Vector2::new(4.0, 11.0),
+            Vector2::new(-3.0, 7.0),
+        ];
+        let goals: Vec<Vector2<f64>> = (0..4)
+            .map(|me| {
+                start[me]
+                    + best_fit(&wedge, &seen_from(&start, me), None)
+                        .unwrap()
+                        .goal_in_body
+            })
+            .collect();
+        // The goals form the wedge (every pairwise distance is the commanded one for
+        // the vertices they were given).
+        let vertices: Vec<usize> = (0..4)
+            .map(|me| {
+                best_fit(&wedge, &seen_from(&start, me), None)
+                    .unwrap()
+                    .my_vertex
+            })
+            .collect();
+        let mut distinct = vertices.clone();
+        distinct.sort_unstable();
+        distinct.dedup();
+        assert_eq!(
+            distinct.len(),
+            4,
+            "two robots took one vertex: {vertices:?}"
+        );
+        for i in 0..4 {
+            for j in 0..4 {
+                let d = (goals[i] - goals[j]).norm();
+                let want = wedge.target_distance(vertices[i], vertices[j]);
+                assert!((d - want).abs() < 1e-9, "{i},{j}: {d} vs {want}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_tied_fit_keeps_the_last_goal() {
+        // Three robots on a line, equally far from two placements of a square's
+        // corners; with a previous goal the robot stays with it.
+        let square = Formation::defensive(8.0).unwrap();
+        let seen = [Vector2::new(8.0, 0.0), Vector2::new(16.0, 0.0)];
+        let free = best_fit(&square, &seen, None).unwrap();
+        let mirrored = Vector2::new(free.goal_in_body.x, -free.goal_in_body.y);
+        assert!(
+            (free.goal_in_body - mirrored).norm() > 1.0,
+            "no tie: {free:?}"
+        );
+        let kept = best_fit(&square, &seen, Some(mirrored)).unwrap();
+        assert!(
+            (kept.goal_in_body - mirrored).norm() < 1e-6,
+            "{kept:?} vs {mirrored}"
+        );
+    }
+
+    #[test]
+    fn large_or_sparse_formations_are_not_served() {
+        assert!(!applies(&Formation::regular_polygon(8, 8.0).unwrap()));
+        assert!(applies(&Formation::defensive(8.0).unwrap()));
+    }
+}
