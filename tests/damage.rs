@@ -186,6 +186,36 @@ mod destroyed {
         }
     }
 
+    /// Two of four destroyed before the team has formed (the diagonal pair 0 and 2
+    /// survives): both reach the true survivor set, and, with no shape left to hold,
+    /// close to their commanded distance (the square's diagonal) without contact; the
+    /// run is judged on that one edge.
+    #[test]
+    fn two_survivors_agree_and_hold_their_distance() {
+        let mut s = defensive(3);
+        s.steps = 1200;
+        s.destroy = vec![Destruction {
+            at_s: 5.0,
+            robots: vec![1, 3],
+        }];
+        let mut w = Watcher::default();
+        let r = run(&s, &mut w).unwrap();
+        assert_eq!(r.survivors, vec![0, 2]);
+        assert_eq!(r.survivors_agree, Some(true));
+        assert!(r.converged, "{r:?}");
+        assert_eq!(r.contacts, 0);
+        let last = w.poses.last().expect("poses");
+        let d = (last[0].position() - last[2].position()).norm();
+        let diagonal = 8.0 * std::f64::consts::SQRT_2;
+        assert!((d - diagonal).abs() < 0.02 * 8.0, "{d} m apart");
+        let at_destruction = &w.poses[100];
+        let d0 = (at_destruction[0].position() - at_destruction[2].position()).norm();
+        assert!(
+            (d0 - diagonal).abs() > 0.02 * 8.0,
+            "already {d0} m apart: nothing tested"
+        );
+    }
+
     /// A robot whose thread panics becomes a wreck too: the run completes, the failure is
     /// in the summary, and the others agree it is gone and re-form.
     #[test]

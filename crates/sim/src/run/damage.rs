@@ -156,6 +156,19 @@ impl Damage {
         }
     }
 
+    /// The two survivors, once destructions have left exactly two: they have no shape
+    /// to hold, only their distance of the commanded shape (each runs the law on the one
+    /// edge it has left), and the run is judged on that edge.
+    pub(super) fn surviving_pair(&self) -> Option<(usize, usize)> {
+        if self.destroyed.is_empty() {
+            return None;
+        }
+        match self.survivors()[..] {
+            [a, b] => Some((a, b)),
+            _ => None,
+        }
+    }
+
     pub(super) fn survivors(&self) -> Vec<usize> {
         (0..self.alive.len()).filter(|&i| self.alive[i]).collect()
     }

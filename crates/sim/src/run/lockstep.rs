@@ -322,12 +322,15 @@ impl<'s> Lockstep<'s> {
     fn judge(&mut self, tick: u64, poses: &[Pose2D]) -> Judged {
         let n = poses.len();
         let positions: Vec<Vector2<f64>> = poses.iter().map(Pose2D::position).collect();
-        let (errors, shape_error) = judged(
-            &self.formation,
-            self.damage.reduced.as_ref(),
-            &positions,
-            self.scenario.convergence.labels,
-        );
+        let (errors, shape_error) = match self.damage.surviving_pair() {
+            Some(pair) => (pair_errors(&self.formation, pair, &positions), None),
+            None => judged(
+                &self.formation,
+                self.damage.reduced.as_ref(),
+                &positions,
+                self.scenario.convergence.labels,
+            ),
+        };
         let live: Vec<Vector2<f64>> = (0..n)
             .filter(|&i| self.damage.alive[i])
             .map(|i| positions[i])
@@ -547,9 +550,10 @@ impl<'s> Lockstep<'s> {
             .reduced
             .as_ref()
             .map_or(&self.formation, |r| &r.formation);
-        let shape = match &damage.reduced {
-            Some(r) => metrics::shape_error(&r.formation, &members_at(r, &final_positions)),
-            None => metrics::shape_error(&self.formation, &final_positions),
+        let shape = match (&damage.reduced, damage.surviving_pair()) {
+            (Some(r), _) => metrics::shape_error(&r.formation, &members_at(r, &final_positions)),
+            (None, Some(pair)) => pair_errors(&self.formation, pair, &final_positions).max_error,
+            (None, None) => metrics::shape_error(&self.formation, &final_positions),
         };
         let s = self.formation.scale();
         let reformed_s = damage
@@ -646,6 +650,24 @@ fn judged(
         Labels::Free => metrics::label_free_distance_errors(f, &at),
     };
     (errors, shape)
+}
+
+/// The distance error of the one edge two survivors hold: their distance in the
+/// commanded formation.
+fn pair_errors(
+    formation: &Formation,
+    (a, b): (usize, usize),
+    positions: &[Vector2<f64>],
+) -> DistanceErrors {
+    let e = (positions[a] - positions[b]).norm() - formation.target_distance(a, b);
+    let s = formation.scale();
+    DistanceErrors {
+        lyapunov: 0.5 * e * e,
+        max_error: e.abs(),
+        rms_error: e.abs(),
+        max_error_rel: e.abs() / s,
+        rms_error_rel: e.abs() / s,
+    }
 }
 
 /// Named detections of this tick and how many of those names are wrong by ground truth.
