@@ -379,23 +379,28 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                 }
             }
             let mut points = Vec::new();
+            if !json {
+                scale::print_header();
+            }
             for (name, n, s) in planned {
                 eprintln!("scale: {name} with {n} robots, {seeds} seeds");
                 let report = sweep::sweep(&s, seeds, jobs, pin).map_err(Failure::Run)?;
-                points.push(scale::ScalePoint {
+                let point = scale::ScalePoint {
                     scenario: name,
                     robots: n,
                     steps: s.steps,
                     report,
-                });
+                };
+                if !json {
+                    scale::print_row(&point);
+                }
+                points.push(point);
             }
             if json {
                 println!(
                     "{}",
                     serde_json::to_string_pretty(&points).map_err(|e| Failure::Run(e.into()))?
                 );
-            } else {
-                scale::print(&points);
             }
             if let Some(out) = out {
                 scale::plot(&points, &out).map_err(Failure::Run)?;

@@ -22,8 +22,9 @@ pub struct ScalePoint {
     pub report: SweepReport,
 }
 
-/// The table, one line per sweep.
-pub fn print(points: &[ScalePoint]) {
+/// The table's header; [`print_row`] prints each sweep's line as it finishes, so a long
+/// `scale` shows its results as they come.
+pub fn print_header() {
     println!(
         "{:<12} {:>6} {:>6} {:>8} {:>10} {:>10} {:>6} {:>9} {:>8}",
         "scenario",
@@ -36,22 +37,24 @@ pub fn print(points: &[ScalePoint]) {
         "contacts",
         "wall (s)"
     );
-    for p in points {
-        let r = &p.report;
-        let t = |s: Option<u64>| s.map_or("-".to_owned(), |s| format!("{:.1}", s as f64 * r.dt));
-        println!(
-            "{:<12} {:>6} {:>6} {:>7.1}% {:>10} {:>10} {:>6} {:>9} {:>8.1}",
-            p.scenario,
-            p.robots,
-            r.runs,
-            100.0 * r.success_rate,
-            t(r.converged_step_p50),
-            t(r.converged_step_p99),
-            r.wrong_shape,
-            r.contacts,
-            r.wall_s
-        );
-    }
+}
+
+/// One sweep's line of the table.
+pub fn print_row(p: &ScalePoint) {
+    let r = &p.report;
+    let t = |s: Option<u64>| s.map_or("-".to_owned(), |s| format!("{:.1}", s as f64 * r.dt));
+    println!(
+        "{:<12} {:>6} {:>6} {:>7.1}% {:>10} {:>10} {:>6} {:>9} {:>8.1}",
+        p.scenario,
+        p.robots,
+        r.runs,
+        100.0 * r.success_rate,
+        t(r.converged_step_p50),
+        t(r.converged_step_p99),
+        r.wrong_shape,
+        r.contacts,
+        r.wall_s
+    );
 }
 
 /// Colours of the scenarios, in the order given.
