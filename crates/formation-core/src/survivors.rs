@@ -309,15 +309,63 @@ fn drop_vertices(formation: &Formation, members: &[RobotId], name: &str) -> Opti
         })
         .collect();
     let f = Formation::from_vertices(name, &vertices, formation.scale()).ok()?;
-    let f = if formation.is_complete() {
-        f
+    if formation.is_complete() {
+        return f.rigidity().infinitesimally_rigid.then(|| Reduced {
+            formation: f,
+            members: members.to_vec(),
+        });
+    }
+    let kept = f
+        .clone()
+        .with_edges(&edges)
+        .ok()
+        .filter(|k| k.rigidity().infinitesimally_rigid);
+    let reduced = if let Some(kept) = kept {
+        kept
     } else {
-        f.with_edges(&edges).ok()?
+        // The holes left flexible joints: brace across them, between survivors no
+        // farther apart than BRACE_REACH of the commanded graph's longest edges.
+        let braced = braced_edges(formation, members, &edges);
+        let f = f.with_edges(&braced).ok()?;
+        if !f.rigidity().infinitesimally_rigid {
+            return None;
+        }
+        f
     };
-    f.rigidity().infinitesimally_rigid.then(|| Reduced {
-        formation: f,
+    Some(Reduced {
+        formation: reduced,
         members: members.to_vec(),
     })
+}
+
+/// A sparse reduced shape whose kept edges leave it flexible gains an edge between every
+/// two survivors whose commanded distance is at most this many times the commanded
+/// graph's longest edge (a grid less a diagonal of robots is braced across the gap, and
+/// keeps its shape and every survivor's place).
+pub const BRACE_REACH: f64 = 2.0;
+
+/// `kept` (edges among members, by member index) and the braces of [`BRACE_REACH`].
+fn braced_edges(
+    formation: &Formation,
+    members: &[RobotId],
+    kept: &[(RobotId, RobotId)],
+) -> Vec<(RobotId, RobotId)> {
+    let longest = formation
+        .edges()
+        .iter()
+        .map(|&(i, j)| formation.target_distance(i, j))
+        .fold(0.0, f64::max);
+    let reach = BRACE_REACH * longest + 1e-9;
+    let mut edges = kept.to_vec();
+    for a in 0..members.len() {
+        for b in a + 1..members.len() {
+            let close = formation.target_distance(members[a], members[b]) <= reach;
+            if close && !edges.contains(&(a, b)) && !edges.contains(&(b, a)) {
+                edges.push((a, b));
+            }
+        }
+    }
+    edges
 }
 
 /// A regular m-gon of side S, vertices in the survivors' counter-clockwise order.
@@ -408,5 +456,44 @@ mod tests {
         assert!((r.formation.target_distance(1, 2) - kite.target_distance(2, 3)).abs() < 1e-9);
         assert!(reduce(&square, &[0, 1, 2, 3], ReducedShape::Auto).is_none());
         assert!(reduce(&square, &[0, 1], ReducedShape::Auto).is_none());
+    }
+
+    #[test]
+    fn a_grid_less_its_anti_diagonal_is_braced_and_every_survivor_keeps_its_place() {
+        let grid = Formation::grid(16, 8.0).unwrap();
+        let survivors: Vec<RobotId> = (0..16).filter(|k| ![3, 6, 9, 12].contains(k)).collect();
+        // The grid's own edges among the survivors leave it flexible ...
+        let kept: Vec<(RobotId, RobotId)> = grid
+            .edges()
+            .iter()
+            .filter_map(|&(i, j)| {
+                let a = survivors.iter().position(|&m| m == i)?;
+                let b = survivors.iter().position(|&m| m == j)?;
+                Some((a, b))
+            })
+            .collect();
+        let vertices: Vec<Vector2<f64>> = survivors
+            .iter()
+            .map(|&k| grid.target_position(k).unwrap() / 8.0)
+            .collect();
+        let bare = Formation::from_vertices("bare", &vertices, 8.0).unwrap();
+        let flexible = bare
+            .with_edges(&kept)
+            .map(|f| f.rigidity().infinitesimally_rigid);
+        assert_ne!(
+            flexible,
+            Ok(true),
+            "nothing to brace: the test tests nothing"
+        );
+        // ... so the drop braces it, and it is the commanded shape less the dead.
+        let r = reduce(&grid, &survivors, ReducedShape::Auto).unwrap();
+        assert_eq!(r.members, survivors);
+        assert!(r.formation.rigidity().infinitesimally_rigid);
+        for a in 0..survivors.len() {
+            for b in 0..survivors.len() {
+                let want = grid.target_distance(survivors[a], survivors[b]);
+                assert!((r.formation.target_distance(a, b) - want).abs() < 1e-9);
+            }
+        }
     }
 }
