@@ -311,16 +311,24 @@ mod radio_off {
     use formation_sim::scenario::Labels;
 
     /// With no radio at all (every report lost) no robot can name another; the robots
-    /// fall back to the label-free fit and every built-in shape still forms, judged
-    /// label-free, without contact. Each shape on one fixed seed (the README sweeps 1000).
+    /// fall back to the label-free fit and every 4-tank built-in still forms (the patrol
+    /// while turning), judged label-free, without contact. Each on one fixed seed (the
+    /// README sweeps 200 to 1000).
     #[test]
     fn every_built_in_shape_forms_with_the_radio_off() {
-        for name in ["defensive", "offensive", "offensive1"] {
+        // (name, patrol rate): `patrol` is the square turning at 0.1 rad/s.
+        for (name, patrol_rate) in [
+            ("defensive", 0.0),
+            ("offensive", 0.0),
+            ("offensive1", 0.0),
+            ("patrol", 0.1),
+        ] {
             let formation = Formation::builtin(name, 8.0).expect("built-in").unwrap();
             let mut s = Scenario::new(formation);
             s.law = Law::Aligned;
             s.seed = 3;
             s.steps = 1000;
+            s.patrol_rate = patrol_rate;
             s.radio.loss = 1.0;
             s.convergence.labels = Labels::Free;
             let r = run(&s, &mut NoObserver).unwrap();

@@ -413,7 +413,8 @@ impl Robot {
     /// tick when none ever was).
     fn radio_silent(&self, now: u64) -> bool {
         let since = self.last_heard_tick.unwrap_or(now);
-        now.saturating_sub(since) as f64 * self.config.period_s >= LABEL_FREE_AFTER_S
+        let after_ticks = (LABEL_FREE_AFTER_S / self.config.period_s).round() as u64;
+        now.saturating_sub(since) >= after_ticks
     }
 
     /// Keep the freshest report per peer (late deliveries do not overwrite) and forget
@@ -539,9 +540,11 @@ impl Robot {
         let mut identities = self
             .associator
             .update(&detections, input.odometry, &reports);
-        if let Some(s) = &self.survivors {
-            s.forget_the_dead(&mut identities);
-        }
+        // Hulls named as dead robots: wrecks, which the label-free fit must not count.
+        let wrecks = self
+            .survivors
+            .as_ref()
+            .map_or_else(Vec::new, |s| s.forget_the_dead(&mut identities));
         probe(Stage::Association);
         let neighbours: Vec<NeighbourView> = detections
             .iter()
@@ -615,7 +618,13 @@ impl Robot {
         let seen: Vec<_> = detections.iter().map(|d| d.centre_in_body).collect();
         // Names none and hears no one: hold the shape without names.
         let label_free = if lost && aligned && !seen.is_empty() && self.radio_silent(input.tick) {
-            self.label_free.update(f, &seen, input.odometry)
+            let team: Vec<_> = seen
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| !wrecks.contains(k))
+                .map(|(_, p)| *p)
+                .collect();
+            self.label_free.update(f, &team, input.odometry)
         } else {
             self.label_free.forget();
             None
@@ -640,18 +649,19 @@ impl Robot {
             None => v += crate::law::patrol_velocity(&neighbours, motion.turn_rate),
             Some(_) => {}
         }
-        let label_free_pose = label_free.map(|fit| {
-            let at = f.target_position(fit.my_vertex).unwrap_or_default();
-            FormationPose::from_slot(fit.rotation, fit.goal_in_body, at)
-        });
-        if let Some(pose) = &label_free_pose {
+        if let Some(fit) = label_free {
             // Turn with the team, but do not advance: which of a symmetric shape's
             // copies is "forward" is what names would tell (the square has four).
             let turning = Motion {
                 advance: 0.0,
                 ..motion
             };
-            v += turning.velocity_in_body(pose);
+            let at = f.target_position(fit.my_vertex).unwrap_or_default();
+            v += turning.velocity_in_body(&FormationPose::from_slot(
+                fit.rotation,
+                fit.goal_in_body,
+                at,
+            ));
         }
         if aligned {
             let far = slot
@@ -706,12 +716,12 @@ impl Robot {
                     if let Some(direction) = heading_goal {
                         // Setting off: turn onto the direction of travel first.
                         c.yaw_rate = limits.yaw_toward(direction);
-                    } else if !neighbours.is_empty() || label_free_pose.is_some() {
+                    } else if !neighbours.is_empty() || label_free.is_some() {
                         // Turning, the commanded direction turns: feed its rate forward so
                         // the hull does not lag it (a lag is a radial error).
-                        let course_rate = pose
-                            .or(label_free_pose)
-                            .map_or(motion.turn_rate, |p| self.motion.course_rate(&p));
+                        // (Label-free: the turn alone, as its velocity has no advance.)
+                        let course_rate =
+                            pose.map_or(motion.turn_rate, |p| self.motion.course_rate(&p));
                         c.yaw_rate = (c.yaw_rate + course_rate)
                             .clamp(-limits.max_yaw_rate, limits.max_yaw_rate);
                     }

@@ -193,12 +193,16 @@ impl Survivors {
     }
 
     /// A detection my tracker names as a dead peer is a wreck: unnamed, an obstacle.
-    pub fn forget_the_dead(&self, identities: &mut [Option<RobotId>]) {
-        for id in identities.iter_mut() {
+    /// Returns the indices of the detections it unnamed (the wrecks it knows).
+    pub fn forget_the_dead(&self, identities: &mut [Option<RobotId>]) -> Vec<usize> {
+        let mut wrecks = Vec::new();
+        for (k, id) in identities.iter_mut().enumerate() {
             if id.is_some_and(|k| self.watch.is_dead(k)) {
                 *id = None;
+                wrecks.push(k);
             }
         }
+        wrecks
     }
 
     /// The heartbeats to radio.
@@ -357,10 +361,12 @@ fn braced_edges(
         .fold(0.0, f64::max);
     let reach = BRACE_REACH * longest + 1e-9;
     let mut edges = kept.to_vec();
+    let known: std::collections::HashSet<(RobotId, RobotId)> =
+        kept.iter().map(|&(a, b)| (a.min(b), a.max(b))).collect();
     for a in 0..members.len() {
         for b in a + 1..members.len() {
             let close = formation.target_distance(members[a], members[b]) <= reach;
-            if close && !edges.contains(&(a, b)) && !edges.contains(&(b, a)) {
+            if close && !known.contains(&(a, b)) {
                 edges.push((a, b));
             }
         }

@@ -31,8 +31,9 @@ use crate::{Formation, RobotId, association::EgoMotion};
 /// Largest team the label-free fit serves (720 assignments at 6).
 pub const MAX_ROBOTS: usize = 6;
 
-/// Fits whose residual is within (this · S)² of the best count as tied, and the robot
-/// keeps the goal nearest to its last one (an RMS difference of 0.1 S over the team).
+/// Fits whose residual (summed over the m points fitted) is within (this · S)² of the
+/// best count as tied, and the robot keeps the goal nearest to its last one: an RMS
+/// difference of 0.1 S / √m per point (0.05 S for a team of four).
 pub const TIE_MARGIN_REL: f64 = 0.1;
 
 /// Whether robots holding `formation` can fall back to the label-free fit.
@@ -90,11 +91,15 @@ pub fn best_fit(
         return None;
     }
     let n = formation.len();
-    // Me first; then the nearest hulls, at most one per other vertex (a wreck or a
-    // misfit beyond the team's size is left out).
+    // Me first; then the nearest hulls, at most one per other vertex (a hull farther
+    // than the team's size allows is left out). A non-finite centre is no point.
     let mut points: Vec<Vector2<f64>> = Vec::with_capacity(n);
     points.push(Vector2::zeros());
-    let mut others = seen_in_body.to_vec();
+    let mut others: Vec<Vector2<f64>> = seen_in_body
+        .iter()
+        .copied()
+        .filter(|p| p.x.is_finite() && p.y.is_finite())
+        .collect();
     others.sort_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()));
     points.extend(others.into_iter().take(n - 1));
     if points.len() < 3 {
@@ -176,8 +181,7 @@ fn fit_assignment(
     } else {
         (1.0, 0.0)
     };
-    let q = vertices[sigma[0]] - q_mean;
-    let goal = Vector2::new(c * q.x - s * q.y, s * q.x + c * q.y) + p_mean;
+    let goal = super::motion::rotate((c, s), vertices[sigma[0]] - q_mean) + p_mean;
     (
         (norms - 2.0 * norm).max(0.0),
         LabelFreeFit {
@@ -219,8 +223,9 @@ mod tests {
 
     #[test]
     fn every_robot_finds_the_same_goal_for_every_tank() {
-        // A lopsided start: the goals each robot computes for itself, put back in the
-        // world, must be the goals any other robot's fit gives that tank.
+        // A lopsided start, each robot with its own heading: the goals each robot
+        // computes for itself in its own body frame, put back in the world, form the
+        // shape with each tank at a distinct vertex, so the fits agree.
         let wedge = Formation::offensive1(8.0).unwrap();
         let start = [
             Vector2::new(0.0, 0.0),
@@ -228,23 +233,23 @@ mod tests {
             Vector2::new(4.0, 11.0),
             Vector2::new(-3.0, 7.0),
         ];
+        let headings = [0.3_f64, -2.0, 1.4, 2.9];
+        let turn = |me: usize| (headings[me].cos(), headings[me].sin());
+        let fits: Vec<LabelFreeFit> = (0..4)
+            .map(|me| {
+                let (c, s) = turn(me);
+                // World offsets turned into my body frame (by −heading).
+                let seen: Vec<Vector2<f64>> = seen_from(&start, me)
+                    .iter()
+                    .map(|w| Vector2::new(c * w.x + s * w.y, -s * w.x + c * w.y))
+                    .collect();
+                best_fit(&wedge, &seen, None).unwrap()
+            })
+            .collect();
         let goals: Vec<Vector2<f64>> = (0..4)
-            .map(|me| {
-                start[me]
-                    + best_fit(&wedge, &seen_from(&start, me), None)
-                        .unwrap()
-                        .goal_in_body
-            })
+            .map(|me| start[me] + crate::law::motion::rotate(turn(me), fits[me].goal_in_body))
             .collect();
-        // The goals form the wedge (every pairwise distance is the commanded one for
-        // the vertices they were given).
-        let vertices: Vec<usize> = (0..4)
-            .map(|me| {
-                best_fit(&wedge, &seen_from(&start, me), None)
-                    .unwrap()
-                    .my_vertex
-            })
-            .collect();
+        let vertices: Vec<usize> = fits.iter().map(|f| f.my_vertex).collect();
         let mut distinct = vertices.clone();
         distinct.sort_unstable();
         distinct.dedup();
@@ -284,6 +289,55 @@ mod tests {
     #[test]
     fn large_or_sparse_formations_are_not_served() {
         assert!(!applies(&Formation::regular_polygon(8, 8.0).unwrap()));
+        let cycle = Formation::defensive(8.0)
+            .unwrap()
+            .with_edges(&[(0, 1), (1, 2), (2, 3), (3, 0)])
+            .unwrap();
+        assert!(!applies(&cycle));
         assert!(applies(&Formation::defensive(8.0).unwrap()));
+    }
+
+    #[test]
+    fn non_finite_hulls_are_no_points() {
+        let square = Formation::defensive(8.0).unwrap();
+        let seen = [
+            Vector2::new(8.0, 0.0),
+            Vector2::new(f64::NAN, 1.0),
+            Vector2::new(8.0, 8.0),
+            Vector2::new(0.0, 8.0),
+        ];
+        let fit = best_fit(&square, &seen, None).unwrap();
+        assert!(fit.goal_in_body.norm() < 1e-9, "{fit:?}");
+    }
+
+    #[test]
+    fn the_last_goal_is_carried_by_odometry() {
+        // Three on a line (two tied placements, mirror images across it). The robot
+        // turns half round on the spot (the configuration is the same) remembering the
+        // placement that a robot with no memory would not take: it keeps that one,
+        // carried into its new body frame.
+        let square = Formation::defensive(8.0).unwrap();
+        let seen = [Vector2::new(8.0, 0.0), Vector2::new(16.0, 0.0)];
+        let ego = EgoMotion {
+            translation: Vector2::zeros(),
+            rotation: std::f64::consts::PI,
+        };
+        let moved: Vec<Vector2<f64>> = seen.iter().map(|p| ego.apply(*p)).collect();
+        let fresh = best_fit(&square, &moved, None).unwrap();
+        // The other placement, in the new body frame (the line is its x axis) and in the
+        // old one (turned back by the half turn).
+        let other = Vector2::new(fresh.goal_in_body.x, -fresh.goal_in_body.y);
+        assert!(
+            (other - fresh.goal_in_body).norm() > 1.0,
+            "no tie: {fresh:?}"
+        );
+        let mut memory = LabelFree {
+            last_goal_in_body: Some(-other),
+        };
+        let kept = memory.update(&square, &moved, ego).unwrap();
+        assert!(
+            (kept.goal_in_body - other).norm() < 1e-6,
+            "{kept:?} vs {other}"
+        );
     }
 }

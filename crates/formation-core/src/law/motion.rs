@@ -161,7 +161,8 @@ impl MotionControl {
     }
 }
 
-fn rotate((c, s): (f64, f64), q: Vector2<f64>) -> Vector2<f64> {
+/// `q` turned by the rotation (cos, sin).
+pub(crate) fn rotate((c, s): (f64, f64), q: Vector2<f64>) -> Vector2<f64> {
     Vector2::new(c * q.x - s * q.y, s * q.x + c * q.y)
 }
 

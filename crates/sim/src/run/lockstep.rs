@@ -323,7 +323,10 @@ impl<'s> Lockstep<'s> {
         let n = poses.len();
         let positions: Vec<Vector2<f64>> = poses.iter().map(Pose2D::position).collect();
         let (errors, shape_error) = match self.damage.surviving_pair() {
-            Some(pair) => (pair_errors(&self.formation, pair, &positions), None),
+            Some(pair) => {
+                let e = pair_errors(&self.formation, pair, &positions);
+                (e, Some(e.max_error))
+            }
             None => judged(
                 &self.formation,
                 self.damage.reduced.as_ref(),
