@@ -364,13 +364,13 @@ impl Robot {
         }
     }
 
-    /// Turret rate for this tick from the named neighbours, the team it sees
-    /// (`team_seen`: the named neighbours, or every hull when it names no one) and the
-    /// latest reports.
+    /// Turret rate for this tick from the named neighbours and the latest reports;
+    /// `unnamed_team`: every hull seen, when it holds the shape without names (the
+    /// defensive turret then faces away from their centre instead of the named ones').
     fn turret_rate(
         &self,
         neighbours: &[NeighbourView],
-        team_seen: &[nalgebra::Vector2<f64>],
+        unnamed_team: Option<&[nalgebra::Vector2<f64>]>,
         turret_in_body: f64,
     ) -> f64 {
         let p = &self.config.turret;
@@ -381,10 +381,19 @@ impl Robot {
                 let t = self.target.in_body().unwrap_or_default();
                 orientation::track(t.y.atan2(t.x), turret_in_body, p.gain, p.max_rate)
             }
-            TurretMode::Defensive => orientation::defensive_target(team_seen)
-                .map_or(0.0, |target| {
+            TurretMode::Defensive => {
+                let named: Vec<_>;
+                let team = match unnamed_team {
+                    Some(all) => all,
+                    None => {
+                        named = neighbours.iter().map(|n| n.position_in_body).collect();
+                        &named
+                    }
+                };
+                orientation::defensive_target(team).map_or(0.0, |target| {
                     orientation::track(target, turret_in_body, p.gain, p.max_rate)
-                }),
+                })
+            }
             TurretMode::Offensive => {
                 // For each named neighbour that named me back: (θ_j − θ_i, τ_j).
                 let me = self.config.id;
@@ -749,13 +758,9 @@ impl Robot {
             }
         }
         // Feed the hull's own turn forward so the turret holds its world direction.
-        let team_seen: Vec<_> = if label_free.is_some() {
-            seen.clone()
-        } else {
-            neighbours.iter().map(|n| n.position_in_body).collect()
-        };
+        let unnamed_team = label_free.is_some().then_some(seen.as_slice());
         let turret_rate =
-            self.turret_rate(&neighbours, &team_seen, input.turret_in_body) - command.yaw_rate;
+            self.turret_rate(&neighbours, unnamed_team, input.turret_in_body) - command.yaw_rate;
         probe(Stage::Law);
         let broadcast = PeerReport {
             from: self.config.id,

@@ -303,15 +303,7 @@ fn drop_vertices(formation: &Formation, members: &[RobotId], name: &str) -> Opti
         .iter()
         .map(|&k| formation.target_position(k).map(|p| p / formation.scale()))
         .collect::<Option<_>>()?;
-    let edges: Vec<(RobotId, RobotId)> = formation
-        .edges()
-        .iter()
-        .filter_map(|&(i, j)| {
-            let a = members.iter().position(|&m| m == i)?;
-            let b = members.iter().position(|&m| m == j)?;
-            Some((a, b))
-        })
-        .collect();
+    let edges = edges_among(formation, members);
     let f = Formation::from_vertices(name, &vertices, formation.scale()).ok()?;
     if formation.is_complete() {
         return f.rigidity().infinitesimally_rigid.then(|| Reduced {
@@ -340,6 +332,19 @@ fn drop_vertices(formation: &Formation, members: &[RobotId], name: &str) -> Opti
         formation: reduced,
         members: members.to_vec(),
     })
+}
+
+/// The commanded edges between members, by member index.
+fn edges_among(formation: &Formation, members: &[RobotId]) -> Vec<(RobotId, RobotId)> {
+    formation
+        .edges()
+        .iter()
+        .filter_map(|&(i, j)| {
+            let a = members.iter().position(|&m| m == i)?;
+            let b = members.iter().position(|&m| m == j)?;
+            Some((a, b))
+        })
+        .collect()
 }
 
 /// A sparse reduced shape whose kept edges leave it flexible gains an edge between every
@@ -469,15 +474,7 @@ mod tests {
         let grid = Formation::grid(16, 8.0).unwrap();
         let survivors: Vec<RobotId> = (0..16).filter(|k| ![3, 6, 9, 12].contains(k)).collect();
         // The grid's own edges among the survivors leave it flexible ...
-        let kept: Vec<(RobotId, RobotId)> = grid
-            .edges()
-            .iter()
-            .filter_map(|&(i, j)| {
-                let a = survivors.iter().position(|&m| m == i)?;
-                let b = survivors.iter().position(|&m| m == j)?;
-                Some((a, b))
-            })
-            .collect();
+        let kept = edges_among(&grid, &survivors);
         let vertices: Vec<Vector2<f64>> = survivors
             .iter()
             .map(|&k| grid.target_position(k).unwrap() / 8.0)

@@ -94,25 +94,52 @@ pub fn fit(
     if pairs.len() < 3 {
         return None;
     }
-    let count = pairs.len() as f64;
-    let q_mean = pairs.iter().map(|(q, _)| q).sum::<Vector2<f64>>() / count;
-    let p_mean = pairs.iter().map(|(_, p)| p).sum::<Vector2<f64>>() / count;
-    let (mut dot, mut cross) = (0.0, 0.0);
-    for (q, p) in &pairs {
-        let (q, p) = (q - q_mean, p - p_mean);
-        dot += q.dot(&p);
-        cross += q.perp(&p);
+    let placed = Placement::of(&pairs);
+    Some((placed.apply(targets[me]), placed.rotation))
+}
+
+/// The best proper rigid placement of shape vertices q_k on seen points p_k (2-D
+/// Procrustes: centroids, then θ = atan2(Σ q′×p′, Σ q′·p′)).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Placement {
+    /// Rotation from the shape's frame to the points' frame, (cos, sin).
+    pub rotation: (f64, f64),
+    q_mean: Vector2<f64>,
+    p_mean: Vector2<f64>,
+    /// Σ ‖R (q_k − q̄) + p̄ − p_k‖², m².
+    pub residual: f64,
+}
+
+impl Placement {
+    /// The placement of the pairs `(q_k, p_k)` (at least one).
+    pub fn of(pairs: &[(Vector2<f64>, Vector2<f64>)]) -> Self {
+        let count = pairs.len() as f64;
+        let q_mean = pairs.iter().map(|(q, _)| q).sum::<Vector2<f64>>() / count;
+        let p_mean = pairs.iter().map(|(_, p)| p).sum::<Vector2<f64>>() / count;
+        let (mut dot, mut cross, mut norms) = (0.0, 0.0, 0.0);
+        for (q, p) in pairs {
+            let (q, p) = (q - q_mean, p - p_mean);
+            dot += q.dot(&p);
+            cross += q.perp(&p);
+            norms += p.norm_squared() + q.norm_squared();
+        }
+        let norm = dot.hypot(cross);
+        // A configuration collapsed to a point has no best rotation; any will do.
+        let rotation = if norm > 1e-12 {
+            (dot / norm, cross / norm)
+        } else {
+            (1.0, 0.0)
+        };
+        Self {
+            rotation,
+            q_mean,
+            p_mean,
+            residual: (norms - 2.0 * norm).max(0.0),
+        }
     }
-    let norm = dot.hypot(cross);
-    // A configuration collapsed to a point has no best rotation; any will do.
-    let (c, s) = if norm > 1e-12 {
-        (dot / norm, cross / norm)
-    } else {
-        (1.0, 0.0)
-    };
-    let q = targets[me] - q_mean;
-    Some((
-        Vector2::new(c * q.x - s * q.y, s * q.x + c * q.y) + p_mean,
-        (c, s),
-    ))
+
+    /// Where the placement puts the shape's point `q`.
+    pub fn apply(&self, q: Vector2<f64>) -> Vector2<f64> {
+        super::motion::rotate(self.rotation, q - self.q_mean) + self.p_mean
+    }
 }

@@ -26,6 +26,7 @@
 
 use nalgebra::Vector2;
 
+use super::aligned::Placement;
 use crate::{Formation, RobotId, association::EgoMotion};
 
 /// Largest team the label-free fit serves (720 assignments at 6).
@@ -164,30 +165,18 @@ fn fit_assignment(
     vertices: &[Vector2<f64>],
     sigma: &[usize],
 ) -> (f64, LabelFreeFit) {
-    let count = points.len() as f64;
-    let p_mean = points.iter().sum::<Vector2<f64>>() / count;
-    let q_mean = sigma.iter().map(|&v| vertices[v]).sum::<Vector2<f64>>() / count;
-    let (mut dot, mut cross, mut norms) = (0.0, 0.0, 0.0);
-    for (p, &v) in points.iter().zip(sigma) {
-        let (p, q) = (p - p_mean, vertices[v] - q_mean);
-        dot += q.dot(&p);
-        cross += q.perp(&p);
-        norms += p.norm_squared() + q.norm_squared();
-    }
-    let norm = dot.hypot(cross);
-    // A configuration collapsed to a point has no best rotation; any will do.
-    let (c, s) = if norm > 1e-12 {
-        (dot / norm, cross / norm)
-    } else {
-        (1.0, 0.0)
-    };
-    let goal = super::motion::rotate((c, s), vertices[sigma[0]] - q_mean) + p_mean;
+    let pairs: Vec<(Vector2<f64>, Vector2<f64>)> = sigma
+        .iter()
+        .zip(points)
+        .map(|(&v, p)| (vertices[v], *p))
+        .collect();
+    let placed = Placement::of(&pairs);
     (
-        (norms - 2.0 * norm).max(0.0),
+        placed.residual,
         LabelFreeFit {
-            goal_in_body: goal,
+            goal_in_body: placed.apply(vertices[sigma[0]]),
             my_vertex: sigma[0],
-            rotation: (c, s),
+            rotation: placed.rotation,
         },
     )
 }
