@@ -237,6 +237,34 @@ mod logs {
         );
     }
 
+    /// The chunk indexes the writer keeps in a temporary file during the run (not in
+    /// memory) all reach the summary: a foreign reader (Python `mcap`,
+    /// tests/interop/chunk_index.py) finds one per chunk, in order, each pointing at its
+    /// chunk, and reads every message through them. `pip install -r
+    /// tests/interop/requirements.txt` first.
+    #[test]
+    fn a_log_of_several_chunks_indexes_every_chunk() {
+        let dir = temp_dir("chunk-index");
+        // Chunks end after 1000 ticks at most: 3500 ticks make at least 4.
+        let log = run_steps(&dir, "long.mcap", 3500, &[]);
+        let script =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/interop/chunk_index.py");
+        let out = std::process::Command::new("python3")
+            .arg(&script)
+            .arg(&log)
+            .arg("4")
+            .output()
+            .expect("python3 runs");
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !stderr.contains("ModuleNotFoundError"),
+            "install the interop clients: pip install -r tests/interop/requirements.txt\n{stderr}"
+        );
+        assert!(out.status.success(), "{stdout}\n{stderr}");
+        assert!(stdout.starts_with("ok: "), "{stdout}");
+    }
+
     /// A truncated log (a killed writer) is reported as such, and the complete chunks
     /// before the cut are still read.
     #[test]

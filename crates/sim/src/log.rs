@@ -427,6 +427,10 @@ impl McapLogger {
             // Chunks end where the logger thread says (see `ChunkFill`), never by size
             // in mid-tick.
             .chunk_size(None)
+            // The one chunk index per chunk the summary needs waits in a temporary file,
+            // not in memory, so a long run's memory stays flat (a patched option: see
+            // vendor/mcap/PATCHED.md). The file written is the same.
+            .spill_chunk_indexes(true)
             .create(BufWriter::new(TimedFile {
                 file,
                 spent: std::time::Duration::ZERO,
