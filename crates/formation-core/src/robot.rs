@@ -504,67 +504,24 @@ impl Robot {
     /// inbox at the start, the report at the end). The output does not depend on the probe.
     pub fn step_probed(&mut self, input: RobotInput, mut probe: impl FnMut(Stage)) -> RobotOutput {
         let ordered = !input.orders.is_empty();
-        for order in input.orders {
-            if order.formation.len() == self.config.formation.len() {
-                if needs_common_frame(&order.formation) && self.frame.is_none() {
-                    self.frame = Some(crate::law::frame::CommonFrame::default());
-                }
-                self.config.formation = order.formation;
-                self.config.patrol_rate = order.patrol_rate;
-                self.config.advance = order.advance;
-                self.config.approach = order.approach;
-                self.config.turret.mode = order.turret;
-            }
-        }
-        let commanded = if self.config.approach.is_some() {
-            self.approach_motion
-        } else {
-            Motion {
-                advance: self.config.advance,
-                turn_rate: self.config.patrol_rate,
-            }
-        };
-        self.motion.update(commanded, self.config.period_s);
-        let motion = self.motion.now;
+        self.obey(input.orders);
+        let motion = self.ramp_motion();
         let survivors_changed = self
             .survivors
             .as_mut()
             .and_then(|s| s.update(input.tick, &input.inbox, &self.config.formation, ordered));
         self.hear(input.tick, input.inbox);
         probe(Stage::Radio);
-        let params = &self.config.perception;
-        let (detections, target_seen, obstacle_returns) =
-            if params.expect_obstacles || params.target_radius.is_some() {
-                let seen = perceive(&input.scan, params);
-                (
-                    seen.hulls,
-                    seen.target.map(|t| t.centre_in_body),
-                    seen.obstacles,
-                )
-            } else {
-                (detect(&input.scan, params), None, Vec::new())
-            };
+        let Sighting {
+            detections,
+            target: target_seen,
+            obstacle_returns,
+        } = self.look(&input.scan);
         probe(Stage::Perception);
-        let reports: Vec<&PeerReport> = self.latest.values().map(|h| &*h.report).collect();
-        let mut identities = self
-            .associator
-            .update(&detections, input.odometry, &reports);
-        // Hulls named as dead robots: wrecks, which the label-free fit must not count.
-        let wrecks = self
-            .survivors
-            .as_ref()
-            .map_or_else(Vec::new, |s| s.forget_the_dead(&mut identities));
+        let (identities, wrecks) = self.name(&detections, input.odometry);
         probe(Stage::Association);
-        let neighbours: Vec<NeighbourView> = detections
-            .iter()
-            .zip(&identities)
-            .filter_map(|(d, id)| {
-                id.map(|id| NeighbourView {
-                    id,
-                    position_in_body: self.edge(id, d.centre_in_body),
-                })
-            })
-            .collect();
+        let neighbours = self.named_neighbours(&detections, &identities);
+        let reports: Vec<&PeerReport> = self.latest.values().map(|h| &*h.report).collect();
         let me = self.config.id;
         let (f, law_me, law_neighbours) = crate::survivors::law_view(
             &self.config.formation,
@@ -686,10 +643,156 @@ impl Robot {
                 v = escape;
             }
         }
-        // Unnamed detections still repel: collision avoidance must not wait for identity.
+        let (v, unnamed) = self.keep_clear(v, &detections, &identities, &obstacle_returns);
+        let command = if lost && unnamed == 0 {
+            DriveCommand::STOP
+        } else {
+            self.drive(
+                v,
+                slot,
+                pose,
+                f.scale(),
+                !neighbours.is_empty() || label_free.is_some(),
+            )
+        };
+        let command = self.brake(command, &seen, &obstacle_returns);
+        // Feed the hull's own turn forward so the turret holds its world direction.
+        let unnamed_team = label_free.is_some().then_some(seen.as_slice());
+        let turret_rate =
+            self.turret_rate(&neighbours, unnamed_team, input.turret_in_body) - command.yaw_rate;
+        probe(Stage::Law);
+        let broadcast = self.report(
+            input.tick,
+            &detections,
+            &identities,
+            input.turret_in_body,
+            pose.as_ref(),
+        );
+        probe(Stage::Radio);
+        RobotOutput {
+            command,
+            turret_rate,
+            velocity_in_body: [v.x, v.y],
+            detections,
+            identities,
+            broadcast,
+            survivors: survivors_changed,
+            formation_pose: pose,
+        }
+    }
+}
+
+/// What one scan shows, as a robot's step uses it (body frame, m).
+struct Sighting {
+    /// Tank hulls.
+    detections: Vec<Detection>,
+    /// The target's centre, when a target is expected and seen.
+    target: Option<nalgebra::Vector2<f64>>,
+    /// Returns that are neither a hull nor the target (only when obstacles or a target
+    /// are expected; empty otherwise).
+    obstacle_returns: Vec<nalgebra::Vector2<f64>>,
+}
+
+/// The stages of [`Robot::step_probed`], in the order it runs them.
+impl Robot {
+    /// Take the orders that fit this team (an order for another team size is ignored).
+    fn obey(&mut self, orders: Vec<Order>) {
+        for order in orders {
+            if order.formation.len() == self.config.formation.len() {
+                if needs_common_frame(&order.formation) && self.frame.is_none() {
+                    self.frame = Some(crate::law::frame::CommonFrame::default());
+                }
+                self.config.formation = order.formation;
+                self.config.patrol_rate = order.patrol_rate;
+                self.config.advance = order.advance;
+                self.config.approach = order.approach;
+                self.config.turret.mode = order.turret;
+            }
+        }
+    }
+
+    /// Ramp the executed motion toward the ordered one (under an order to advance on
+    /// the target, the motion the last tick's approach asked for) and return it.
+    fn ramp_motion(&mut self) -> Motion {
+        let commanded = if self.config.approach.is_some() {
+            self.approach_motion
+        } else {
+            Motion {
+                advance: self.config.advance,
+                turn_rate: self.config.patrol_rate,
+            }
+        };
+        self.motion.update(commanded, self.config.period_s);
+        self.motion.now
+    }
+
+    /// Hulls, and the target and obstacle returns when the scenario has them.
+    fn look(&self, scan: &LidarScan) -> Sighting {
+        let params = &self.config.perception;
+        if params.expect_obstacles || params.target_radius.is_some() {
+            let seen = perceive(scan, params);
+            Sighting {
+                detections: seen.hulls,
+                target: seen.target.map(|t| t.centre_in_body),
+                obstacle_returns: seen.obstacles,
+            }
+        } else {
+            Sighting {
+                detections: detect(scan, params),
+                target: None,
+                obstacle_returns: Vec::new(),
+            }
+        }
+    }
+
+    /// Identities of the detections, and which detections are wrecks (hulls named as
+    /// dead robots, which the label-free fit must not count; their names are dropped).
+    fn name(
+        &mut self,
+        detections: &[Detection],
+        odometry: EgoMotion,
+    ) -> (Vec<Option<RobotId>>, Vec<usize>) {
+        let reports: Vec<&PeerReport> = self.latest.values().map(|h| &*h.report).collect();
+        let mut identities = self.associator.update(detections, odometry, &reports);
+        let wrecks = self
+            .survivors
+            .as_ref()
+            .map_or_else(Vec::new, |s| s.forget_the_dead(&mut identities));
+        (identities, wrecks)
+    }
+
+    /// The named detections, each at the edge the law uses (see [`Robot::edge`]).
+    fn named_neighbours(
+        &self,
+        detections: &[Detection],
+        identities: &[Option<RobotId>],
+    ) -> Vec<NeighbourView> {
+        detections
+            .iter()
+            .zip(identities)
+            .filter_map(|(d, id)| {
+                id.map(|id| NeighbourView {
+                    id,
+                    position_in_body: self.edge(id, d.centre_in_body),
+                })
+            })
+            .collect()
+    }
+
+    /// The desired velocity made safe: unnamed detections still repel (collision
+    /// avoidance must not wait for identity), and obstacles are kept clear of. Returns
+    /// it with the count of unnamed detections.
+    fn keep_clear(
+        &self,
+        mut v: nalgebra::Vector2<f64>,
+        detections: &[Detection],
+        identities: &[Option<RobotId>],
+        obstacle_returns: &[nalgebra::Vector2<f64>],
+    ) -> (nalgebra::Vector2<f64>, usize) {
+        let params = &self.config.law_params;
         let unnamed: Vec<NeighbourView> = detections
             .iter()
-            .zip(&identities)
+            .zip(identities)
             .filter(|(_, id)| id.is_none())
             .map(|(d, _)| NeighbourView {
                 id: self.config.id,
@@ -706,86 +809,102 @@ impl Robot {
             );
         }
         v += crate::law::repulsion(&unnamed, params.repulsion_distance, gain);
-        let obstacles = crate::law::obstacles::nearest_per_obstacle(&obstacle_returns);
+        let obstacles = crate::law::obstacles::nearest_per_obstacle(obstacle_returns);
         if !obstacles.is_empty() && self.config.law.filters_collisions() {
             v = crate::law::obstacles::avoid(v, &obstacles, params.obstacle_distance);
         }
-        let mut command = if lost && unnamed.is_empty() {
-            DriveCommand::STOP
-        } else {
-            match &self.config.drive {
-                DriveMode::Tracked(limits) => {
-                    let mut c = limits.tracked(v);
-                    // Only a robot at its slot turns onto its course: one still forming
-                    // (a patrol ordered from the start) steers by its law.
-                    let in_place = slot.is_some_and(|s| s.norm() < ALIGN_IN_PLACE * f.scale());
-                    let heading_goal = pose
-                        .filter(|_| in_place)
-                        .and_then(|p| self.motion.aligning_toward(&p));
-                    if let Some(direction) = heading_goal {
-                        // Setting off: turn onto the direction of travel first.
-                        c.yaw_rate = limits.yaw_toward(direction);
-                    } else if !neighbours.is_empty() || label_free.is_some() {
-                        // Turning, the commanded direction turns: feed its rate forward so
-                        // the hull does not lag it (a lag is a radial error).
-                        // (Label-free: the turn alone, as its velocity has no advance.)
-                        let course_rate =
-                            pose.map_or(motion.turn_rate, |p| self.motion.course_rate(&p));
-                        c.yaw_rate = (c.yaw_rate + course_rate)
-                            .clamp(-limits.max_yaw_rate, limits.max_yaw_rate);
-                    }
-                    c
+        (v, unnamed.len())
+    }
+
+    /// The drive command for velocity `v` (body frame). A tracked robot at its slot
+    /// turns onto its course first; one that sees or fits its team feeds the course's
+    /// turn forward (`steering_by_team`).
+    fn drive(
+        &self,
+        v: nalgebra::Vector2<f64>,
+        slot: Option<nalgebra::Vector2<f64>>,
+        pose: Option<FormationPose>,
+        scale: f64,
+        steering_by_team: bool,
+    ) -> DriveCommand {
+        match &self.config.drive {
+            DriveMode::Tracked(limits) => {
+                let mut c = limits.tracked(v);
+                // Only a robot at its slot turns onto its course: one still forming
+                // (a patrol ordered from the start) steers by its law.
+                let in_place = slot.is_some_and(|s| s.norm() < ALIGN_IN_PLACE * scale);
+                let heading_goal = pose
+                    .filter(|_| in_place)
+                    .and_then(|p| self.motion.aligning_toward(&p));
+                if let Some(direction) = heading_goal {
+                    // Setting off: turn onto the direction of travel first.
+                    c.yaw_rate = limits.yaw_toward(direction);
+                } else if steering_by_team {
+                    // Turning, the commanded direction turns: feed its rate forward so
+                    // the hull does not lag it (a lag is a radial error).
+                    // (Label-free: the turn alone, as its velocity has no advance.)
+                    let course_rate =
+                        pose.map_or(self.motion.now.turn_rate, |p| self.motion.course_rate(&p));
+                    c.yaw_rate =
+                        (c.yaw_rate + course_rate).clamp(-limits.max_yaw_rate, limits.max_yaw_rate);
                 }
-                DriveMode::Holonomic { max_speed } => {
-                    DriveCommand::holonomic(crate::law::saturate(v, *max_speed))
-                }
+                c
             }
-        };
+            DriveMode::Holonomic { max_speed } => {
+                DriveCommand::holonomic(crate::law::saturate(v, *max_speed))
+            }
+        }
+    }
+
+    /// The braking barrier, against every hull seen and every obstacle return.
+    fn brake(
+        &self,
+        mut command: DriveCommand,
+        seen: &[nalgebra::Vector2<f64>],
+        obstacle_returns: &[nalgebra::Vector2<f64>],
+    ) -> DriveCommand {
         if self.config.law.filters_collisions() {
+            let params = &self.config.law_params;
             command = crate::law::braking_barrier(
                 command,
-                &seen,
+                seen,
                 params.safe_distance,
                 params.barrier_decel,
             );
             if !obstacle_returns.is_empty() {
                 command = crate::law::braking_barrier(
                     command,
-                    &obstacle_returns,
+                    obstacle_returns,
                     params.obstacle_distance,
                     params.barrier_decel,
                 );
             }
         }
-        // Feed the hull's own turn forward so the turret holds its world direction.
-        let unnamed_team = label_free.is_some().then_some(seen.as_slice());
-        let turret_rate =
-            self.turret_rate(&neighbours, unnamed_team, input.turret_in_body) - command.yaw_rate;
-        probe(Stage::Law);
-        let broadcast = PeerReport {
+        command
+    }
+
+    /// What I radio this tick: my own measurements and estimates.
+    fn report(
+        &self,
+        tick: u64,
+        detections: &[Detection],
+        identities: &[Option<RobotId>],
+        turret_in_body: f64,
+        pose: Option<&FormationPose>,
+    ) -> PeerReport {
+        PeerReport {
             from: self.config.id,
-            sender_tick: input.tick,
+            sender_tick: tick,
             ranges: detections.iter().map(Detection::range).collect(),
             bearings: detections.iter().map(Detection::bearing).collect(),
-            identities: identities.clone(),
-            turret_in_body: input.turret_in_body,
+            identities: identities.to_vec(),
+            turret_in_body,
             frame_in_body: self.frame.map(|f| [f.x_axis_in_body.x, f.x_axis_in_body.y]),
-            target: self.target.report(pose.as_ref()),
+            target: self.target.report(pose),
             heard: self
                 .survivors
                 .as_ref()
                 .map_or_else(Vec::new, crate::survivors::Survivors::heartbeats),
-        };
-        probe(Stage::Radio);
-        RobotOutput {
-            command,
-            turret_rate,
-            velocity_in_body: [v.x, v.y],
-            detections,
-            identities,
-            broadcast,
-            survivors: survivors_changed,
-            formation_pose: pose,
         }
     }
 }
