@@ -88,7 +88,7 @@ impl CommonFrame {
 
 /// Directions within [`OUTLIER_ANGLE`] of the group's mean direction, once the group (mine
 /// and theirs) mostly agrees (mean resultant length of the unit directions above
-/// [`COHERENT`]); all of them before that. A frame read through a wrong name (a
+/// [`COHERENT`]) and at least one of theirs is that close; all of them otherwise. A frame read through a wrong name (a
 /// misnamed neighbour gives a wrong relative heading) is then left out instead of
 /// turning an agreed team.
 fn agreeing(mine: Vector2<f64>, theirs: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
@@ -100,11 +100,20 @@ fn agreeing(mine: Vector2<f64>, theirs: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
     }
     let mean = unit(&resultant);
     let cos_limit = OUTLIER_ANGLE.cos();
-    theirs
+    let kept: Vec<Vector2<f64>> = theirs
         .iter()
         .copied()
         .filter(|w| unit(w).dot(&mean) >= cos_limit)
-        .collect()
+        .collect();
+    // Leaving out every one of them is no longer leaving out an outlier: the group is
+    // split into camps on either side of its mean (two pairs 40°–74° apart are
+    // "coherent" and each camp is farther than OUTLIER_ANGLE from the mean), and a robot
+    // that listened to no one would hold its camp's frame for ever. It listens to all of
+    // them instead.
+    if kept.is_empty() {
+        return theirs.to_vec();
+    }
+    kept
 }
 
 /// See [`agreeing`], rad.
