@@ -223,6 +223,44 @@ mod tests {
         );
     }
 
+    /// Two camps 60° apart (coherent: resultant 0.87), each 30° from the mean, farther
+    /// than the outlier angle: the outlier filter alone would leave every robot
+    /// listening to no one and the camps frozen (the 4-grid's drifting wrong shape).
+    #[test]
+    fn frames_split_into_two_camps_still_agree() {
+        let theta = [0.0, 1.0, 2.0, 3.0];
+        let camp = [0.5236, 0.5236, -0.5236, -0.5236];
+        let mut frames: Vec<CommonFrame> = (0..4)
+            .map(|i| CommonFrame {
+                // The frame's x axis at world angle camp[i], in robot i's body frame.
+                x_axis_in_body: Rotation2::new(camp[i] - theta[i]) * Vector2::new(1.0, 0.0),
+            })
+            .collect();
+        for _ in 0..400 {
+            let before = frames.clone();
+            for i in 0..4 {
+                let others: Vec<NeighbourFrame> = (0..4)
+                    .filter(|&j| j != i)
+                    .map(|j| NeighbourFrame {
+                        relative_heading: theta[j] - theta[i],
+                        frame_in_their_body: before[j].x_axis_in_body,
+                    })
+                    .collect();
+                frames[i].update(0.0, &others);
+            }
+        }
+        let world: Vec<f64> = (0..4)
+            .map(|i| {
+                let w = Rotation2::new(theta[i]) * frames[i].x_axis_in_body;
+                w.y.atan2(w.x)
+            })
+            .collect();
+        assert!(
+            world.iter().all(|a| (a - world[0]).abs() < 1e-3),
+            "{world:?}"
+        );
+    }
+
     #[test]
     fn slot_is_my_vertex_when_the_neighbours_stand_on_theirs() {
         let f = Formation::ring(12, 8.0).unwrap();
