@@ -60,12 +60,10 @@ pub fn messages_per_tick(robots: usize) -> usize {
     3 * robots + 4
 }
 
-/// Message bytes after which the logger ends a chunk (at the next tick boundary). The
-/// `mcap` writer keeps one chunk-index record per chunk in memory until the summary is
-/// written (heaptrack: about 0.8 KB each, the only heap that grows with a run), so RSS
-/// grows with the number of chunks: with 16 MiB chunks (about 880 ticks of a 4-tank run)
-/// a 10-minute run grew 1.6 bytes per tick, against 4.4 with the 4 MiB or 200-tick
-/// chunks of before (README, *Viewing a run in Foxglove*).
+/// Message bytes after which the logger ends a chunk (at the next tick boundary):
+/// about 880 ticks of a 4-tank run. Chunk indexes wait for the summary in a temporary
+/// file, not in memory (`spill_chunk_indexes`), so the chunk count no longer costs
+/// memory; 16 MiB was chosen when it did (README, *Viewing a run in Foxglove*).
 pub const CHUNK_BYTES: u64 = 16 << 20;
 
 /// Ticks after which the logger ends a chunk however small: the most a killed process
