@@ -229,7 +229,8 @@ mod tests {
     #[test]
     fn frames_split_into_two_camps_still_agree() {
         let theta = [0.0, 1.0, 2.0, 3.0];
-        let camp = [0.5236, 0.5236, -0.5236, -0.5236];
+        let half_split = std::f64::consts::FRAC_PI_6;
+        let camp = [half_split, half_split, -half_split, -half_split];
         let mut frames: Vec<CommonFrame> = (0..4)
             .map(|i| CommonFrame {
                 // The frame's x axis at world angle camp[i], in robot i's body frame.
