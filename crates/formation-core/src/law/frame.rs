@@ -193,15 +193,14 @@ fn median(points: &[(Vector2<f64>, f64)]) -> Vector2<f64> {
 mod tests {
     use super::*;
 
-    #[test]
-    fn frames_of_robots_with_different_headings_agree_in_the_world() {
-        // Three robots with headings 0, 2, −2.5 rad, all seeing each other.
-        let theta = [0.0, 2.0, -2.5];
-        let mut frames = [CommonFrame::default(); 3];
-        for _ in 0..300 {
-            let before = frames;
-            for i in 0..3 {
-                let others: Vec<NeighbourFrame> = (0..3)
+    /// Robots with headings `theta`, all seeing each other, run `ticks` of frame
+    /// consensus from `frames`; returns each one's frame as a world angle, rad.
+    fn world_frames_after(theta: &[f64], mut frames: Vec<CommonFrame>, ticks: usize) -> Vec<f64> {
+        let n = theta.len();
+        for _ in 0..ticks {
+            let before = frames.clone();
+            for i in 0..n {
+                let others: Vec<NeighbourFrame> = (0..n)
                     .filter(|&j| j != i)
                     .map(|j| NeighbourFrame {
                         relative_heading: theta[j] - theta[i],
@@ -211,12 +210,19 @@ mod tests {
                 frames[i].update(0.0, &others);
             }
         }
-        let world: Vec<f64> = (0..3)
+        (0..n)
             .map(|i| {
                 let w = Rotation2::new(theta[i]) * frames[i].x_axis_in_body;
                 w.y.atan2(w.x)
             })
-            .collect();
+            .collect()
+    }
+
+    #[test]
+    fn frames_of_robots_with_different_headings_agree_in_the_world() {
+        // Three robots with headings 0, 2, −2.5 rad, all seeing each other.
+        let theta = [0.0, 2.0, -2.5];
+        let world = world_frames_after(&theta, vec![CommonFrame::default(); 3], 300);
         assert!(
             (world[0] - world[1]).abs() < 1e-6 && (world[0] - world[2]).abs() < 1e-6,
             "{world:?}"
@@ -231,31 +237,13 @@ mod tests {
         let theta = [0.0, 1.0, 2.0, 3.0];
         let half_split = std::f64::consts::FRAC_PI_6;
         let camp = [half_split, half_split, -half_split, -half_split];
-        let mut frames: Vec<CommonFrame> = (0..4)
+        let frames: Vec<CommonFrame> = (0..4)
             .map(|i| CommonFrame {
                 // The frame's x axis at world angle camp[i], in robot i's body frame.
                 x_axis_in_body: Rotation2::new(camp[i] - theta[i]) * Vector2::new(1.0, 0.0),
             })
             .collect();
-        for _ in 0..400 {
-            let before = frames.clone();
-            for i in 0..4 {
-                let others: Vec<NeighbourFrame> = (0..4)
-                    .filter(|&j| j != i)
-                    .map(|j| NeighbourFrame {
-                        relative_heading: theta[j] - theta[i],
-                        frame_in_their_body: before[j].x_axis_in_body,
-                    })
-                    .collect();
-                frames[i].update(0.0, &others);
-            }
-        }
-        let world: Vec<f64> = (0..4)
-            .map(|i| {
-                let w = Rotation2::new(theta[i]) * frames[i].x_axis_in_body;
-                w.y.atan2(w.x)
-            })
-            .collect();
+        let world = world_frames_after(&theta, frames, 400);
         assert!(
             world.iter().all(|a| (a - world[0]).abs() < 1e-3),
             "{world:?}"
