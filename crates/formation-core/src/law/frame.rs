@@ -163,12 +163,27 @@ pub fn slot(
     let mut spread: Vec<f64> = offsets.iter().map(|(o, _)| (o - centre).norm()).collect();
     spread.sort_by(f64::total_cmp);
     let limit = (3.0 * spread[spread.len() / 2]).max(OFFSET_FLOOR * scale);
-    let (sum, total) = offsets
+    // But strays are scattered. Offsets far from the median that agree with each other
+    // are a part of the team that gathered apart from the rest (the 64-grid of seed 4
+    // settled in two parts 2.5 S apart, each side leaving out the other's offsets as
+    // strays): they are kept, so that the two parts' consensus joins.
+    let outlying: Vec<bool> = offsets
         .iter()
-        .filter(|(o, _)| (o - centre).norm() <= limit)
-        .fold((Vector2::zeros(), 0.0), |(s, t), (o, w)| {
-            (s + *o * *w, t + w)
-        });
+        .map(|(o, _)| (o - centre).norm() > limit)
+        .collect();
+    let kept = |k: usize| {
+        !outlying[k]
+            || offsets
+                .iter()
+                .zip(&outlying)
+                .filter(|((o, _), far)| **far && (o - offsets[k].0).norm() <= limit)
+                .count()
+                >= SECOND_PART
+    };
+    let (sum, total) = (0..offsets.len())
+        .filter(|&k| kept(k))
+        .map(|k| offsets[k])
+        .fold((Vector2::zeros(), 0.0), |(s, t), (o, w)| (s + o * w, t + w));
     (total > 0.0).then(|| q_me + sum / total)
 }
 
@@ -176,6 +191,12 @@ pub fn slot(
 /// [`slot`]). At 0.25 S, half-hidden hulls' offsets stayed in and held a converged
 /// 16-ring about 2 % of S out of shape; at 0.05 S the same run settles at 0.8 %.
 pub const OFFSET_FLOOR: f64 = 0.05;
+
+/// Offsets outlying from the median (itself included) that lie within the outlier limit of
+/// each other, at least this many, are a part of the team, not strays (see [`slot`]).
+/// Two strays rarely agree; a part of the team that gathered apart is seen by the
+/// robots at its edge as several agreeing offsets.
+pub const SECOND_PART: usize = 3;
 
 /// Coordinate-wise median of weighted points (weights ignored: a robust centre).
 fn median(points: &[(Vector2<f64>, f64)]) -> Vector2<f64> {
@@ -265,6 +286,46 @@ mod tests {
             })
             .collect();
         let goal = slot(&f, 3, &seen, (c, s)).unwrap();
+        assert!(goal.norm() < 1e-9, "{goal:?}");
+    }
+
+    /// Robot 3 of a 12-ring (formation frame = its body frame) sees `on_vertex` standing
+    /// on their vertices and `shifted` standing on theirs moved by `shift`; its goal.
+    fn goal_with_shifted(
+        on_vertex: &[usize],
+        shifted: &[usize],
+        shift: Vector2<f64>,
+    ) -> Vector2<f64> {
+        let f = Formation::ring(12, 8.0).unwrap();
+        let q = f.target_positions();
+        let seen: Vec<NeighbourView> = on_vertex
+            .iter()
+            .map(|&j| (j, Vector2::zeros()))
+            .chain(shifted.iter().map(|&j| (j, shift)))
+            .map(|(j, by)| NeighbourView {
+                id: j,
+                position_in_body: q[j] - q[3] + by,
+            })
+            .collect();
+        slot(&f, 3, &seen, (1.0, 0.0)).unwrap()
+    }
+
+    #[test]
+    fn slot_leaves_out_a_single_stray_offset() {
+        // Robot 6 is a wrong name or a misfit hull: its offset is 1 S off the others'.
+        let goal = goal_with_shifted(&[1, 2, 4, 5], &[6], Vector2::new(8.0, 0.0));
+        assert!(goal.norm() < 1e-9, "{goal:?}");
+    }
+
+    #[test]
+    fn slot_moves_towards_a_part_of_the_team_that_gathered_apart() {
+        // Robots 8, 9 and 10 agree with each other, 3 S away from the robots near me:
+        // a part of the team, not strays, so my goal moves towards them.
+        let shift = Vector2::new(24.0, 0.0);
+        let goal = goal_with_shifted(&[1, 2, 4, 5], &[8, 9, 10], shift);
+        assert!(goal.x > 0.1 && goal.y.abs() < 1e-9, "{goal:?}");
+        // Two that agree are still strays (SECOND_PART is 3).
+        let goal = goal_with_shifted(&[1, 2, 4, 5], &[8, 9], shift);
         assert!(goal.norm() < 1e-9, "{goal:?}");
     }
 }
