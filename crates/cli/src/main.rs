@@ -22,6 +22,12 @@ use clap::{Parser, Subcommand};
 use formation_core::law::Law;
 use formation_sim::{Observer, RunSummary, TickRecord, log::McapLogger};
 
+/// jemalloc, not glibc's malloc: with glibc a long run's resident set stepped up by a
+/// megabyte or two every few minutes while its live heap stayed flat (README, "Memory on
+/// long runs"); jemalloc hands freed pages back to the OS after a few seconds.
+#[global_allocator]
+static ALLOCATOR: tikv_jemallocator::Jemalloc = tikv_jemallocator::Jemalloc;
+
 /// Decentralized, lidar-only formation control: run, sweep, check, benchmark.
 #[derive(Parser)]
 #[command(name = "formation", version, about)]
