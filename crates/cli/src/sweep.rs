@@ -75,6 +75,43 @@ pub struct SweepReport {
     pub jobs: usize,
 }
 
+/// A sweep's progress line on stderr: at most every [`Progress::EVERY`], and at the end.
+/// A count every 50 runs said nothing for half an hour on sweeps of slow runs.
+struct Progress {
+    runs: u64,
+    started: std::time::Instant,
+    done: AtomicU64,
+    last_line: Mutex<std::time::Instant>,
+}
+
+impl Progress {
+    const EVERY: std::time::Duration = std::time::Duration::from_secs(10);
+
+    fn new(runs: u64, started: std::time::Instant) -> Self {
+        Self {
+            runs,
+            started,
+            done: AtomicU64::new(0),
+            last_line: Mutex::new(started),
+        }
+    }
+
+    fn run_done(&self) {
+        let done = self.done.fetch_add(1, Ordering::Relaxed) + 1;
+        let mut last = self.last_line.lock().unwrap_or_else(|p| p.into_inner());
+        if done < self.runs && last.elapsed() < Self::EVERY {
+            return;
+        }
+        *last = std::time::Instant::now();
+        let elapsed = self.started.elapsed().as_secs_f64();
+        let left = elapsed / done as f64 * (self.runs - done) as f64;
+        eprintln!(
+            "sweep: {done}/{} runs, {elapsed:.0} s, about {left:.0} s left",
+            self.runs
+        );
+    }
+}
+
 /// Run seeds `base..base + n` of `scenario` on `jobs` threads; with `pin`, worker `k` and
 /// the robot threads of its runs share core `k`.
 pub fn sweep(
@@ -91,9 +128,10 @@ pub fn sweep(
     let next = AtomicU64::new(0);
     let results: Mutex<Vec<RunSummary>> = Mutex::new(Vec::with_capacity(n as usize));
     let errors: Mutex<Vec<String>> = Mutex::new(Vec::new());
+    let progress = Progress::new(n, started);
     std::thread::scope(|scope| {
         for worker in 0..jobs {
-            let (next, results, errors) = (&next, &results, &errors);
+            let (next, results, errors, progress) = (&next, &results, &errors, &progress);
             scope.spawn(move || {
                 if pin {
                     formation_sim::actor::pin_current_thread(worker);
@@ -112,9 +150,7 @@ pub fn sweep(
                             .unwrap_or_else(|p| p.into_inner())
                             .push(format!("seed {}: {e}", s.seed)),
                     }
-                    if k % 50 == 49 {
-                        eprintln!("sweep: {}/{} runs", k + 1, n);
-                    }
+                    progress.run_done();
                 }
             });
         }
