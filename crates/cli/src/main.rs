@@ -24,7 +24,8 @@ use formation_sim::{Observer, RunSummary, TickRecord, log::McapLogger};
 
 /// jemalloc, not glibc's malloc: with glibc a long run's resident set stepped up by a
 /// megabyte or two every few minutes while its live heap stayed flat (README, "Memory on
-/// long runs"); jemalloc hands freed pages back to the OS after a few seconds.
+/// long runs"); jemalloc hands freed pages back to the OS by itself, by a time-based
+/// decay (its default: about ten seconds).
 #[global_allocator]
 static ALLOCATOR: tikv_jemallocator::Jemalloc = tikv_jemallocator::Jemalloc;
 

@@ -80,8 +80,8 @@ pub struct SweepReport {
 struct Progress {
     runs: u64,
     started: std::time::Instant,
-    done: AtomicU64,
-    last_line: Mutex<std::time::Instant>,
+    /// Runs done, and when the last line was printed.
+    state: Mutex<(u64, std::time::Instant)>,
 }
 
 impl Progress {
@@ -91,20 +91,20 @@ impl Progress {
         Self {
             runs,
             started,
-            done: AtomicU64::new(0),
-            last_line: Mutex::new(started),
+            state: Mutex::new((0, started)),
         }
     }
 
     fn run_done(&self) {
-        let done = self.done.fetch_add(1, Ordering::Relaxed) + 1;
-        let mut last = self.last_line.lock().unwrap_or_else(|p| p.into_inner());
-        if done < self.runs && last.elapsed() < Self::EVERY {
+        let mut state = self.state.lock().unwrap_or_else(|p| p.into_inner());
+        let (done, last_line) = &mut *state;
+        *done += 1;
+        if *done < self.runs && last_line.elapsed() < Self::EVERY {
             return;
         }
-        *last = std::time::Instant::now();
+        *last_line = std::time::Instant::now();
         let elapsed = self.started.elapsed().as_secs_f64();
-        let left = elapsed / done as f64 * (self.runs - done) as f64;
+        let left = elapsed / *done as f64 * (self.runs - *done) as f64;
         eprintln!(
             "sweep: {done}/{} runs, {elapsed:.0} s, about {left:.0} s left",
             self.runs
