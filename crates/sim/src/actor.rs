@@ -34,6 +34,8 @@ pub struct Team {
 impl Team {
     /// Spawn one thread `robot-{id}` per controller (id = index).
     pub fn spawn(controllers: Vec<Box<dyn Controller>>) -> std::io::Result<Team> {
+        // The thread that drives the lockstep hands the core over as often as they do.
+        request_short_slices();
         let mut members = Vec::with_capacity(controllers.len());
         for (id, controller) in controllers.into_iter().enumerate() {
             let (in_tx, in_rx) = bounded::<(u64, RobotInput)>(1);
@@ -41,6 +43,7 @@ impl Team {
             let handle = std::thread::Builder::new()
                 .name(format!("robot-{id}"))
                 .spawn(move || {
+                    request_short_slices();
                     let mut robot = RobotLoop::new(controller);
                     while let Ok((tick, input)) = in_rx.recv() {
                         let output = robot.answer(input);
@@ -147,6 +150,65 @@ impl Transport for Team {
             }
         }
         panics
+    }
+}
+
+/// Ask the kernel to schedule the calling thread in short slices (0.1 ms), so that when
+/// it wakes on a core that another program keeps busy it runs at once instead of after
+/// that program's slice.
+///
+/// Why: a lockstep tick is a chain of wake-ups (the loop wakes each robot, each robot
+/// wakes the loop), so a run sharing its core with a busy program waited a whole slice of
+/// it (milliseconds) at every link: beside a sweep, a 4-robot 4000-tick run took 47–59 s
+/// instead of 0.6 s. Linux's EEVDF scheduler (6.6 and later) lets a thread that asks
+/// for a shorter slice pre-empt on wake-up; the request needs no privilege and changes no
+/// priority (the thread's share of the core is as before). Returns whether the kernel
+/// took the request (false on other systems and older kernels, where it is a no-op).
+///
+/// The one `unsafe` of the workspace (whose lint otherwise denies it): no maintained crate
+/// wraps sched_setattr(2), so this calls it through `libc`.
+#[allow(unsafe_code)]
+pub fn request_short_slices() -> bool {
+    #[cfg(target_os = "linux")]
+    {
+        /// `struct sched_attr` of sched_setattr(2).
+        #[repr(C)]
+        struct SchedAttr {
+            size: u32,
+            policy: u32,
+            flags: u64,
+            nice: i32,
+            priority: u32,
+            runtime: u64,
+            deadline: u64,
+            period: u64,
+            util_min: u32,
+            util_max: u32,
+        }
+        const SLICE_NS: u64 = 100_000;
+        // SAFETY: getpriority reads this thread's nice value; nothing is borrowed.
+        let nice = unsafe { libc::getpriority(libc::PRIO_PROCESS, 0) };
+        let attr = SchedAttr {
+            size: std::mem::size_of::<SchedAttr>() as u32,
+            policy: libc::SCHED_OTHER as u32,
+            flags: 0,
+            nice,
+            priority: 0,
+            runtime: SLICE_NS,
+            deadline: 0,
+            period: 0,
+            util_min: 0,
+            util_max: 0,
+        };
+        // SAFETY: sched_setattr(0, attr, 0) reads `attr` (its size given in the struct)
+        // and changes only the calling thread's scheduling.
+        let rc =
+            unsafe { libc::syscall(libc::SYS_sched_setattr, 0, &attr as *const SchedAttr, 0u32) };
+        rc == 0
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        false
     }
 }
 
