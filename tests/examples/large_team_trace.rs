@@ -5,6 +5,9 @@
 //! `cargo run --release -p formation-tests --example large_team_trace -- scenarios/ring.toml 16 1 6000`
 //! (scenario file, robots, seed, steps). With `TRACE_NAMES=1` it also prints every wrong
 //! name as it appears or goes; `TRACE_EVERY_TICKS=20` prints every second instead.
+//! `parts` lists the sizes of the groups the team stands in, robots closer than
+//! `TRACE_LINK_M` (default 20 m) to one another being one group: a team that gathered in
+//! parts shows there.
 
 use formation_core::nalgebra::{Rotation2, Vector2};
 use formation_sim::{
@@ -30,6 +33,35 @@ struct Trace {
     /// Print the figures every this many ticks (`TRACE_EVERY_TICKS`, default 100: 5 s).
     every_ticks: u64,
     last: std::collections::BTreeMap<(usize, usize), Option<usize>>,
+    /// Robots closer than this are in one part of the team, m (`TRACE_LINK_M`).
+    link_m: f64,
+}
+
+/// Sizes of the groups of robots linked by distances below `link`, largest first.
+fn parts(poses: &[formation_sim::world::Pose2D], link: f64) -> Vec<usize> {
+    let mut part: Vec<usize> = (0..poses.len()).collect();
+    fn root(part: &mut [usize], mut i: usize) -> usize {
+        while part[i] != i {
+            part[i] = part[part[i]];
+            i = part[i];
+        }
+        i
+    }
+    for i in 0..poses.len() {
+        for j in i + 1..poses.len() {
+            if (poses[i].position() - poses[j].position()).norm() < link {
+                let (a, b) = (root(&mut part, i), root(&mut part, j));
+                part[a] = b;
+            }
+        }
+    }
+    let mut sizes = std::collections::BTreeMap::<usize, usize>::new();
+    for i in 0..poses.len() {
+        *sizes.entry(root(&mut part, i)).or_default() += 1;
+    }
+    let mut sizes: Vec<usize> = sizes.into_values().collect();
+    sizes.sort_unstable_by(|a, b| b.cmp(a));
+    sizes
 }
 
 impl Trace {
@@ -115,7 +147,7 @@ impl Observer for Trace {
             .map(|o| o.velocity_in_body[0].hypot(o.velocity_in_body[1]))
             .fold(0.0, f64::max);
         println!(
-            "t={:6.1}s v_max={fastest:.3}m/s centre_err p50={centre_p50:.3} p90={centre_p90:.3}m max_err={:.3}S rms={:.3}S frame_spread={:.1}deg named={} wrong={} unnamed={} clearance={:.2}",
+            "t={:6.1}s v_max={fastest:.3}m/s centre_err p50={centre_p50:.3} p90={centre_p90:.3}m max_err={:.3}S rms={:.3}S frame_spread={:.1}deg named={} wrong={} unnamed={} clearance={:.2} parts={:?}",
             r.time_ns as f64 * 1e-9,
             r.errors.max_error_rel,
             r.errors.rms_error_rel,
@@ -123,7 +155,8 @@ impl Observer for Trace {
             named,
             wrong,
             unnamed,
-            r.clearance
+            r.clearance,
+            parts(r.poses, self.link_m)
         );
     }
 }
@@ -159,6 +192,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .filter(|&k| k > 0)
                 .unwrap_or(100),
             last: Default::default(),
+            link_m: std::env::var("TRACE_LINK_M")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .filter(|&m: &f64| m > 0.0)
+                .unwrap_or(20.0),
         },
     )?;
     println!(
