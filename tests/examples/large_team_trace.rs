@@ -39,6 +39,18 @@ struct Trace {
 
 /// Sizes of the groups of robots linked by distances below `link`, largest first.
 fn parts(poses: &[formation_sim::world::Pose2D], link: f64) -> Vec<usize> {
+    let labels = part_labels(poses, link);
+    let mut sizes = std::collections::BTreeMap::<usize, usize>::new();
+    for l in labels {
+        *sizes.entry(l).or_default() += 1;
+    }
+    let mut sizes: Vec<usize> = sizes.into_values().collect();
+    sizes.sort_unstable_by(|a, b| b.cmp(a));
+    sizes
+}
+
+/// Each robot's group (see [`parts`]), as the index of one robot of it.
+fn part_labels(poses: &[formation_sim::world::Pose2D], link: f64) -> Vec<usize> {
     let mut part: Vec<usize> = (0..poses.len()).collect();
     fn root(part: &mut [usize], mut i: usize) -> usize {
         while part[i] != i {
@@ -55,13 +67,82 @@ fn parts(poses: &[formation_sim::world::Pose2D], link: f64) -> Vec<usize> {
             }
         }
     }
-    let mut sizes = std::collections::BTreeMap::<usize, usize>::new();
-    for i in 0..poses.len() {
-        *sizes.entry(root(&mut part, i)).or_default() += 1;
+    (0..poses.len()).map(|i| root(&mut part, i)).collect()
+}
+
+/// For every two parts of at least 3 robots that see each other: how far apart their
+/// consensus stands (the mean of p_i − R_i q_i per part, world frame, R_i the robot's own
+/// common frame, in S), and how the robots of each side see the other: observers, hulls
+/// seen, named right, named wrong, and how many of those right names the seen robot
+/// returns (its report names the observer).
+fn across_parts(r: &TickRecord<'_>, link: f64) {
+    let labels = part_labels(r.poses, link);
+    let count = |l: usize| labels.iter().filter(|&&m| m == l).count();
+    let q = r.formation.target_positions();
+    let scale = r.formation.scale();
+    let mut offset_sum = std::collections::BTreeMap::<usize, (Vector2<f64>, usize)>::new();
+    for (i, out) in r.outputs.iter().enumerate() {
+        let (Some(out), Some(q_i)) = (out, q.get(i)) else {
+            continue;
+        };
+        let Some(w) = out.broadcast.frame_in_body else {
+            continue;
+        };
+        let w = Rotation2::new(r.poses[i].heading) * Vector2::new(w[0], w[1]);
+        let rot = Rotation2::new(w.y.atan2(w.x));
+        let e = offset_sum.entry(labels[i]).or_insert((Vector2::zeros(), 0));
+        e.0 += r.poses[i].position() - rot * q_i;
+        e.1 += 1;
     }
-    let mut sizes: Vec<usize> = sizes.into_values().collect();
-    sizes.sort_unstable_by(|a, b| b.cmp(a));
-    sizes
+    // (observer's part, seen part) -> [observers, seen, right, wrong, returned]
+    let mut seen = std::collections::BTreeMap::<(usize, usize), [usize; 5]>::new();
+    let mut observers = std::collections::BTreeSet::<(usize, usize, usize)>::new();
+    for (i, out) in r.outputs.iter().enumerate() {
+        let Some(out) = out else { continue };
+        let to_world = Rotation2::new(r.poses[i].heading);
+        for (d, id) in out.detections.iter().zip(&out.identities) {
+            let at = r.poses[i].position() + to_world * d.centre_in_body;
+            let t = nearest_robot(r.poses, at);
+            let (a, b) = (labels[i], labels[t]);
+            if a == b || count(a) < 3 || count(b) < 3 {
+                continue;
+            }
+            let e = seen.entry((a, b)).or_default();
+            if observers.insert((a, b, i)) {
+                e[0] += 1;
+            }
+            e[1] += 1;
+            match id {
+                Some(id) if *id == t => {
+                    e[2] += 1;
+                    let returned = r.outputs[t]
+                        .as_ref()
+                        .is_some_and(|o| o.broadcast.identities.contains(&Some(i)));
+                    if returned {
+                        e[4] += 1;
+                    }
+                }
+                Some(_) => e[3] += 1,
+                None => {}
+            }
+        }
+    }
+    for (&(a, b), e) in &seen {
+        let mean = |l: usize| offset_sum.get(&l).map(|(s, n)| s / *n as f64);
+        let gap = mean(a)
+            .zip(mean(b))
+            .map_or(f64::NAN, |(x, y)| (x - y).norm() / scale);
+        println!(
+            "    part of {} sees part of {}: consensus {gap:.2} S apart; {} observers, {} hulls seen, {} named right ({} named back), {} wrong",
+            count(a),
+            count(b),
+            e[0],
+            e[1],
+            e[2],
+            e[4],
+            e[3]
+        );
+    }
 }
 
 impl Trace {
@@ -158,6 +239,7 @@ impl Observer for Trace {
             r.clearance,
             parts(r.poses, self.link_m)
         );
+        across_parts(r, self.link_m);
     }
 }
 
