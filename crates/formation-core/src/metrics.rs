@@ -105,7 +105,11 @@ pub fn shape_error(formation: &Formation, positions: &[Vector2<f64>]) -> f64 {
         });
         best
     } else {
-        iterative_labelling(&a, &b)
+        // The labelling the robots hold is one candidate too: the search's starts, 30°
+        // apart, can all settle on worse labellings of a large grid (a converged 64-grid,
+        // 0.45 % of S off with its own labels, scored 48 % of S without this).
+        let own: Vec<usize> = (0..n).collect();
+        iterative_labelling(&a, &b).min(procrustes_residual(&a, &b, &own))
     };
     (best_sq.max(0.0) / n as f64).sqrt()
 }
@@ -227,6 +231,27 @@ mod tests {
             Vector2::new(0.0, 11.3),
         ];
         assert!(shape_error(&sq, &rect) > 0.5);
+    }
+
+    /// An 8 × 8 grid in its shape, with its own labels, turned by `angle` and shifted.
+    fn turned_grid(angle: f64) -> (Formation, Vec<Vector2<f64>>) {
+        let f = Formation::grid(64, 8.0).unwrap();
+        let (s, c) = angle.sin_cos();
+        let p = f
+            .target_positions()
+            .iter()
+            .map(|q| Vector2::new(c * q.x - s * q.y + 30.0, s * q.x + c * q.y - 7.0))
+            .collect();
+        (f, p)
+    }
+
+    #[test]
+    fn a_large_grid_in_its_shape_has_no_shape_error_at_any_angle() {
+        for k in 0..24 {
+            let (f, p) = turned_grid(k as f64 * std::f64::consts::PI / 48.0 + 0.13);
+            let e = shape_error(&f, &p);
+            assert!(e < 1e-6, "turned {k}: shape error {e}");
+        }
     }
 
     #[test]
