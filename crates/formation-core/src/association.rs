@@ -755,3 +755,83 @@ struct Match {
     /// peer's origin is then my detection k); None when matched on ranges alone.
     rotation: Option<(f64, f64)>,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Rotation2;
+
+    fn detection(at: Vector2<f64>) -> Detection {
+        Detection {
+            centre_in_body: at,
+            hull_yaw_in_body: 0.0,
+            extent: 2.0,
+            nearest_range: at.norm() - 0.7,
+            returns: 10,
+        }
+    }
+
+    /// What robot `from`, at `pose` (world x, y, heading), radios when it sees the world
+    /// points `seen`, with the common frame's x axis at world angle `frame`.
+    fn report(
+        from: RobotId,
+        pose: (f64, f64, f64),
+        seen: &[Vector2<f64>],
+        frame: f64,
+    ) -> PeerReport {
+        let body = Rotation2::new(-pose.2);
+        let rel: Vec<Vector2<f64>> = seen
+            .iter()
+            .map(|p| body * (p - Vector2::new(pose.0, pose.1)))
+            .collect();
+        let w = Rotation2::new(frame - pose.2) * Vector2::new(1.0, 0.0);
+        PeerReport {
+            from,
+            ranges: rel.iter().map(|v| v.norm()).collect(),
+            bearings: rel.iter().map(|v| v.y.atan2(v.x)).collect(),
+            identities: vec![None; rel.len()],
+            frame_in_body: Some([w.x, w.y]),
+            ..PeerReport::default()
+        }
+    }
+
+    /// I (robot 0, at the origin, heading 0) see robot 5 alone across a gap, 35 m off,
+    /// and my two neighbours behind me, beyond robot 5's 40 m lidar. Robot 5 sees me and
+    /// its own neighbour; robot 7, elsewhere, radios a hull at nearly the same range. The
+    /// name robot 0 gives the hull at 35 m when its common frame is at world angle
+    /// `my_frame` (None: it keeps none); the team's frame is at 0.3 rad.
+    fn name_across_the_gap(my_frame: Option<f64>) -> Option<RobotId> {
+        let seen = [
+            Vector2::new(35.0, 0.0),
+            Vector2::new(-8.0, 0.0),
+            Vector2::new(-8.0, -8.0),
+        ];
+        let detections: Vec<Detection> = seen.iter().map(|p| detection(*p)).collect();
+        let reports = [
+            report(
+                5,
+                (35.0, 0.0, 1.0),
+                &[Vector2::zeros(), Vector2::new(43.0, 0.0)],
+                0.3,
+            ),
+            report(7, (60.0, 30.0, -0.4), &[Vector2::new(60.0, 65.1)], 0.3),
+        ];
+        let mut assoc = Associator::new(0, 8, AssociationParams::default());
+        assoc.set_peer_range(40.0);
+        assoc.set_frame(my_frame.map(|a| Rotation2::new(a) * Vector2::new(1.0, 0.0)));
+        assoc.update(&detections, EgoMotion::default(), &reports)[0]
+    }
+
+    #[test]
+    fn a_peer_seen_alone_across_a_gap_is_named_when_the_frames_agree() {
+        assert_eq!(name_across_the_gap(Some(0.3)), Some(5));
+    }
+
+    #[test]
+    fn a_peer_seen_alone_across_a_gap_is_not_named_on_its_range_alone() {
+        // Robot 7's hull is 0.1 m farther: by ranges alone the two are ambiguous.
+        assert_eq!(name_across_the_gap(None), None);
+        // Frames that disagree (my frame 0.5 rad off the team's) name no one either.
+        assert_eq!(name_across_the_gap(Some(0.8)), None);
+    }
+}
