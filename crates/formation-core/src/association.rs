@@ -141,11 +141,6 @@ pub struct Associator {
     robots: usize,
     params: AssociationParams,
     tracks: Vec<Track>,
-    /// How far a peer's lidar sees, m (the same model as mine): a detection of mine
-    /// farther than this from a peer is one it cannot have seen.
-    peer_range: f64,
-    /// My estimate of the common frame's x axis in my body frame (None: not kept).
-    frame: Option<Vector2<f64>>,
 }
 
 impl Associator {
@@ -156,20 +151,7 @@ impl Associator {
             robots,
             params,
             tracks: Vec::new(),
-            peer_range: f64::INFINITY,
-            frame: None,
         }
-    }
-
-    /// How far the peers' lidars see, m (every tank is assumed to carry the same model).
-    pub fn set_peer_range(&mut self, range: f64) {
-        self.peer_range = range;
-    }
-
-    /// My current estimate of the common frame's x axis in my body frame, for matching
-    /// peers that radio theirs (see [`crate::law::frame`]).
-    pub fn set_frame(&mut self, frame: Option<Vector2<f64>>) {
-        self.frame = frame;
     }
 
     /// Current tracks (named neighbours), in no particular order.
@@ -311,18 +293,14 @@ impl Associator {
         // geometric check: this match dominates the tick in large teams.
         let signatures: Vec<Signature> = free_detections
             .iter()
-            .map(|&k| {
-                Signature::of(detections, k, self.params.occlusion_radius).within(self.peer_range)
-            })
+            .map(|&k| Signature::of(detections, k, self.params.occlusion_radius))
             .collect();
-        let (frame, me) = (self.frame, self.me);
-        let mine = &mine;
         let costs: Vec<f64> = signatures
             .iter()
             .flat_map(|sig| {
                 free_peers
                     .iter()
-                    .map(move |(_, view)| sig.disagreement(view, tolerance, me, mine, frame))
+                    .map(|(_, view)| sig.disagreement(view, tolerance, self.me, &mine))
             })
             .collect();
         let cols = free_peers.len();
@@ -527,11 +505,6 @@ impl<'r> PeerView<'r> {
     }
 }
 
-/// Largest angle between my common frame and a peer's, read through a candidate
-/// relative heading, for a match on the shared edge alone (see
-/// [`Signature::disagreement`]), rad.
-pub const FRAME_MATCH: f64 = 0.1;
-
 /// Shared names needed to place a peer by names alone (two points fix a rigid motion;
 /// a third checks it).
 const NAMES_TO_LOCATE: usize = 3;
@@ -586,12 +559,6 @@ impl Signature {
         }
     }
 
-    /// Without the detections the peer cannot see: those farther than `range` from it.
-    fn within(mut self, range: f64) -> Self {
-        self.others.retain(|u| u.norm() <= range);
-        self
-    }
-
     /// How badly a peer's report disagrees with this signature, m. The shared edge must
     /// appear among the peer's ranges. Then, for each of the peer's detections that
     /// could be me (range within tolerance of the edge), the rotation that turns it onto
@@ -606,25 +573,13 @@ impl Signature {
     /// A placement under which the peer's names contradict mine (see
     /// [`PeerView::names_contradict`]) is no match: in a symmetric pattern (a ring, a
     /// grid) many peers' views fit the same detection, and only names tell them apart.
-    ///
-    /// A detection with no other of mine the peer can see (two groups that see each
-    /// other across a gap, one robot at a time) has only the shared edge to match, which
-    /// many peers' ranges fit. When both frames are known it is matched on the frames
-    /// instead: the peer's common frame, turned into mine by the relative heading its
-    /// bearing to me gives, must agree with mine within [`FRAME_MATCH`].
     fn disagreement(
         &self,
         peer: &PeerView,
         tolerance: f64,
         me: RobotId,
         mine: &[(RobotId, Vector2<f64>)],
-        frame: Option<Vector2<f64>>,
     ) -> f64 {
-        if self.others.is_empty() {
-            if let (Some(w_mine), Some(w)) = (frame, peer.report.frame_in_body) {
-                return self.frame_match(peer, tolerance, w_mine, Vector2::new(w[0], w[1]));
-            }
-        }
         let m = self.best_match(peer, tolerance);
         let p_k = -self.me_from_k;
         let contradicted = m.rotation.is_some_and(|(c, s)| {
@@ -633,36 +588,6 @@ impl Signature {
             peer.names_contradict(me, mine, placement, 2.0 * tolerance)
         });
         if contradicted { f64::INFINITY } else { m.cost }
-    }
-
-    /// The edge error of the peer's detection that could be me and under whose relative
-    /// heading the peer's frame `w_peer` agrees with mine (`w_mine`), the best of them;
-    /// infinite when none does.
-    fn frame_match(
-        &self,
-        peer: &PeerView,
-        tolerance: f64,
-        w_mine: Vector2<f64>,
-        w_peer: Vector2<f64>,
-    ) -> f64 {
-        let me_dir = self.me_from_k / self.edge.max(1e-12);
-        let cos_limit = FRAME_MATCH.cos();
-        let unit = |v: Vector2<f64>| v / v.norm().max(1e-12);
-        let w_mine = unit(w_mine);
-        peer.geometry()
-            .points
-            .iter()
-            .filter_map(|r_a| {
-                let edge_error = (r_a.norm() - self.edge).abs();
-                let dir = r_a / r_a.norm().max(1e-12);
-                let (c, s) = (dir.dot(&me_dir), dir.perp(&me_dir));
-                let w = unit(Vector2::new(
-                    c * w_peer.x - s * w_peer.y,
-                    s * w_peer.x + c * w_peer.y,
-                ));
-                (edge_error <= tolerance && w.dot(&w_mine) >= cos_limit).then_some(edge_error)
-            })
-            .fold(f64::INFINITY, f64::min)
     }
 
     /// Whether the peer's report rules out that my detection k is that peer: the shared

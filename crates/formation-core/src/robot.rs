@@ -532,7 +532,6 @@ impl Robot {
             target: target_seen,
             obstacle_returns,
         } = self.look(&input.scan);
-        self.associator.set_peer_range(input.scan.range_max);
         probe(Stage::Perception);
         let (identities, wrecks) = self.name(&detections, input.odometry);
         probe(Stage::Association);
@@ -769,8 +768,6 @@ impl Robot {
         odometry: EgoMotion,
     ) -> (Vec<Option<RobotId>>, Vec<usize>) {
         let reports: Vec<&PeerReport> = self.latest.values().map(|h| &*h.report).collect();
-        self.associator
-            .set_frame(self.frame.map(|f| f.x_axis_in_body));
         let mut identities = self.associator.update(detections, odometry, &reports);
         let wrecks = self
             .survivors
