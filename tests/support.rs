@@ -16,7 +16,6 @@ pub fn views(positions: &[Vector2<f64>], heading: f64, me: usize) -> Vec<Neighbo
         .map(|(id, p)| NeighbourView {
             id,
             position_in_body: body_from_world * (p - positions[me]),
-            named_back: true,
         })
         .collect()
 }

@@ -44,8 +44,8 @@
 //! let me = 0;
 //! // Neighbours I identified, in my body frame (x forward, y left), in metres.
 //! let seen = [
-//!     NeighbourView { id: 1, position_in_body: Vector2::new(9.0, 0.0), named_back: true },
-//!     NeighbourView { id: 3, position_in_body: Vector2::new(0.0, 7.0), named_back: true },
+//!     NeighbourView { id: 1, position_in_body: Vector2::new(9.0, 0.0) },
+//!     NeighbourView { id: 3, position_in_body: Vector2::new(0.0, 7.0) },
 //! ];
 //! let params = LawParams::default();
 //! let v_in_body = Law::Squared.velocity(&square, me, &seen, &params);

@@ -364,21 +364,6 @@ impl Robot {
         }
     }
 
-    /// Whether robot `id`'s latest report names me at a range within the association's
-    /// range tolerance of `my_range`, the range I measure to it (m).
-    fn named_back(&self, id: RobotId, my_range: f64) -> bool {
-        let me = self.config.id;
-        let tolerance = self.config.association.range_tolerance;
-        self.latest.get(&id).is_some_and(|heard| {
-            let report = &heard.report;
-            report
-                .identities
-                .iter()
-                .zip(&report.ranges)
-                .any(|(who, r)| *who == Some(me) && (r - my_range).abs() <= tolerance)
-        })
-    }
-
     /// Turret rate for this tick from the named neighbours and the latest reports;
     /// `unnamed_team`: every hull seen, when it holds the shape without names (the
     /// defensive turret then faces away from their centre instead of the named ones').
@@ -789,7 +774,6 @@ impl Robot {
                 id.map(|id| NeighbourView {
                     id,
                     position_in_body: self.edge(id, d.centre_in_body),
-                    named_back: self.named_back(id, d.centre_in_body.norm()),
                 })
             })
             .collect()
@@ -813,7 +797,6 @@ impl Robot {
             .map(|(d, _)| NeighbourView {
                 id: self.config.id,
                 position_in_body: d.centre_in_body,
-                named_back: false,
             })
             .collect();
         let gain = params.repulsion_gain * self.config.law.gain(params);

@@ -239,7 +239,6 @@ pub fn law_view<'a>(
                     Some(NeighbourView {
                         id: r.index_of(n.id)?,
                         position_in_body: n.position_in_body,
-                        named_back: n.named_back,
                     })
                 })
                 .collect();

@@ -142,8 +142,6 @@ pub fn slot(
     // (weighted) connected graph. A robot named twice counts once (its first view).
     let scale = formation.scale();
     let mut offsets: Vec<(Vector2<f64>, f64)> = vec![(-q_me, 1.0)];
-    // Whether each offset's sighting is confirmed by both ends (mine is).
-    let mut named_back = vec![true];
     for (k, n) in neighbours.iter().enumerate() {
         let repeated = n.id == me || neighbours[..k].iter().any(|m| m.id == n.id);
         let Some(q_j) = formation.target_position(n.id).filter(|_| !repeated) else {
@@ -151,7 +149,6 @@ pub fn slot(
         };
         let apart = ((q_j - q_i).norm() / scale).max(1.0);
         offsets.push((n.position_in_body - rotate(q_j), 1.0 / (apart * apart)));
-        named_back.push(n.named_back);
     }
     if offsets.len() < 2 {
         // Nobody named: no offset to agree with.
@@ -174,14 +171,8 @@ pub fn slot(
         .iter()
         .map(|(o, _)| (o - centre).norm() > limit)
         .collect();
-    // And a sighting both ends confirm, farther from the median than a misfit hull can
-    // be, is a real disagreement of where the shape stands, not a stray: left out, it
-    // held a 256-grid in parts that saw each other one or two robots at a time.
-    let confirmed_far =
-        |k: usize| named_back[k] && (offsets[k].0 - centre).norm() > CONFIRMED_FAR * scale;
     let kept = |k: usize| {
         !outlying[k]
-            || confirmed_far(k)
             || offsets
                 .iter()
                 .zip(&outlying)
@@ -200,12 +191,6 @@ pub fn slot(
 /// [`slot`]). At 0.25 S, half-hidden hulls' offsets stayed in and held a converged
 /// 16-ring about 2 % of S out of shape; at 0.05 S the same run settles at 0.8 %.
 pub const OFFSET_FLOOR: f64 = 0.05;
-
-/// Offsets confirmed by both ends (see [`NeighbourView::named_back`]) farther than this
-/// fraction of S from the median are always kept (see [`slot`]): a hull fitted wrong
-/// because it is half hidden is off by up to about half a hull length (0.15 S at S = 8 m),
-/// so an offset this far off that both ends confirm is where that robot truly stands.
-pub const CONFIRMED_FAR: f64 = 0.25;
 
 /// Offsets outlying from the median (itself included) that lie within the outlier limit of
 /// each other, at least this many, are a part of the team, not strays (see [`slot`]).
@@ -298,7 +283,6 @@ mod tests {
             .map(|&j| NeighbourView {
                 id: j,
                 position_in_body: rot(q[j] - q[3]),
-                named_back: true,
             })
             .collect();
         let goal = slot(&f, 3, &seen, (c, s)).unwrap();
@@ -306,24 +290,21 @@ mod tests {
     }
 
     /// Robot 3 of a 12-ring (formation frame = its body frame) sees `on_vertex` standing
-    /// on their vertices (each naming it back) and `shifted` standing on theirs moved by
-    /// `shift` (naming it back when `shifted_named_back`); its goal.
+    /// on their vertices and `shifted` standing on theirs moved by `shift`; its goal.
     fn goal_with_shifted(
         on_vertex: &[usize],
         shifted: &[usize],
         shift: Vector2<f64>,
-        shifted_named_back: bool,
     ) -> Vector2<f64> {
         let f = Formation::ring(12, 8.0).unwrap();
         let q = f.target_positions();
         let seen: Vec<NeighbourView> = on_vertex
             .iter()
-            .map(|&j| (j, Vector2::zeros(), true))
-            .chain(shifted.iter().map(|&j| (j, shift, shifted_named_back)))
-            .map(|(j, by, named_back)| NeighbourView {
+            .map(|&j| (j, Vector2::zeros()))
+            .chain(shifted.iter().map(|&j| (j, shift)))
+            .map(|(j, by)| NeighbourView {
                 id: j,
                 position_in_body: q[j] - q[3] + by,
-                named_back,
             })
             .collect();
         slot(&f, 3, &seen, (1.0, 0.0)).unwrap()
@@ -332,22 +313,7 @@ mod tests {
     #[test]
     fn slot_leaves_out_a_single_stray_offset() {
         // Robot 6 is a wrong name or a misfit hull: its offset is 1 S off the others'.
-        let goal = goal_with_shifted(&[1, 2, 4, 5], &[6], Vector2::new(8.0, 0.0), false);
-        assert!(goal.norm() < 1e-9, "{goal:?}");
-    }
-
-    #[test]
-    fn slot_keeps_a_far_offset_both_ends_confirm() {
-        // Robot 6 stands 1 S off the others' consensus and names me back at the range I
-        // measure: where it stands is real, so my goal moves towards it.
-        let goal = goal_with_shifted(&[1, 2, 4, 5], &[6], Vector2::new(8.0, 0.0), true);
-        assert!(goal.x > 0.1 && goal.y.abs() < 1e-9, "{goal:?}");
-    }
-
-    #[test]
-    fn slot_leaves_out_a_confirmed_offset_no_farther_off_than_a_misfit_hull() {
-        // 0.8 m (0.1 S) off: a half-hidden hull fitted wrong, although named right.
-        let goal = goal_with_shifted(&[1, 2, 4, 5], &[6], Vector2::new(0.8, 0.0), true);
+        let goal = goal_with_shifted(&[1, 2, 4, 5], &[6], Vector2::new(8.0, 0.0));
         assert!(goal.norm() < 1e-9, "{goal:?}");
     }
 
@@ -356,10 +322,10 @@ mod tests {
         // Robots 8, 9 and 10 agree with each other, 3 S away from the robots near me:
         // a part of the team, not strays, so my goal moves towards them.
         let shift = Vector2::new(24.0, 0.0);
-        let goal = goal_with_shifted(&[1, 2, 4, 5], &[8, 9, 10], shift, false);
+        let goal = goal_with_shifted(&[1, 2, 4, 5], &[8, 9, 10], shift);
         assert!(goal.x > 0.1 && goal.y.abs() < 1e-9, "{goal:?}");
         // Two that agree are still strays (SECOND_PART is 3).
-        let goal = goal_with_shifted(&[1, 2, 4, 5], &[8, 9], shift, false);
+        let goal = goal_with_shifted(&[1, 2, 4, 5], &[8, 9], shift);
         assert!(goal.norm() < 1e-9, "{goal:?}");
     }
 }

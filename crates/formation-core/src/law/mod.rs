@@ -28,11 +28,6 @@ pub struct NeighbourView {
     pub id: RobotId,
     /// Its hull centre in the observer's body frame (x forward, y left), metres.
     pub position_in_body: Vector2<f64>,
-    /// Whether its latest radio report names the observer back, at a range that agrees
-    /// with the observer's own (within the association's range tolerance): a sighting
-    /// both ends confirm, which a wrong name rarely is.
-    #[cfg_attr(feature = "serde", serde(default))]
-    pub named_back: bool,
 }
 
 /// Gains and limits shared by the laws. All fields SI.

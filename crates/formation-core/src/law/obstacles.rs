@@ -47,7 +47,6 @@ pub fn avoid(v: Vector2<f64>, nearest: &[Vector2<f64>], obstacle_distance: f64) 
         .map(|&p| NeighbourView {
             id: 0,
             position_in_body: p,
-            named_back: false,
         })
         .collect();
     collision_filter(
