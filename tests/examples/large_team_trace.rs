@@ -37,19 +37,24 @@ struct Trace {
     link_m: f64,
 }
 
-/// Sizes of the groups of robots linked by distances below `link`, largest first.
-fn parts(poses: &[formation_sim::world::Pose2D], link: f64) -> Vec<usize> {
-    let labels = part_labels(poses, link);
-    let mut sizes = std::collections::BTreeMap::<usize, usize>::new();
-    for l in labels {
+/// How many robots each group (see [`part_labels`]) holds, by label.
+fn part_sizes(labels: &[usize]) -> std::collections::BTreeMap<usize, usize> {
+    let mut sizes = std::collections::BTreeMap::new();
+    for &l in labels {
         *sizes.entry(l).or_default() += 1;
     }
-    let mut sizes: Vec<usize> = sizes.into_values().collect();
+    sizes
+}
+
+/// The group sizes, largest first.
+fn parts(sizes: &std::collections::BTreeMap<usize, usize>) -> Vec<usize> {
+    let mut sizes: Vec<usize> = sizes.values().copied().collect();
     sizes.sort_unstable_by(|a, b| b.cmp(a));
     sizes
 }
 
-/// Each robot's group (see [`parts`]), as the index of one robot of it.
+/// Each robot's group (robots closer than `link` to one another, m, are one group), as
+/// the index of one robot of it.
 fn part_labels(poses: &[formation_sim::world::Pose2D], link: f64) -> Vec<usize> {
     let mut part: Vec<usize> = (0..poses.len()).collect();
     fn root(part: &mut [usize], mut i: usize) -> usize {
@@ -75,9 +80,12 @@ fn part_labels(poses: &[formation_sim::world::Pose2D], link: f64) -> Vec<usize> 
 /// common frame, in S), and how the robots of each side see the other: observers, hulls
 /// seen, named right, named wrong, and how many of those right names the seen robot
 /// returns (its report names the observer).
-fn across_parts(r: &TickRecord<'_>, link: f64) {
-    let labels = part_labels(r.poses, link);
-    let count = |l: usize| labels.iter().filter(|&&m| m == l).count();
+fn across_parts(
+    r: &TickRecord<'_>,
+    labels: &[usize],
+    sizes: &std::collections::BTreeMap<usize, usize>,
+) {
+    let count = |l: usize| sizes.get(&l).copied().unwrap_or(0);
     let q = r.formation.target_positions();
     let scale = r.formation.scale();
     let mut offset_sum = std::collections::BTreeMap::<usize, (Vector2<f64>, usize)>::new();
@@ -221,6 +229,8 @@ impl Observer for Trace {
             .get(range_errors.len() * 9 / 10)
             .copied()
             .unwrap_or(0.0);
+        let labels = part_labels(r.poses, self.link_m);
+        let sizes = part_sizes(&labels);
         let fastest = r
             .outputs
             .iter()
@@ -237,9 +247,9 @@ impl Observer for Trace {
             wrong,
             unnamed,
             r.clearance,
-            parts(r.poses, self.link_m)
+            parts(&sizes)
         );
-        across_parts(r, self.link_m);
+        across_parts(r, &labels, &sizes);
     }
 }
 

@@ -158,11 +158,12 @@ impl Transport for Team {
 /// that program's slice.
 ///
 /// Why: a lockstep tick is a chain of wake-ups (the loop wakes each robot, each robot
-/// wakes the loop), so a run sharing its core with a busy program waited a whole slice of
-/// it (milliseconds) at every link: beside a sweep, a 4-robot 4000-tick run took 47–59 s
-/// instead of 0.6 s. Linux's EEVDF scheduler (6.6 and later) lets a thread that asks
-/// for a shorter slice pre-empt on wake-up; the request needs no privilege and changes no
-/// priority (the thread's share of the core is as before). Returns whether the kernel
+/// wakes the loop), so a run sharing its core with a busy program waited out a slice of
+/// it at every link: beside a busy loop on its core, a 4-robot 4000-tick run took 6.9 s
+/// with the default slice and 1.07 s with this one (README, *The `formation` command*).
+/// Linux's EEVDF scheduler takes a slice request for ordinary threads from 6.12 on and
+/// lets a thread with a shorter slice pre-empt on wake-up; the request needs no privilege
+/// and changes no priority (the thread's share of the core is as before). Returns whether the kernel
 /// took the request (false on other systems and older kernels, where it is a no-op).
 ///
 /// The one `unsafe` of the workspace (whose lint otherwise denies it): no maintained crate
