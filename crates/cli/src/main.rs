@@ -73,6 +73,10 @@ enum Command {
         /// MCAP log to write (default: runs/<scenario>-seed<seed>.mcap).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Write no log: nothing is encoded (`--out /dev/null` still encodes and
+        /// compresses every message). For timing the simulation alone.
+        #[arg(long, conflicts_with_all = ["out", "live"])]
+        no_log: bool,
         /// Write the run summary as JSON to this file.
         #[arg(long)]
         summary: Option<PathBuf>,
@@ -219,6 +223,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
         Command::Run {
             scenario,
             out,
+            no_log,
             summary,
             plot,
             quiet,
@@ -242,8 +247,12 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                 .map(|addr| formation_sim::live::LiveOptions::new(&addr, live_speed))
                 .transpose()
                 .map_err(|e| Failure::BadInput(e.into()))?;
-            let mut logger = McapLogger::create(&out, &s).map_err(|e| Failure::Run(e.into()))?;
-            if let Some(options) = &live {
+            let mut logger = (!no_log)
+                .then(|| McapLogger::create(&out, &s))
+                .transpose()
+                .map_err(|e| Failure::Run(e.into()))?;
+            // Clap refuses --live with --no-log, so a live run always has its logger.
+            if let (Some(options), Some(logger)) = (&live, logger.as_mut()) {
                 let server = logger
                     .serve_live(options)
                     .map_err(|e| Failure::Run(e.into()))?;
@@ -272,7 +281,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             let (logger, (progress, _)) = observers;
             progress.finish();
             // The log is finished whether or not the run succeeded: nothing logged is lost.
-            let log_path = logger.finish();
+            let log_path = logger.map(McapLogger::finish).transpose();
             let r = result?;
             let log_path = log_path.map_err(|e| Failure::Run(e.into()))?;
             if let Some(path) = &summary {
@@ -291,7 +300,10 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             }
             if !quiet {
                 print_summary(&r);
-                println!("  log: {}", log_path.display());
+                match &log_path {
+                    Some(path) => println!("  log: {}", path.display()),
+                    None => println!("  log: none (--no-log)"),
+                }
                 if let Some(path) = &plot {
                     println!("  plot: {}", path.display());
                 }

@@ -97,6 +97,62 @@ mod logs {
         assert!((report["duration_s"].as_f64().unwrap() - 299.0 * 0.05).abs() < 1e-9);
     }
 
+    /// `--no-log` writes no file anywhere (not even the default `runs/…` path) and runs the
+    /// same simulation: its summary matches a logged run's but for the wall clock.
+    #[test]
+    fn a_run_with_no_log_writes_nothing_and_is_the_same_run() {
+        let dir = temp_dir("no-log");
+        let (logged, unlogged) = (dir.join("logged.json"), dir.join("unlogged.json"));
+        run_to(&dir, "run.mcap", &["--summary", logged.to_str().unwrap()]);
+        let quiet_dir = dir.join("cwd");
+        std::fs::create_dir_all(&quiet_dir).unwrap();
+        formation()
+            .current_dir(&quiet_dir)
+            .args([
+                "run",
+                "defensive",
+                "--seed",
+                "3",
+                "--quiet",
+                "--steps",
+                "300",
+            ])
+            .args(["--no-log", "--summary"])
+            .arg(&unlogged)
+            .assert()
+            .success();
+        let left: Vec<_> = std::fs::read_dir(&quiet_dir).unwrap().collect();
+        assert!(left.is_empty(), "--no-log wrote {left:?}");
+        let read = |p: &Path| -> serde_json::Value {
+            let mut v: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap();
+            // The wall-clock fields (`Timing`, flattened into the summary).
+            for k in [
+                "wall_s",
+                "actor_round_trip_us",
+                "lidar_s",
+                "radio_s",
+                "exchange_s",
+                "metrics_s",
+                "observer_s",
+                "physics_s",
+            ] {
+                assert!(v.as_object_mut().unwrap().remove(k).is_some(), "{k}");
+            }
+            v
+        };
+        assert_eq!(read(&logged), read(&unlogged));
+        // A log path with --no-log is a contradiction, refused before anything runs.
+        let out = formation()
+            .args(["run", "defensive", "--steps", "10", "--no-log", "--out"])
+            .arg(dir.join("x.mcap"))
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        assert!(String::from_utf8_lossy(&out.stderr).contains("--no-log"));
+        assert!(!dir.join("x.mcap").exists());
+    }
+
     /// A damaged run (`damaged`: tank 2 destroyed at 60 s) logs the destruction and the
     /// survivors' reduced formation with its members, and `inspect` judges the survivors'
     /// final poses against it, agreeing with the summary.
