@@ -167,23 +167,6 @@ impl Associator {
         ego: EgoMotion,
         reports: &[R],
     ) -> Vec<Option<RobotId>> {
-        self.update_among(detections, ego, reports, &[])
-    }
-
-    /// [`Associator::update`] in a world with obstacles: `obstacle_returns` are the
-    /// scan's returns that are not a hull nor the target (body frame, m). A track whose
-    /// predicted position lies behind one of them is hidden, not gone: it coasts up to
-    /// [`HIDDEN_COAST_TICKS`] instead of `max_coast_ticks`, so that a neighbour that
-    /// passes behind an obstacle keeps its name when it comes out (radio matching alone
-    /// rarely names it again among obstacles, whose fragments each robot sees
-    /// differently). With no obstacle returns this is [`Associator::update`].
-    pub fn update_among<R: std::borrow::Borrow<PeerReport>>(
-        &mut self,
-        detections: &[Detection],
-        ego: EgoMotion,
-        reports: &[R],
-        obstacle_returns: &[Vector2<f64>],
-    ) -> Vec<Option<RobotId>> {
         // Views in sender order, each turned into points only when a match needs them:
         // most reports are only ever asked for a range (the shared edge), or nothing.
         let mut views: Vec<PeerView> = reports.iter().map(|r| PeerView::new(r.borrow())).collect();
@@ -247,12 +230,7 @@ impl Associator {
             }
         }
         let max_coast = self.params.max_coast_ticks;
-        let radius = self.params.occlusion_radius;
-        self.tracks.retain(|t| {
-            t.missed <= max_coast
-                || (t.missed <= HIDDEN_COAST_TICKS
-                    && hidden_behind(t.position_in_body, obstacle_returns, radius))
-        });
+        self.tracks.retain(|t| t.missed <= max_coast);
 
         // 2. Radio: unambiguous agreement of radioed views for the rest.
         let free_detections: Vec<usize> = (0..detections.len())
@@ -346,25 +324,6 @@ impl Associator {
         }
         identities
     }
-}
-
-/// Longest a track hidden behind an obstacle coasts, ticks (10 s at 20 Hz: a tank
-/// advancing at 1 m/s in formation passes an obstacle 9 m across in that time, and its
-/// neighbours move with it, so its place in my body frame changes little meanwhile).
-pub const HIDDEN_COAST_TICKS: u32 = 200;
-
-/// Whether `p` (body frame) lies behind one of `screens` as seen from the origin: a
-/// return nearer than `p` by more than `radius`, within `radius` of the line of sight.
-fn hidden_behind(p: Vector2<f64>, screens: &[Vector2<f64>], radius: f64) -> bool {
-    let range = p.norm();
-    if range <= 1e-9 {
-        return false;
-    }
-    let dir = p / range;
-    screens.iter().any(|u| {
-        let along = u.dot(&dir);
-        along > 0.0 && along < range - radius && (u - along * dir).norm() < radius
-    })
 }
 
 /// Give detection `k` the name `id` and start tracking it.

@@ -518,7 +518,7 @@ impl Robot {
             obstacle_returns,
         } = self.look(&input.scan);
         probe(Stage::Perception);
-        let (identities, wrecks) = self.name(&detections, input.odometry, &obstacle_returns);
+        let (identities, wrecks) = self.name(&detections, input.odometry);
         probe(Stage::Association);
         let neighbours = self.named_neighbours(&detections, &identities);
         let reports: Vec<&PeerReport> = self.latest.values().map(|h| &*h.report).collect();
@@ -751,12 +751,9 @@ impl Robot {
         &mut self,
         detections: &[Detection],
         odometry: EgoMotion,
-        obstacle_returns: &[nalgebra::Vector2<f64>],
     ) -> (Vec<Option<RobotId>>, Vec<usize>) {
         let reports: Vec<&PeerReport> = self.latest.values().map(|h| &*h.report).collect();
-        let mut identities =
-            self.associator
-                .update_among(detections, odometry, &reports, obstacle_returns);
+        let mut identities = self.associator.update(detections, odometry, &reports);
         let wrecks = self
             .survivors
             .as_ref()
