@@ -19,8 +19,8 @@ fn run_to(dir: &Path, file: &str, extra: &[&str]) -> PathBuf {
     run_steps(dir, file, 300, extra)
 }
 
-fn run_steps(dir: &Path, file: &str, steps: u64, extra: &[&str]) -> PathBuf {
-    let out = dir.join(file);
+/// `formation run defensive --seed 3 --quiet --steps <steps>`, to add to.
+fn defensive_run(steps: u64) -> Command {
     let mut cmd = formation();
     cmd.args([
         "run",
@@ -30,11 +30,18 @@ fn run_steps(dir: &Path, file: &str, steps: u64, extra: &[&str]) -> PathBuf {
         "--quiet",
         "--steps",
         &steps.to_string(),
-        "--out",
-    ])
-    .arg(&out)
-    .args(extra);
-    cmd.assert().success();
+    ]);
+    cmd
+}
+
+fn run_steps(dir: &Path, file: &str, steps: u64, extra: &[&str]) -> PathBuf {
+    let out = dir.join(file);
+    defensive_run(steps)
+        .arg("--out")
+        .arg(&out)
+        .args(extra)
+        .assert()
+        .success();
     out
 }
 
@@ -106,17 +113,8 @@ mod logs {
         run_to(&dir, "run.mcap", &["--summary", logged.to_str().unwrap()]);
         let quiet_dir = dir.join("cwd");
         std::fs::create_dir_all(&quiet_dir).unwrap();
-        formation()
+        defensive_run(300)
             .current_dir(&quiet_dir)
-            .args([
-                "run",
-                "defensive",
-                "--seed",
-                "3",
-                "--quiet",
-                "--steps",
-                "300",
-            ])
             .args(["--no-log", "--summary"])
             .arg(&unlogged)
             .assert()
