@@ -270,6 +270,26 @@ mod destroyed {
         assert!(a.destroyed[0].at_s >= 5.0);
         assert!(a.destroyed[0].cause.contains("fault"));
     }
+
+    /// `until_s` closes the fault window: a run that loses tanks to the process loses
+    /// none when the window closes at the moment of its first loss (the fault stream is
+    /// the same up to then, and a loss at `until_s` itself is outside the window).
+    #[test]
+    fn the_fault_process_stops_at_until_s() {
+        let mut s = defensive(6);
+        s.steps = 400;
+        s.faults.destroy_per_minute = 20.0;
+        s.faults.from_s = 2.0;
+        s.faults.max_destroyed = 3;
+        let open = run(&s, &mut formation_sim::run::NoObserver).unwrap();
+        let first = open
+            .destroyed
+            .first()
+            .expect("the open window destroys a tank");
+        s.faults.until_s = Some(first.at_s);
+        let closed = run(&s, &mut formation_sim::run::NoObserver).unwrap();
+        assert!(closed.destroyed.is_empty(), "{:?}", closed.destroyed);
+    }
 }
 
 mod jamming {
@@ -378,6 +398,10 @@ mod config {
                 "faults.destroy_per_minute = -1",
             ),
             ("[faults]\nmax_destroyed = 9\n", "faults.max_destroyed = 9"),
+            (
+                "[faults]\nfrom_s = 40.0\nuntil_s = 30.0\n",
+                "faults.until_s = 30",
+            ),
             ("[radio]\nblackout = [[5.0, 2.0]]\n", "radio.blackout = 2"),
             ("[radio]\nblackout = [[5.0]]\n", "exactly 2 elements"),
             (

@@ -250,6 +250,28 @@ impl Observer for Trace {
             parts(&sizes)
         );
         across_parts(r, &labels, &sizes);
+        loners(r, &labels, &sizes);
+    }
+}
+
+/// Each robot alone in its part: how far the nearest robot is, what it sees and names,
+/// and the speed it commands (a loner that commands nothing stays alone).
+fn loners(r: &TickRecord<'_>, labels: &[usize], sizes: &std::collections::BTreeMap<usize, usize>) {
+    for (i, out) in r.outputs.iter().enumerate() {
+        if sizes.get(&labels[i]) != Some(&1) {
+            continue;
+        }
+        let Some(out) = out else { continue };
+        let nearest = (0..r.poses.len())
+            .filter(|&j| j != i)
+            .map(|j| (r.poses[j].position() - r.poses[i].position()).norm())
+            .fold(f64::INFINITY, f64::min);
+        let named = out.identities.iter().flatten().count();
+        println!(
+            "    loner {i}: nearest robot {nearest:.1} m; sees {} hulls, names {named}; commands {:.3} m/s",
+            out.detections.len(),
+            out.velocity_in_body[0].hypot(out.velocity_in_body[1]),
+        );
     }
 }
 

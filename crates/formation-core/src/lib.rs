@@ -63,6 +63,7 @@ pub mod law;
 pub mod metrics;
 pub mod orientation;
 pub mod perception;
+pub mod rejoin;
 pub mod rigidity;
 pub mod robot;
 pub mod survivors;

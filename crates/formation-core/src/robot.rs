@@ -233,6 +233,9 @@ pub struct Robot {
     jam: crate::jam::JamWatch,
     /// The last slot it had, kept fixed in the world by odometry (sparse formations).
     remembered: RememberedSlot,
+    /// Where it last saw whom, and its search for a part of the team it lost (sparse
+    /// formations).
+    rejoin: crate::rejoin::Rejoin,
     /// Who it holds alive, and the reduced formation they hold.
     survivors: Option<crate::survivors::Survivors>,
     /// The rigid motion it executes, ramping toward the ordered one.
@@ -307,6 +310,7 @@ impl Robot {
                 .then(crate::law::frame::CommonFrame::default),
             jam: crate::jam::JamWatch::default(),
             remembered: RememberedSlot::default(),
+            rejoin: crate::rejoin::Rejoin::default(),
             survivors: config
                 .survivors
                 .map(|p| crate::survivors::Survivors::new(config.id, n, p)),
@@ -629,6 +633,24 @@ impl Robot {
                 at,
             ));
         }
+        // A part of the team that has lost the rest goes back to where it saw it.
+        let rejoin = self.frame.is_some().then_some(&mut self.rejoin);
+        let search = rejoin.and_then(|rejoin| {
+            rejoining(
+                rejoin,
+                f,
+                law_me,
+                &law_neighbours,
+                &neighbours,
+                &seen,
+                slot,
+                pose.as_ref(),
+                input.odometry,
+            )
+        });
+        if let Some(goal) = search {
+            v = crate::law::guarded(params.k_aligned * goal, &[], params, params.k_aligned);
+        }
         if aligned {
             let far = slot
                 .or(label_free.map(|fit| fit.goal_in_body))
@@ -644,7 +666,7 @@ impl Robot {
             }
         }
         let (v, unnamed) = self.keep_clear(v, &detections, &identities, &obstacle_returns);
-        let command = if lost && unnamed == 0 {
+        let command = if lost && unnamed == 0 && search.is_none() {
             DriveCommand::STOP
         } else {
             self.drive(
@@ -680,6 +702,36 @@ impl Robot {
             formation_pose: pose,
         }
     }
+}
+
+/// Where to drive to look for a part of the team it has lost ([`crate::rejoin`]):
+/// called on sparse formations (a common frame) only, where the team can gather in
+/// parts.
+#[allow(clippy::too_many_arguments)]
+fn rejoining(
+    rejoin: &mut crate::rejoin::Rejoin,
+    f: &Formation,
+    law_me: RobotId,
+    law_neighbours: &[NeighbourView],
+    named: &[NeighbourView],
+    seen: &[nalgebra::Vector2<f64>],
+    slot: Option<nalgebra::Vector2<f64>>,
+    pose: Option<&FormationPose>,
+    ego: EgoMotion,
+) -> Option<nalgebra::Vector2<f64>> {
+    let named: Vec<_> = named.iter().map(|n| (n.id, n.position_in_body)).collect();
+    let at_slot = slot.is_some_and(|s| s.norm() < crate::rejoin::AT_SLOT_REL * f.scale());
+    let vacant = pose.filter(|_| at_slot).map(|pose| {
+        f.neighbours(law_me).any(|j| {
+            let at = pose.vertex_in_body(f.target_position(j).unwrap_or_default());
+            seen.iter()
+                .all(|s| (s - at).norm() > crate::rejoin::VACANT_REL * f.scale())
+        })
+    });
+    let all_named = f
+        .neighbours(law_me)
+        .all(|j| law_neighbours.iter().any(|n| n.id == j));
+    rejoin.update(ego, &named, seen, vacant, all_named)
 }
 
 /// What one scan shows, as a robot's step uses it (body frame, m).

@@ -204,9 +204,10 @@ pub struct Destruction {
     pub robots: Vec<usize>,
 }
 
-/// A random process that destroys tanks (for sweeps): in each tick from `from_s` on, one
-/// live tank, chosen uniformly, is destroyed with probability `destroy_per_minute · dt /
-/// 60`, drawn from the run's fault stream, until `max_destroyed` are.
+/// A random process that destroys tanks (for sweeps): in each tick from `from_s` on (and
+/// before `until_s`), one live tank, chosen uniformly, is destroyed with probability
+/// `destroy_per_minute · dt / 60`, drawn from the run's fault stream, until
+/// `max_destroyed` are.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FaultSpec {
@@ -216,6 +217,10 @@ pub struct FaultSpec {
     /// No tank is destroyed before this time, s.
     #[serde(deserialize_with = "crate::units::non_negative")]
     pub from_s: f64,
+    /// No tank is destroyed by the process from this time on, s (> `from_s`); absent:
+    /// until the run ends. A sweep leaves the survivors time to re-form and hold.
+    #[serde(deserialize_with = "crate::units::some_non_negative")]
+    pub until_s: Option<f64>,
     /// At most this many tanks are destroyed by the process.
     pub max_destroyed: usize,
 }
@@ -225,6 +230,7 @@ impl Default for FaultSpec {
         Self {
             destroy_per_minute: 0.0,
             from_s: 0.0,
+            until_s: None,
             max_destroyed: 1,
         }
     }
@@ -631,6 +637,12 @@ impl Scenario {
         }
         non_negative("faults.destroy_per_minute", self.faults.destroy_per_minute)?;
         non_negative("faults.from_s", self.faults.from_s)?;
+        if let Some(until) = self.faults.until_s {
+            non_negative("faults.until_s", until)?;
+            if until <= self.faults.from_s {
+                return bad("faults.until_s", until, "must be later than faults.from_s");
+            }
+        }
         if self.faults.max_destroyed > n {
             return bad(
                 "faults.max_destroyed",

@@ -45,6 +45,11 @@ impl FormationPose {
         }
     }
 
+    /// Where the pose puts a vertex (relative to the shape's centre, m), body frame.
+    pub fn vertex_in_body(&self, vertex: Vector2<f64>) -> Vector2<f64> {
+        self.centre_in_body + rotate(self.rotation, vertex)
+    }
+
     /// The formation's forward axis (its shape's +y) in the body frame, unit length.
     pub fn forward_in_body(&self) -> Vector2<f64> {
         rotate(self.rotation, Vector2::new(0.0, 1.0))

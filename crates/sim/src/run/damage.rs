@@ -72,8 +72,8 @@ impl Damage {
             self.next_order += 1;
         }
         let f = &scenario.faults;
-        if f.destroy_per_minute > 0.0 && t_s + 1e-9 >= f.from_s && self.by_faults < f.max_destroyed
-        {
+        let in_window = t_s + 1e-9 >= f.from_s && f.until_s.is_none_or(|until| t_s + 1e-9 < until);
+        if f.destroy_per_minute > 0.0 && in_window && self.by_faults < f.max_destroyed {
             let p = f.destroy_per_minute * scenario.dt / 60.0;
             if self.rng.random::<f64>() < p {
                 let alive: Vec<usize> = (0..self.alive.len())
