@@ -3,95 +3,141 @@
 //! On a large team the robots gather in parts while the shape forms, and a part that
 //! stands beyond the lidar range of every other one is complete in itself: each of its
 //! robots is at its slot relative to the robots it sees, the law commands nothing, and
-//! nothing ever brings the parts together (measured: the 64-robot grid's seed 11 ends as
+//! nothing ever brings the parts together (measured: the 64-robot grid's seed 11 ended as
 //! a part of 61 and a part of 3, some 40 m apart, for good). No robot can know where the
 //! rest stands, but one can notice that it is missing and remember where it last saw it.
 //!
-//! A robot at its slot notices it from the formation alone: a neighbour of its vertex
-//! (an edge of the commanded graph) should stand where the fitted formation puts that
-//! vertex, well within its lidar, and no hull stands there. After [`REJOIN_AFTER_TICKS`]
-//! of that, it drives to where it last saw the hulls it no longer sees: the positions
-//! it remembers (carried by its own odometry) of robots it named once, at which no hull
-//! stands now. A part whose members do so walks back toward where the rest of the team
-//! was; once the parts see each other, the law joins them. It gives up when it gets
-//! there, when it names every neighbour again, or after [`REJOIN_MAX_TICKS`].
+//! A robot at its slot notices it from the formation it holds: a neighbour of its vertex
+//! (an edge of that formation's graph) that it does not name should stand where its fit
+//! puts that vertex. When that place is within the lidar's range, no seen hull lies
+//! across the line of sight to it, and no seen hull stands within [`VACANT_REL`] · S of
+//! it, the vertex is vacant. After [`REJOIN_AFTER_TICKS`] of a vacant vertex, the robot
+//! drives to the mean of the places where it last saw robots it named (remembered for
+//! [`MEMORY_TICKS`], carried by its own odometry) that no seen hull explains now: none
+//! within [`EXPLAINED_M`] and none across the line of sight. A part whose members do so
+//! walks back toward where the rest of the team was; once the parts see each other, the
+//! law joins them. It gives up when it gets there, when it names every neighbour of its
+//! vertex, or after [`REJOIN_MAX_TICKS`], and forgets the memories it went to. Only a
+//! robot holding still looks: under an order to move, memories of the world lag behind.
 
 use std::collections::BTreeMap;
 
-use nalgebra::Vector2;
+use nalgebra::{Rotation2, Vector2};
 
 use crate::association::EgoMotion;
-use crate::formation::RobotId;
+use crate::formation::{Formation, RobotId};
 
-/// Ticks a missing neighbour's vertex must stay empty before a robot goes looking
-/// (20 s at the default 0.05 s tick: longer than any part of the forming that merely
-/// hides a neighbour behind another hull for a while).
+/// Ticks a vertex must stay vacant before a robot goes looking (20 s at the default
+/// 0.05 s tick: longer than any part of the forming that merely leaves a neighbour
+/// behind for a while).
 pub const REJOIN_AFTER_TICKS: u32 = 400;
 /// Ticks a robot remembers where it last saw a robot it named (180 s).
-pub const MEMORY_TICKS: u32 = 3600;
+pub const MEMORY_TICKS: u64 = 3600;
 /// Longest a robot drives toward its memories, ticks (60 s).
 pub const REJOIN_MAX_TICKS: u32 = 1200;
 /// A robot is at its slot within this fraction of S.
 pub const AT_SLOT_REL: f64 = 0.1;
-/// A vertex is empty when no hull is within this fraction of S of it.
+/// A vertex is vacant when no hull is within this fraction of S of it.
 pub const VACANT_REL: f64 = 0.5;
-/// A memory with a hull within this of it, m, is explained (that robot, or another, is
-/// still there).
+/// A memory with a seen hull within this of it, m, is explained (that robot, or
+/// another, is still there).
 pub const EXPLAINED_M: f64 = 3.0;
 /// Within this of its goal, m, a robot has got there.
 pub const REACHED_M: f64 = 2.0;
 
-/// Where a robot last saw a robot it named, and how many ticks ago.
+/// Where a robot last saw a robot it named (in the memory frame), and on which of its
+/// ticks.
 #[derive(Debug, Clone, Copy)]
 struct Memory {
-    at_in_body: Vector2<f64>,
-    age: u32,
+    at: Vector2<f64>,
+    tick: u64,
+}
+
+/// What one tick shows the search, body frame.
+#[derive(Debug, Clone, Copy)]
+pub struct View<'a> {
+    /// The robots named this tick and where.
+    pub named: &'a [(RobotId, Vector2<f64>)],
+    /// Every hull seen.
+    pub seen: &'a [Vector2<f64>],
+    /// The lidar's range, m.
+    pub range_max: f64,
+    /// A hull within this of a line of sight hides what lies behind it, m.
+    pub occlusion_radius: f64,
 }
 
 /// One robot's memory of the team and its search for the missing part.
 #[derive(Debug, Clone, Default)]
 pub struct Rejoin {
+    /// Its own ticks so far.
+    tick: u64,
+    /// Its body's pose in the memory frame (integrated odometry): memories are stored
+    /// there, so that a tick costs what it names, not what it remembers.
+    origin: Vector2<f64>,
+    heading: f64,
     memories: BTreeMap<RobotId, Memory>,
-    /// Consecutive ticks at its slot with a neighbour's vertex empty.
+    /// The neighbours of its vertex in the formation it holds (computed once per
+    /// formation: `Formation::neighbours` walks every edge).
+    neighbours: Option<Vec<RobotId>>,
+    /// Consecutive ticks at its slot with a vertex vacant.
     vacant_ticks: u32,
-    /// Where it is driving, and for how many ticks it has.
+    /// Where it is driving (body frame), and for how many ticks it has.
     goal: Option<(Vector2<f64>, u32)>,
 }
 
 impl Rejoin {
-    /// One tick. `named`: the robots named this tick and where (body frame); `seen`: every
-    /// hull seen; `vacant`: at its slot with a neighbour's vertex empty (None: not at a
-    /// slot, or no fit this tick); `all_neighbours_named`: every neighbour of its vertex
-    /// is named. Returns where to drive (body frame) while it looks for the rest.
+    /// Forget the search and the neighbour list (the formation it holds changed, it
+    /// moves on an order, or it holds the shape without names); memories stay.
+    pub fn reset(&mut self) {
+        self.neighbours = None;
+        self.vacant_ticks = 0;
+        self.goal = None;
+    }
+
+    /// One tick of a robot holding formation `f` as vertex `me`. `named_in_f`: the ids
+    /// (vertices of `f`) it names this tick; `pose`: the formation's pose it fits, when it
+    /// stands at its slot. Returns where to drive (body frame) while it looks.
     pub fn update(
         &mut self,
         ego: EgoMotion,
-        named: &[(RobotId, Vector2<f64>)],
-        seen: &[Vector2<f64>],
-        vacant: Option<bool>,
-        all_neighbours_named: bool,
+        view: View<'_>,
+        f: &Formation,
+        me: RobotId,
+        named_in_f: &[RobotId],
+        pose: Option<&crate::law::motion::FormationPose>,
     ) -> Option<Vector2<f64>> {
-        self.remember(ego, named);
+        self.remember(ego, view.named);
+        let neighbours = self
+            .neighbours
+            .get_or_insert_with(|| f.neighbours(me).collect());
+        let mut missing = neighbours.iter().filter(|j| !named_in_f.contains(j));
         if let Some((goal, ticks)) = self.goal {
             let goal = ego.apply(goal);
             let ticks = ticks + 1;
-            if goal.norm() < REACHED_M || all_neighbours_named || ticks > REJOIN_MAX_TICKS {
-                self.give_up(seen);
+            if goal.norm() < REACHED_M || missing.next().is_none() || ticks > REJOIN_MAX_TICKS {
+                self.give_up(&view);
                 return None;
             }
             self.goal = Some((goal, ticks));
             return Some(goal);
         }
-        if vacant == Some(true) {
-            self.vacant_ticks += 1;
-        } else {
-            self.vacant_ticks = 0;
-        }
+        let vacant = pose.is_some_and(|pose| {
+            missing.any(|&j| {
+                let at = pose.vertex_in_body(f.target_position(j).unwrap_or_default());
+                at.norm() < view.range_max
+                    && !hidden(at, view.seen, view.occlusion_radius)
+                    && view
+                        .seen
+                        .iter()
+                        .all(|s| (s - at).norm() > VACANT_REL * f.scale())
+            })
+        });
+        self.vacant_ticks = if vacant { self.vacant_ticks + 1 } else { 0 };
         if self.vacant_ticks < REJOIN_AFTER_TICKS {
             return None;
         }
         self.vacant_ticks = 0;
-        let unexplained = self.unexplained(seen);
+        let unexplained = self.unexplained(&view);
         if unexplained.is_empty() {
             return None;
         }
@@ -103,104 +149,190 @@ impl Rejoin {
         Some(goal)
     }
 
-    /// Carry every memory by the robot's own motion, age it, forget the old ones, and
-    /// set those named now.
+    /// Move its body in the memory frame by `ego`, and set where it sees those named now.
     fn remember(&mut self, ego: EgoMotion, named: &[(RobotId, Vector2<f64>)]) {
-        for m in self.memories.values_mut() {
-            m.at_in_body = ego.apply(m.at_in_body);
-            m.age += 1;
-        }
-        self.memories.retain(|_, m| m.age <= MEMORY_TICKS);
+        self.tick += 1;
+        self.origin += Rotation2::new(self.heading) * ego.translation;
+        self.heading += ego.rotation;
         for &(id, at_in_body) in named {
-            self.memories.insert(id, Memory { at_in_body, age: 0 });
+            let at = self.origin + Rotation2::new(self.heading) * at_in_body;
+            let tick = self.tick;
+            self.memories.insert(id, Memory { at, tick });
         }
     }
 
-    /// Where it remembers robots at which no hull stands now.
-    fn unexplained(&self, seen: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+    /// Where it remembers robots (within [`MEMORY_TICKS`]) that no seen hull explains.
+    fn unexplained(&mut self, view: &View<'_>) -> Vec<Vector2<f64>> {
+        let (now, origin, heading) = (self.tick, self.origin, self.heading);
+        self.memories.retain(|_, m| now - m.tick <= MEMORY_TICKS);
         self.memories
             .values()
-            .map(|m| m.at_in_body)
-            .filter(|p| seen.iter().all(|s| (s - p).norm() > EXPLAINED_M))
+            .map(|m| in_body(origin, heading, m))
+            .filter(|p| !explained(*p, view))
             .collect()
     }
 
-    /// Stop looking, and forget the memories it went to (they led nowhere, or to the
-    /// team: either way they are spent).
-    fn give_up(&mut self, seen: &[Vector2<f64>]) {
+    /// Stop looking, and forget the memories that no seen hull explains (the search
+    /// went to them: they led nowhere, or to the team, and are spent either way).
+    fn give_up(&mut self, view: &View<'_>) {
         self.goal = None;
         self.vacant_ticks = 0;
-        self.memories.retain(|_, m| {
-            seen.iter()
-                .any(|s| (s - m.at_in_body).norm() <= EXPLAINED_M)
-        });
+        let (origin, heading) = (self.origin, self.heading);
+        self.memories
+            .retain(|_, m| explained(in_body(origin, heading, m), view));
     }
+}
+
+/// A memory in the body frame of a body at `origin`, `heading` in the memory frame.
+fn in_body(origin: Vector2<f64>, heading: f64, m: &Memory) -> Vector2<f64> {
+    Rotation2::new(-heading) * (m.at - origin)
+}
+
+/// A seen hull stands at `p` (body frame), or lies across the line of sight to it.
+fn explained(p: Vector2<f64>, view: &View<'_>) -> bool {
+    view.seen.iter().any(|s| (s - p).norm() <= EXPLAINED_M)
+        || hidden(p, view.seen, view.occlusion_radius)
+}
+
+/// A seen hull nearer than `p` (body frame) lies within `radius` of the line of sight
+/// to it.
+fn hidden(p: Vector2<f64>, seen: &[Vector2<f64>], radius: f64) -> bool {
+    let (len, dir) = (p.norm(), p / p.norm().max(1e-12));
+    seen.iter().any(|w| {
+        let along = w.dot(&dir);
+        along > 0.0 && along < len - radius && (w - along * dir).norm() < radius
+    })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::law::motion::FormationPose;
+
+    /// Three vertices 8 m apart in a line, 0 – 1 – 2; the robot is vertex 0 at its slot,
+    /// facing vertex 1, which its fit puts 8 m straight ahead.
+    fn line() -> (Formation, FormationPose) {
+        let v = [
+            Vector2::new(0.0, 0.0),
+            Vector2::new(1.0, 0.0),
+            Vector2::new(2.0, 0.0),
+        ];
+        let f = Formation::from_vertices("line", &v, 8.0)
+            .and_then(|f| f.with_edges(&[(0, 1), (1, 2)]))
+            .expect("valid");
+        let me = f.target_position(0).expect("vertex 0");
+        let pose = FormationPose::from_slot((1.0, 0.0), Vector2::zeros(), me);
+        (f, pose)
+    }
+
+    fn view<'a>(named: &'a [(RobotId, Vector2<f64>)], seen: &'a [Vector2<f64>]) -> View<'a> {
+        View {
+            named,
+            seen,
+            range_max: 40.0,
+            occlusion_radius: 1.5,
+        }
+    }
 
     fn still() -> EgoMotion {
         EgoMotion::default()
     }
 
-    /// A robot that saw a peer 30 m ahead, then lost it, and stands with a vacant
-    /// neighbour long enough, drives to where it saw it; not before.
+    /// Robot 2 seen 30 m off, then gone, and vertex 1 vacant: the robot drives to where
+    /// it saw robot 2 on the REJOIN_AFTER_TICKS-th tick of the vacancy, not before.
     #[test]
     fn a_robot_with_a_vacant_neighbour_goes_where_it_last_saw_the_team() {
+        let (f, pose) = line();
         let mut r = Rejoin::default();
-        let ahead = Vector2::new(30.0, 0.0);
-        // Tick 1 of the wait: it sees the peer; ticks 2 to REJOIN_AFTER_TICKS − 1: gone.
-        assert_eq!(
-            r.update(still(), &[(1, ahead)], &[ahead], Some(true), false),
-            None
-        );
+        let far = Vector2::new(30.0, 5.0);
+        let first = r.update(still(), view(&[(2, far)], &[far]), &f, 0, &[2], Some(&pose));
+        assert_eq!(first, None);
         for _ in 2..REJOIN_AFTER_TICKS {
-            assert_eq!(r.update(still(), &[], &[], Some(true), false), None);
+            assert_eq!(
+                r.update(still(), view(&[], &[]), &f, 0, &[], Some(&pose)),
+                None
+            );
         }
-        let goal = r.update(still(), &[], &[], Some(true), false);
-        assert_eq!(goal, Some(ahead));
+        let goal = r.update(still(), view(&[], &[]), &f, 0, &[], Some(&pose));
+        assert_eq!(goal, Some(far));
     }
 
-    /// No vacant vertex, no search, however long the robot has not seen a peer.
+    /// A named neighbour is no vacancy, wherever it stands; nor is a vertex hidden
+    /// behind a hull, or one that is not at its slot (no pose).
     #[test]
-    fn a_robot_whose_neighbours_are_all_there_never_searches() {
-        let mut r = Rejoin::default();
-        let ahead = Vector2::new(30.0, 0.0);
-        r.update(still(), &[(1, ahead)], &[ahead], Some(false), true);
-        for _ in 0..2 * REJOIN_AFTER_TICKS {
-            assert_eq!(r.update(still(), &[], &[], Some(false), true), None);
+    fn named_hidden_or_unfitted_neighbours_start_no_search() {
+        let (f, pose) = line();
+        let far = Vector2::new(30.0, 5.0);
+        let blocker = Vector2::new(3.0, 0.5);
+        // (names in the formation, hulls seen, the fit at the slot)
+        type Case<'a> = (&'a [RobotId], &'a [Vector2<f64>], Option<&'a FormationPose>);
+        let cases: [Case; 3] = [
+            (&[1], &[], Some(&pose)),
+            (&[], &[blocker], Some(&pose)),
+            (&[], &[], None),
+        ];
+        for (named_in_f, seen, pose) in cases {
+            let mut r = Rejoin::default();
+            r.update(still(), view(&[(2, far)], &[far]), &f, 0, &[2], pose);
+            for _ in 0..2 * REJOIN_AFTER_TICKS {
+                let goal = r.update(still(), view(&[], seen), &f, 0, named_in_f, pose);
+                assert_eq!(goal, None, "{named_in_f:?} {seen:?}");
+            }
         }
     }
 
-    /// A memory where a hull still stands is no reason to move.
+    /// A memory where a hull still stands, or behind one, is no reason to move.
     #[test]
     fn a_memory_explained_by_a_hull_in_view_is_no_goal() {
-        let mut r = Rejoin::default();
-        let ahead = Vector2::new(30.0, 0.0);
-        r.update(still(), &[(1, ahead)], &[ahead], Some(true), false);
-        let mut goal = None;
-        for _ in 0..REJOIN_AFTER_TICKS {
-            goal = goal.or(r.update(still(), &[], &[ahead], Some(true), false));
+        let (f, pose) = line();
+        let far = Vector2::new(30.0, 5.0);
+        for seen in [[Vector2::new(29.0, 5.0)], [Vector2::new(15.0, 2.5)]] {
+            let mut r = Rejoin::default();
+            r.update(still(), view(&[(2, far)], &[far]), &f, 0, &[2], Some(&pose));
+            for _ in 0..2 * REJOIN_AFTER_TICKS {
+                let goal = r.update(still(), view(&[], &seen), &f, 0, &[], Some(&pose));
+                assert_eq!(goal, None, "{seen:?}");
+            }
         }
-        assert_eq!(goal, None);
     }
 
     /// The search ends when every neighbour is named again, and its memories are spent.
     #[test]
     fn the_search_ends_once_every_neighbour_is_named() {
+        let (f, pose) = line();
         let mut r = Rejoin::default();
-        let ahead = Vector2::new(30.0, 0.0);
-        r.update(still(), &[(1, ahead)], &[ahead], Some(true), false);
+        let far = Vector2::new(30.0, 5.0);
+        r.update(still(), view(&[(2, far)], &[far]), &f, 0, &[2], Some(&pose));
         let mut goal = None;
-        for _ in 0..REJOIN_AFTER_TICKS {
-            goal = r.update(still(), &[], &[], Some(true), false);
+        for _ in 1..REJOIN_AFTER_TICKS {
+            goal = r.update(still(), view(&[], &[]), &f, 0, &[], Some(&pose));
         }
         assert!(goal.is_some());
-        assert_eq!(r.update(still(), &[], &[], None, true), None);
+        assert_eq!(r.update(still(), view(&[], &[]), &f, 0, &[1], None), None);
         for _ in 0..2 * REJOIN_AFTER_TICKS {
-            assert_eq!(r.update(still(), &[], &[], Some(true), false), None);
+            let goal = r.update(still(), view(&[], &[]), &f, 0, &[], Some(&pose));
+            assert_eq!(goal, None);
         }
+    }
+
+    /// Memories stay fixed in the world while the robot drives and turns: the goal is
+    /// where the remembered point appears in its new body frame.
+    #[test]
+    fn memories_are_carried_by_the_robots_own_motion() {
+        let (f, pose) = line();
+        let mut r = Rejoin::default();
+        let mut far = Vector2::new(30.0, 5.0);
+        r.update(still(), view(&[(2, far)], &[far]), &f, 0, &[2], Some(&pose));
+        let ego = EgoMotion {
+            translation: Vector2::new(0.01, 0.002),
+            rotation: 0.001,
+        };
+        let mut goal = None;
+        for _ in 1..REJOIN_AFTER_TICKS {
+            far = ego.apply(far);
+            goal = r.update(ego, view(&[], &[]), &f, 0, &[], Some(&pose));
+        }
+        let goal = goal.expect("a goal");
+        assert!((goal - far).norm() < 1e-9, "{goal} against {far}");
     }
 }

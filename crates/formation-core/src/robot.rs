@@ -514,6 +514,10 @@ impl Robot {
             .survivors
             .as_mut()
             .and_then(|s| s.update(input.tick, &input.inbox, &self.config.formation, ordered));
+        if ordered || survivors_changed.is_some() {
+            // The formation it holds may have changed.
+            self.rejoin.reset();
+        }
         self.hear(input.tick, input.inbox);
         probe(Stage::Radio);
         let Sighting {
@@ -633,23 +637,35 @@ impl Robot {
                 at,
             ));
         }
-        // A part of the team that has lost the rest goes back to where it saw it.
-        let rejoin = self.frame.is_some().then_some(&mut self.rejoin);
-        let search = rejoin.and_then(|rejoin| {
-            rejoining(
-                rejoin,
-                f,
-                law_me,
-                &law_neighbours,
-                &neighbours,
-                &seen,
-                slot,
-                pose.as_ref(),
-                input.odometry,
-            )
-        });
+        // A part of the team that has lost the rest goes back to where it saw it; only
+        // on sparse formations (the team can gather in parts), holding still, with names.
+        let search = if self.frame.is_none() || !motion.is_still() || label_free.is_some() {
+            self.rejoin.reset();
+            None
+        } else {
+            let named: Vec<_> = neighbours
+                .iter()
+                .map(|n| (n.id, n.position_in_body))
+                .collect();
+            let named_in_f: Vec<_> = law_neighbours.iter().map(|n| n.id).collect();
+            let at_slot = slot.is_some_and(|s| s.norm() < crate::rejoin::AT_SLOT_REL * f.scale());
+            let view = crate::rejoin::View {
+                named: &named,
+                seen: &seen,
+                range_max: input.scan.range_max,
+                occlusion_radius: self.config.association.occlusion_radius,
+            };
+            let pose = pose.as_ref().filter(|_| at_slot);
+            self.rejoin
+                .update(input.odometry, view, f, law_me, &named_in_f, pose)
+        };
         if let Some(goal) = search {
-            v = crate::law::guarded(params.k_aligned * goal, &[], params, params.k_aligned);
+            v = crate::law::guarded(
+                params.k_aligned * goal,
+                &law_neighbours,
+                params,
+                params.k_aligned,
+            );
         }
         if aligned {
             let far = slot
@@ -702,36 +718,6 @@ impl Robot {
             formation_pose: pose,
         }
     }
-}
-
-/// Where to drive to look for a part of the team it has lost ([`crate::rejoin`]):
-/// called on sparse formations (a common frame) only, where the team can gather in
-/// parts.
-#[allow(clippy::too_many_arguments)]
-fn rejoining(
-    rejoin: &mut crate::rejoin::Rejoin,
-    f: &Formation,
-    law_me: RobotId,
-    law_neighbours: &[NeighbourView],
-    named: &[NeighbourView],
-    seen: &[nalgebra::Vector2<f64>],
-    slot: Option<nalgebra::Vector2<f64>>,
-    pose: Option<&FormationPose>,
-    ego: EgoMotion,
-) -> Option<nalgebra::Vector2<f64>> {
-    let named: Vec<_> = named.iter().map(|n| (n.id, n.position_in_body)).collect();
-    let at_slot = slot.is_some_and(|s| s.norm() < crate::rejoin::AT_SLOT_REL * f.scale());
-    let vacant = pose.filter(|_| at_slot).map(|pose| {
-        f.neighbours(law_me).any(|j| {
-            let at = pose.vertex_in_body(f.target_position(j).unwrap_or_default());
-            seen.iter()
-                .all(|s| (s - at).norm() > crate::rejoin::VACANT_REL * f.scale())
-        })
-    });
-    let all_named = f
-        .neighbours(law_me)
-        .all(|j| law_neighbours.iter().any(|n| n.id == j));
-    rejoin.update(ego, &named, seen, vacant, all_named)
 }
 
 /// What one scan shows, as a robot's step uses it (body frame, m).
