@@ -201,6 +201,17 @@ fn a_formation_advances_on_the_target_it_finds_and_faces_it_turrets_on_it() {
     }
 }
 
+/// A scenario file of the repository for a fixed seed, run.
+fn run_file(relative: &str, seed: u64) -> formation_sim::run::RunSummary {
+    let path = format!("{}/../{relative}", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).expect("the file is in the repository");
+    let mut file =
+        formation_sim::scenario_file::ScenarioFile::parse(&text, &path).expect("the file parses");
+    file.seed = Some(seed);
+    let s = file.into_scenario(&path).expect("the file is valid");
+    run(&s, &mut formation_sim::run::NoObserver).expect("a valid scenario runs")
+}
+
 /// The built-in `assault` for one fixed seed (1) that its sweep counts as a success: the
 /// trapezium reaches the target through the obstacle field, with no contact with a tank,
 /// an obstacle or the target. The sweep's rate over seeds is in the README; this guards
@@ -208,13 +219,7 @@ fn a_formation_advances_on_the_target_it_finds_and_faces_it_turrets_on_it() {
 /// obstacle barrier) against breaking.
 #[test]
 fn the_assault_reaches_the_target_through_the_obstacle_field_for_a_fixed_seed() {
-    let path = format!("{}/../scenarios/assault.toml", env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(&path).expect("the built-in is in the repository");
-    let mut file = formation_sim::scenario_file::ScenarioFile::parse(&text, &path)
-        .expect("the built-in parses");
-    file.seed = Some(1);
-    let s = file.into_scenario(&path).expect("the built-in is valid");
-    let r = run(&s, &mut formation_sim::run::NoObserver).expect("a valid scenario runs");
+    let r = run_file("scenarios/assault.toml", 1);
     let m = r.motion.expect("the team was ordered to move");
     println!("{m:?}, obstacle clearance {:?}", r.min_obstacle_clearance);
     assert_eq!(r.contacts, 0);
@@ -224,4 +229,19 @@ fn the_assault_reaches_the_target_through_the_obstacle_field_for_a_fixed_seed() 
         "{:?}",
         r.min_obstacle_clearance
     );
+}
+
+/// Seed 7 of `assault_sparse` has two boxes across the straight line from the formed
+/// team to the target. Driving straight at them, one tank was held by a box while the
+/// others went on, and the run ended 860% of S out of shape, 42 m from the target;
+/// steering the whole formation around what its robots see and radio
+/// (`formation_core::detour`), it reaches the target holding its shape.
+#[test]
+fn the_formation_steers_around_obstacles_on_its_straight_path_as_one_body() {
+    let r = run_file("scenarios/variants/assault_sparse.toml", 7);
+    let m = r.motion.expect("the team was ordered to move");
+    println!("{m:?}, obstacle clearance {:?}", r.min_obstacle_clearance);
+    assert_eq!(r.contacts, 0);
+    assert!(m.carried_out, "{m:?}");
+    assert!(m.max_error_rel_p99 < 0.02, "{m:?}");
 }

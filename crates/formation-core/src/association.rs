@@ -65,6 +65,11 @@ pub struct PeerReport {
     /// [`crate::target`]); None when it knows of none.
     #[cfg_attr(feature = "serde", serde(default))]
     pub target: Option<crate::target::TargetReport>,
+    /// Obstacles the sender sees ahead of the formation, as discs `[x, y, radius]` (m)
+    /// in the formation's frame (see [`crate::detour`]); empty when it sees none or
+    /// fits no formation.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub obstacles: Vec<[f64; 3]>,
 }
 
 /// How the robot moved during the last tick, in its previous body frame, as its own

@@ -28,6 +28,8 @@
 //!   of the survivor set, so survivors that agree on the set agree on who goes where).
 //! - [`target`]: the target as each robot knows it (own lidar or radio, in the
 //!   formation's frame) and the order to advance on it.
+//! - [`detour`]: the heading that takes the formation around the obstacles its robots
+//!   see and radio, on an order to advance on the target.
 //! - [`robot`]: one robot's whole tick (operator orders → survivors → perception →
 //!   association → law → drive → barrier → turret) as a pure `step(input) -> output`.
 //!
@@ -55,6 +57,7 @@
 
 pub mod assignment;
 pub mod association;
+pub mod detour;
 mod error;
 pub mod families;
 pub mod formation;

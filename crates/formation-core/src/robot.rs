@@ -245,6 +245,8 @@ pub struct Robot {
     /// Under an order to advance on the target: the motion that order asked for at the
     /// end of the last tick (from that tick's fit and target estimate).
     approach_motion: Motion,
+    /// The side of the target's bearing its last detour around an obstacle took.
+    detour_side: crate::detour::Side,
     /// The label-free fit's memory, for ticks when the radio has been silent too long to
     /// name anyone ([`crate::law::label_free`]).
     label_free: crate::law::label_free::LabelFree,
@@ -317,6 +319,7 @@ impl Robot {
             motion: MotionControl::default(),
             target: crate::target::TargetEstimate::default(),
             approach_motion: Motion::default(),
+            detour_side: crate::detour::Side::default(),
             label_free: crate::law::label_free::LabelFree::default(),
             last_heard_tick: None,
             config,
@@ -569,16 +572,47 @@ impl Robot {
             pose.as_ref(),
             self.config.period_s,
         );
+        // The obstacles it sees ahead of the formation, radioed (advancing on a target).
+        let mut obstacles_ahead = Vec::new();
         if let Some(order) = self.config.approach {
             // Without a fit this tick, the last motion stands; without a target, hold.
             match (pose, self.target.in_body()) {
                 (Some(p), Some(t)) => {
+                    let own = crate::detour::discs(&obstacle_returns, input.scan.angle_increment);
+                    // Not an obstacle: what stands at a vertex (tanks) or on the target.
+                    let hull = self.config.perception.hull_length;
+                    let keep_out: Vec<_> =
+                        f.target_positions()
+                            .into_iter()
+                            .map(|centre| crate::detour::Disc {
+                                centre,
+                                radius: hull,
+                            })
+                            .chain(self.config.perception.target_radius.map(|r| {
+                                crate::detour::Disc {
+                                    centre: p.to_formation(t),
+                                    radius: r + hull,
+                                }
+                            }))
+                            .collect();
+                    obstacles_ahead = crate::detour::report(&own, &p, &keep_out);
+                    let heading = detour(
+                        &order,
+                        &p,
+                        t,
+                        &obstacles_ahead,
+                        &reports,
+                        f,
+                        &self.config.perception,
+                        &mut self.detour_side,
+                    );
                     self.approach_motion = crate::target::approach(
                         &order,
                         &p,
                         t,
                         self.target.velocity_in_body(),
                         f.radius(),
+                        heading,
                     );
                 }
                 (_, None) => self.approach_motion = Motion::default(),
@@ -705,6 +739,7 @@ impl Robot {
             &identities,
             input.turret_in_body,
             pose.as_ref(),
+            obstacles_ahead,
         );
         probe(Stage::Radio);
         RobotOutput {
@@ -929,6 +964,7 @@ impl Robot {
         identities: &[Option<RobotId>],
         turret_in_body: f64,
         pose: Option<&FormationPose>,
+        obstacles: Vec<[f64; 3]>,
     ) -> PeerReport {
         PeerReport {
             from: self.config.id,
@@ -943,6 +979,41 @@ impl Robot {
                 .survivors
                 .as_ref()
                 .map_or_else(Vec::new, crate::survivors::Survivors::heartbeats),
+            obstacles,
         }
     }
+}
+
+/// The heading around the obstacles a robot and its peers see ahead (`own`: its own, as
+/// it radios them; `reports`: its peers'), on an order to advance on the target at
+/// `target_in_body`, as a bearing off the formation's forward axis; None when no one
+/// sees any. `side` is the side its last detour took, updated.
+#[allow(clippy::too_many_arguments)]
+fn detour(
+    order: &crate::target::ApproachOrder,
+    pose: &FormationPose,
+    target_in_body: nalgebra::Vector2<f64>,
+    own: &[[f64; 3]],
+    reports: &[&PeerReport],
+    formation: &Formation,
+    perception: &PerceptionParams,
+    side: &mut crate::detour::Side,
+) -> Option<f64> {
+    use crate::detour;
+    let discs: Vec<detour::Disc> = own
+        .iter()
+        .chain(reports.iter().flat_map(|r| r.obstacles.iter()))
+        .filter_map(|a| detour::Disc::from_array(*a))
+        .collect();
+    if discs.is_empty() {
+        return None;
+    }
+    let t = pose.to_formation(target_in_body);
+    let hull_half_diagonal = 0.5 * perception.hull_length.hypot(perception.hull_width);
+    let half_widths = detour::half_widths(formation, hull_half_diagonal);
+    let horizon = detour::LOOK_AHEAD.min((t.norm() - order.stand_off).max(0.0) + half_widths[0]);
+    let bearing = crate::target::target_bearing(t);
+    let heading = detour::steer(bearing, &discs, &half_widths, horizon, *side);
+    *side = detour::side_of(heading, bearing, *side);
+    Some(heading)
 }

@@ -268,16 +268,20 @@ pub const MAX_TURN_RATE: f64 = 0.1;
 /// [`STILL_BELOW`]) is fed forward: the turn adds the rate at which the target's own
 /// motion swings its bearing, and the advance the rate at which it opens the range, so
 /// that the formation keeps pace with it instead of trailing by speed / gain.
+///
+/// With obstacles in the way ([`crate::detour`]), `heading` is the bearing to take off
+/// the formation's forward axis instead of the target's.
 pub fn approach(
     order: &ApproachOrder,
     pose: &FormationPose,
     target_in_body: Vector2<f64>,
     target_velocity_in_body: Option<Vector2<f64>>,
     radius: f64,
+    heading: Option<f64>,
 ) -> Motion {
     let t = pose.to_formation(target_in_body);
     // Bearing off the forward axis (+y), counter-clockwise positive.
-    let bearing = (-t.x).atan2(t.y);
+    let bearing = heading.unwrap_or_else(|| target_bearing(t));
     let max_turn = MAX_TURN_RATE.min(0.8 / radius.max(1e-9));
     let facing = bearing.cos().max(0.0);
     let moving = target_velocity_in_body
@@ -302,6 +306,12 @@ pub fn approach(
     let turn_rate = turn.clamp(-max_turn, max_turn);
     let advance = advance.clamp(-order.speed, order.speed) * facing;
     Motion { advance, turn_rate }
+}
+
+/// The target's bearing off the formation's forward axis (+y), counter-clockwise
+/// positive, rad, for the target at `t` in the formation's frame.
+pub fn target_bearing(t: Vector2<f64>) -> f64 {
+    (-t.x).atan2(t.y)
 }
 
 impl FormationPose {
@@ -409,17 +419,17 @@ mod tests {
         };
         let p = pose(0.0, Vector2::zeros());
         // Dead ahead, far: full speed, no turn.
-        let m = approach(&order, &p, Vector2::new(0.0, 100.0), None, 6.0);
+        let m = approach(&order, &p, Vector2::new(0.0, 100.0), None, 6.0, None);
         assert!((m.advance - 1.0).abs() < 1e-12 && m.turn_rate.abs() < 1e-12);
         // To the left (the shape's +x is its right): turn counter-clockwise, and do not
         // advance while side-on.
-        let m = approach(&order, &p, Vector2::new(-100.0, 0.0), None, 6.0);
+        let m = approach(&order, &p, Vector2::new(-100.0, 0.0), None, 6.0, None);
         assert!(m.turn_rate > 0.0 && m.advance.abs() < 1e-9, "{m:?}");
         // At the stand-off, facing it: nothing to do.
-        let m = approach(&order, &p, Vector2::new(0.0, 20.0), None, 6.0);
+        let m = approach(&order, &p, Vector2::new(0.0, 20.0), None, 6.0, None);
         assert!(m.advance.abs() < 1e-12 && m.turn_rate.abs() < 1e-12);
         // A wide formation turns slower: 0.8 m/s at its outer vertex.
-        let m = approach(&order, &p, Vector2::new(100.0, 0.0), None, 16.0);
+        let m = approach(&order, &p, Vector2::new(100.0, 0.0), None, 16.0, None);
         assert!((m.turn_rate + 0.05).abs() < 1e-12, "{m:?}");
     }
 
@@ -510,17 +520,17 @@ mod tests {
         let p = pose(0.0, Vector2::zeros());
         let ahead = Vector2::new(0.0, 20.0);
         // Drives to the formation's left (−x) at 0.25 m/s: the bearing grows at v / r.
-        let m = approach(&order, &p, ahead, Some(Vector2::new(-0.25, 0.0)), 6.0);
+        let m = approach(&order, &p, ahead, Some(Vector2::new(-0.25, 0.0)), 6.0, None);
         assert!((m.turn_rate - 0.25 / 20.0).abs() < 1e-12, "{m:?}");
         assert!(m.advance.abs() < 1e-12, "{m:?}");
         // Drives away: advance at its speed.
-        let m = approach(&order, &p, ahead, Some(Vector2::new(0.0, 0.3)), 6.0);
+        let m = approach(&order, &p, ahead, Some(Vector2::new(0.0, 0.3)), 6.0, None);
         assert!(
             (m.advance - 0.3).abs() < 1e-12 && m.turn_rate.abs() < 1e-12,
             "{m:?}"
         );
-        let still = approach(&order, &p, ahead, None, 6.0);
-        let crawling = approach(&order, &p, ahead, Some(Vector2::new(0.04, 0.0)), 6.0);
+        let still = approach(&order, &p, ahead, None, 6.0, None);
+        let crawling = approach(&order, &p, ahead, Some(Vector2::new(0.04, 0.0)), 6.0, None);
         assert_eq!(still, crawling);
     }
 }
