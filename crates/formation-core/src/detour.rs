@@ -83,27 +83,20 @@ pub fn discs(returns_in_body: &[Vector2<f64>], angle_increment: f64) -> Vec<Disc
         .collect()
 }
 
-/// The discs worth radioing, in the formation's frame: those not wholly behind the
-/// formation (`behind`: how far its rear stands behind its centre, m) that reach within
-/// twice [`LOOK_AHEAD`] of its centre, and whose centre lies in none of the `keep_out`
-/// discs (formation frame: the formation's own vertices and the target, whose returns
-/// perception may leave as obstacle returns when two hulls touch or the target is half
-/// hidden), the nearest [`MAX_REPORTED`] to the centre first.
-pub fn report(
-    own_in_body: &[Disc],
-    pose: &FormationPose,
-    behind: f64,
-    keep_out: &[Disc],
-) -> Vec<[f64; 3]> {
+/// The discs worth radioing, in the formation's frame: those that reach within
+/// [`LOOK_AHEAD`] of the corridor ahead of the centre (not wholly behind it) and whose
+/// centre lies in none of the `keep_out` discs (formation frame: the formation's own
+/// vertices and the target, whose returns perception may leave as obstacle returns when
+/// two hulls touch or the target is half hidden), the nearest [`MAX_REPORTED`] to the
+/// centre first.
+pub fn report(own_in_body: &[Disc], pose: &FormationPose, keep_out: &[Disc]) -> Vec<[f64; 3]> {
     let mut ahead: Vec<Disc> = own_in_body
         .iter()
         .map(|d| Disc {
             centre: pose.to_formation(d.centre),
             radius: d.radius,
         })
-        .filter(|d| {
-            d.centre.y + d.radius > -behind && d.centre.norm() - d.radius < 2.0 * LOOK_AHEAD
-        })
+        .filter(|d| d.centre.y + d.radius > 0.0 && d.centre.norm() - d.radius < 2.0 * LOOK_AHEAD)
         .filter(|d| {
             keep_out
                 .iter()
@@ -142,8 +135,7 @@ pub enum Side {
 
 /// The heading to take, as a bearing off the formation's forward axis (counter-clockwise
 /// positive, rad): the one nearest the target's bearing `target_bearing` whose corridor
-/// stays clear of every disc (formation frame) for `horizon` m (see [`clear_distance`]:
-/// the formation's rear reaches `behind` m back), trying the corridors of
+/// stays clear of every disc (formation frame) for `horizon` m, trying the corridors of
 /// `half_widths` in turn (widest first), up to [`STEPS`] × [`STEP`] on either side;
 /// `prefer` breaks ties between equal offsets on either side. With nothing in the way,
 /// or no corridor clear on any heading (a field too dense to steer through as one
@@ -152,7 +144,6 @@ pub fn steer(
     target_bearing: f64,
     discs: &[Disc],
     half_widths: &[f64],
-    behind: f64,
     horizon: f64,
     prefer: Side,
 ) -> f64 {
@@ -163,8 +154,7 @@ pub fn steer(
         Side::Left
     };
     for &half_width in half_widths {
-        let clear =
-            |bearing: f64| clear_distance(discs, bearing, half_width, behind, horizon) >= horizon;
+        let clear = |bearing: f64| clear_distance(discs, bearing, half_width, horizon) >= horizon;
         if clear(target_bearing) {
             return target_bearing;
         }
@@ -181,33 +171,16 @@ pub fn steer(
 }
 
 /// How far the centre can go along `bearing` before a corridor of `half_width` about its
-/// path meets a disc, m, at most `horizon`. A disc behind the centre (on the formation's
-/// forward axis) stands beside or behind the formation, whose rear reaches `behind` m
-/// back: it blocks only a heading that would bring the formation's rear half (the
-/// segment from its centre `behind` m back along the heading) nearer to it than it is
-/// now, within the corridor's reach (a turn swings the outer rear tank toward it).
-fn clear_distance(discs: &[Disc], bearing: f64, half_width: f64, behind: f64, horizon: f64) -> f64 {
+/// path meets a disc, m, at most `horizon`. A disc wholly behind the centre is passed.
+fn clear_distance(discs: &[Disc], bearing: f64, half_width: f64, horizon: f64) -> f64 {
     let u = Vector2::new(-bearing.sin(), bearing.cos());
-    let to_rear_half = |c: Vector2<f64>, axis: Vector2<f64>| {
-        let t = c.dot(&axis).clamp(-behind, 0.0);
-        (c - t * axis).norm()
-    };
     discs.iter().fold(horizon, |clear, d| {
         let reach = half_width + d.radius;
-        if d.centre.y <= 0.0 {
-            let now = to_rear_half(d.centre, Vector2::new(0.0, 1.0));
-            let then = to_rear_half(d.centre, u);
-            return if then < reach && then < now {
-                0.0
-            } else {
-                clear
-            };
-        }
+        let along = d.centre.dot(&u);
         let across = u.perp(&d.centre).abs();
         if across >= reach {
             return clear;
         }
-        let along = d.centre.dot(&u);
         let depth = (reach * reach - across * across).sqrt();
         if along + depth <= 0.0 {
             return clear;
@@ -241,25 +214,20 @@ mod tests {
     }
 
     const WIDTHS: [f64; 2] = [14.0, 8.0];
-    /// How far the formation's rear stands behind its centre in these tests, m.
-    const BEHIND: f64 = 10.0;
 
     #[test]
     fn with_nothing_in_the_way_the_heading_is_the_targets_bearing() {
         let behind = [disc(0.0, -20.0, 4.0), disc(30.0, 5.0, 3.0)];
         for discs in [&[][..], &behind[..]] {
-            assert_eq!(
-                steer(0.2, discs, &WIDTHS, BEHIND, LOOK_AHEAD, Side::Left),
-                0.2
-            );
+            assert_eq!(steer(0.2, discs, &WIDTHS, LOOK_AHEAD, Side::Left), 0.2);
         }
     }
 
     #[test]
     fn an_obstacle_dead_ahead_is_passed_on_the_side_chosen_last_and_the_corridor_is_clear() {
         let ahead = [disc(0.0, 25.0, 4.0)];
-        let left = steer(0.0, &ahead, &WIDTHS, BEHIND, LOOK_AHEAD, Side::Left);
-        let right = steer(0.0, &ahead, &WIDTHS, BEHIND, LOOK_AHEAD, Side::Right);
+        let left = steer(0.0, &ahead, &WIDTHS, LOOK_AHEAD, Side::Left);
+        let right = steer(0.0, &ahead, &WIDTHS, LOOK_AHEAD, Side::Right);
         assert!(left > 0.0 && right < 0.0, "{left} {right}");
         assert_eq!(left, -right);
         for h in [left, right] {
@@ -277,7 +245,6 @@ mod tests {
             0.0,
             &[disc(-6.0, 25.0, 4.0)],
             &WIDTHS,
-            BEHIND,
             LOOK_AHEAD,
             Side::Left,
         );
@@ -291,16 +258,13 @@ mod tests {
         let ahead = [disc(0.0, 20.0, 3.0)];
         let widths = [100.0, 8.0];
         for (side, sign) in [(Side::Left, 1.0), (Side::Right, -1.0)] {
-            let h = steer(0.0, &ahead, &widths, BEHIND, LOOK_AHEAD, side);
+            let h = steer(0.0, &ahead, &widths, LOOK_AHEAD, side);
             assert!(
                 (h - sign * 35f64.to_radians()).abs() < 1e-9,
                 "{side:?}: {h}"
             );
-            assert!(clear_distance(&ahead, h, widths[0], BEHIND, LOOK_AHEAD) < LOOK_AHEAD);
-            assert_eq!(
-                clear_distance(&ahead, h, widths[1], BEHIND, LOOK_AHEAD),
-                LOOK_AHEAD
-            );
+            assert!(clear_distance(&ahead, h, widths[0], LOOK_AHEAD) < LOOK_AHEAD);
+            assert_eq!(clear_distance(&ahead, h, widths[1], LOOK_AHEAD), LOOK_AHEAD);
         }
     }
 
@@ -313,36 +277,7 @@ mod tests {
                 disc(20.0 * a.sin(), 20.0 * a.cos(), 2.0)
             })
             .collect();
-        assert_eq!(
-            steer(0.1, &wall, &WIDTHS, BEHIND, LOOK_AHEAD, Side::Left),
-            0.1
-        );
-    }
-
-    #[test]
-    fn a_disc_beside_the_formation_blocks_only_a_turn_toward_it() {
-        // 12 m to the right of the centre (+x), 5 m behind it: inside the corridor. A
-        // turn to the left (counter-clockwise) swings the right rear toward it.
-        let beside = [disc(12.0, -5.0, 3.0)];
-        let toward = 20f64.to_radians();
-        let away = -20f64.to_radians();
-        assert_eq!(
-            clear_distance(&beside, 0.0, 14.0, BEHIND, LOOK_AHEAD),
-            LOOK_AHEAD
-        );
-        assert_eq!(
-            clear_distance(&beside, away, 14.0, BEHIND, LOOK_AHEAD),
-            LOOK_AHEAD
-        );
-        assert_eq!(
-            clear_distance(&beside, toward, 14.0, BEHIND, LOOK_AHEAD),
-            0.0
-        );
-        // The target 20° to the left: the formation holds its course past the disc.
-        assert_eq!(
-            steer(toward, &beside, &WIDTHS, BEHIND, LOOK_AHEAD, Side::Left),
-            0.0
-        );
+        assert_eq!(steer(0.1, &wall, &WIDTHS, LOOK_AHEAD, Side::Left), 0.1);
     }
 
     #[test]

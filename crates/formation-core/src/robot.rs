@@ -595,7 +595,7 @@ impl Robot {
                                 }
                             }))
                             .collect();
-                    obstacles_ahead = crate::detour::report(&own, &p, f.radius() + hull, &keep_out);
+                    obstacles_ahead = crate::detour::report(&own, &p, &keep_out);
                     let heading = detour(
                         &order,
                         &p,
@@ -1013,8 +1013,7 @@ fn detour(
     let half_widths = detour::half_widths(formation, hull_half_diagonal);
     let horizon = detour::LOOK_AHEAD.min((t.norm() - order.stand_off).max(0.0) + half_widths[0]);
     let bearing = crate::target::target_bearing(t);
-    let behind = formation.radius() + hull_half_diagonal;
-    let heading = detour::steer(bearing, &discs, &half_widths, behind, horizon, *side);
+    let heading = detour::steer(bearing, &discs, &half_widths, horizon, *side);
     *side = detour::side_of(heading, bearing, *side);
     Some(heading)
 }
