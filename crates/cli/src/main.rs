@@ -113,6 +113,10 @@ enum Command {
         /// Print the report as JSON.
         #[arg(long)]
         json: bool,
+        /// Also write each run's summary (the object `run --summary` writes) to this file,
+        /// one JSON line per run as it ends: a sweep stopped part way keeps its runs.
+        #[arg(long, value_name = "FILE")]
+        runs: Option<PathBuf>,
     },
     /// Sweep scenarios at several team sizes: success and convergence time against N,
     /// as a table and an SVG.
@@ -350,6 +354,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             seeds,
             jobs,
             json,
+            runs,
         } => {
             let s = scenarios::build(&scenario).map_err(Failure::BadInput)?;
             if seeds == 0 {
@@ -357,7 +362,8 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                     "--seeds must be at least 1"
                 )));
             }
-            let report = sweep::sweep(&s, seeds, jobs, pin).map_err(Failure::Run)?;
+            let report =
+                sweep::sweep(&s, seeds, jobs, pin, runs.as_deref()).map_err(Failure::Run)?;
             if json {
                 println!(
                     "{}",
@@ -403,7 +409,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             }
             for (name, n, s) in planned {
                 eprintln!("scale: {name} with {n} robots, {seeds} seeds");
-                let report = sweep::sweep(&s, seeds, jobs, pin).map_err(Failure::Run)?;
+                let report = sweep::sweep(&s, seeds, jobs, pin, None).map_err(Failure::Run)?;
                 let point = scale::ScalePoint {
                     scenario: name,
                     robots: n,

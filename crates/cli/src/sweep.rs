@@ -112,15 +112,38 @@ impl Progress {
     }
 }
 
+/// One run's summary as a JSON line, flushed so that it survives the sweep being stopped.
+fn write_run(
+    out: &Mutex<std::io::BufWriter<std::fs::File>>,
+    run: &RunSummary,
+) -> anyhow::Result<()> {
+    use std::io::Write;
+    let line = serde_json::to_string(run)?;
+    let mut out = out.lock().unwrap_or_else(|p| p.into_inner());
+    writeln!(out, "{line}")?;
+    out.flush()?;
+    Ok(())
+}
+
 /// Run seeds `base..base + n` of `scenario` on `jobs` threads; with `pin`, worker `k` and
-/// the robot threads of its runs share core `k`.
+/// the robot threads of its runs share core `k`. With `runs_out`, each run's summary is
+/// written there as one JSON line as soon as the run ends (in the order runs end), so a
+/// sweep stopped part way keeps what it finished.
 pub fn sweep(
     scenario: &Scenario,
     n: u64,
     jobs: Option<usize>,
     pin: bool,
+    runs_out: Option<&std::path::Path>,
 ) -> anyhow::Result<SweepReport> {
     let started = std::time::Instant::now();
+    let runs_out = runs_out
+        .map(|path| {
+            std::fs::File::create(path)
+                .map(|f| (path, Mutex::new(std::io::BufWriter::new(f))))
+                .map_err(|e| anyhow::anyhow!("--runs {}: {e}", path.display()))
+        })
+        .transpose()?;
     let jobs = jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |p| p.get()))
         .max(1);
@@ -132,6 +155,7 @@ pub fn sweep(
     std::thread::scope(|scope| {
         for worker in 0..jobs {
             let (next, results, errors, progress) = (&next, &results, &errors, &progress);
+            let runs_out = runs_out.as_ref();
             scope.spawn(move || {
                 if pin {
                     formation_sim::actor::pin_current_thread(worker);
@@ -144,7 +168,17 @@ pub fn sweep(
                     let mut s = scenario.clone();
                     s.seed = base + k;
                     match formation_sim::run(&s, &mut NoObserver) {
-                        Ok(r) => results.lock().unwrap_or_else(|p| p.into_inner()).push(r),
+                        Ok(r) => {
+                            if let Some((path, out)) = runs_out
+                                && let Err(e) = write_run(out, &r)
+                            {
+                                errors
+                                    .lock()
+                                    .unwrap_or_else(|p| p.into_inner())
+                                    .push(format!("--runs {}: {e}", path.display()));
+                            }
+                            results.lock().unwrap_or_else(|p| p.into_inner()).push(r)
+                        }
                         Err(e) => errors
                             .lock()
                             .unwrap_or_else(|p| p.into_inner())

@@ -1143,6 +1143,66 @@ mod memory {
     }
 }
 
+/// `sweep --runs FILE`: one JSON line per run, each the run's own summary, agreeing with
+/// the sweep's report.
+#[test]
+fn a_sweep_writes_each_runs_summary_as_a_json_line() {
+    let dir = temp_dir("sweep-runs");
+    let runs = dir.join("runs.jsonl");
+    let out = formation()
+        .args([
+            "sweep",
+            "defensive",
+            "--seed",
+            "5",
+            "--seeds",
+            "3",
+            "--steps",
+            "400",
+        ])
+        .args(["--json", "--runs"])
+        .arg(&runs)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let text = std::fs::read_to_string(&runs).unwrap();
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("each line is one JSON object"))
+        .collect();
+    let mut seeds: Vec<u64> = lines.iter().map(|r| r["seed"].as_u64().unwrap()).collect();
+    seeds.sort_unstable();
+    assert_eq!(seeds, [5, 6, 7]);
+    let converged = lines.iter().filter(|r| r["converged"] == true).count() as u64;
+    assert_eq!(Some(converged), report["converged"].as_u64());
+    // A file that cannot be written is refused before any run, naming the flag and path.
+    let bad = dir.join("no-such-dir").join("runs.jsonl");
+    let out = formation()
+        .args([
+            "sweep",
+            "defensive",
+            "--seeds",
+            "1",
+            "--steps",
+            "20",
+            "--runs",
+        ])
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("--runs") && stderr.contains("no-such-dir"),
+        "{stderr}"
+    );
+}
+
 mod pipes {
     use std::io::Read;
     use std::process::{Command, Stdio};
