@@ -233,6 +233,9 @@ pub struct Robot {
     jam: crate::jam::JamWatch,
     /// The last slot it had, kept fixed in the world by odometry (sparse formations).
     remembered: RememberedSlot,
+    /// The formation's pose it last fitted, carried along by its odometry and the
+    /// formation's motion while it sees no one under an order to move.
+    dead_reckoned: DeadReckonedPose,
     /// Where it last saw whom, and its search for a part of the team it lost (sparse
     /// formations).
     rejoin: crate::rejoin::Rejoin,
@@ -247,6 +250,8 @@ pub struct Robot {
     approach_motion: Motion,
     /// The side of the target's bearing its last detour around an obstacle took.
     detour_side: crate::detour::Side,
+    /// The way it slides along the obstacles in its way, while it closes on one.
+    obstacle_slide: Option<crate::law::obstacles::Slide>,
     /// The label-free fit's memory, for ticks when the radio has been silent too long to
     /// name anyone ([`crate::law::label_free`]).
     label_free: crate::law::label_free::LabelFree,
@@ -312,6 +317,7 @@ impl Robot {
                 .then(crate::law::frame::CommonFrame::default),
             jam: crate::jam::JamWatch::default(),
             remembered: RememberedSlot::default(),
+            dead_reckoned: DeadReckonedPose::default(),
             rejoin: crate::rejoin::Rejoin::default(),
             survivors: config
                 .survivors
@@ -320,6 +326,7 @@ impl Robot {
             target: crate::target::TargetEstimate::default(),
             approach_motion: Motion::default(),
             detour_side: crate::detour::Side::default(),
+            obstacle_slide: None,
             label_free: crate::law::label_free::LabelFree::default(),
             last_heard_tick: None,
             config,
@@ -506,6 +513,43 @@ impl Controller for Robot {
     }
 }
 
+/// The formation's pose a robot last fitted, dead-reckoned while it fits none under an
+/// order to move: carried into each new body frame by its own odometry and moved by the
+/// formation's motion. A robot that an obstacle hides from every peer (a pocket between
+/// two) would otherwise stop where it is while its formation went on without it
+/// (`assault` seed 6); while it names no one, it drives on to its vertex of the
+/// predicted pose, which keeps it with the formation until it sees the others again. Forgotten after [`SLOT_MEMORY_TICKS`] or
+/// when the formation holds still.
+#[derive(Debug, Clone, Default)]
+struct DeadReckonedPose {
+    pose: Option<FormationPose>,
+    age: u32,
+}
+
+impl DeadReckonedPose {
+    /// The pose to steer by when `fitted` is None (None when it has none, or when
+    /// `fitted` is Some: then it is remembered).
+    fn update(
+        &mut self,
+        fitted: Option<FormationPose>,
+        ego: EgoMotion,
+        motion: Motion,
+        dt: f64,
+    ) -> Option<FormationPose> {
+        if let Some(pose) = fitted {
+            self.pose = Some(pose);
+            self.age = 0;
+            return None;
+        }
+        self.age = self.age.saturating_add(1);
+        self.pose = self
+            .pose
+            .filter(|_| self.age <= SLOT_MEMORY_TICKS && !motion.is_still())
+            .map(|pose| pose.predicted(ego, motion, dt));
+        self.pose
+    }
+}
+
 impl Robot {
     /// [`Controller::step`], calling `probe` as each [`Stage`] ends (`Radio` twice: the
     /// inbox at the start, the report at the end). The output does not depend on the probe.
@@ -619,10 +663,23 @@ impl Robot {
                 (None, Some(_)) => {}
             }
         }
+        // Under an order to move, a robot that names no one steers by the formation it
+        // last fitted, dead-reckoned (see `DeadReckonedPose`); reports and the target
+        // keep the fitted pose only.
+        let fitted_pose = pose;
+        let predicted = self
+            .dead_reckoned
+            .update(pose, input.odometry, motion, self.config.period_s)
+            .filter(|_| neighbours.is_empty());
+        let (slot, pose) = match predicted {
+            Some(p) => (Some(p.vertex_in_body(my_vertex)), Some(p)),
+            None => (slot, pose),
+        };
         // A robot on a sparse formation that has lost sight of every named robot keeps
         // going to the slot it last had (see `RememberedSlot`); others creep to break a
         // symmetric start.
-        let lost = neighbours.is_empty() && !(self.frame.is_some() && slot.is_some());
+        let lost = neighbours.is_empty()
+            && !(slot.is_some() && (self.frame.is_some() || predicted.is_some()));
         let seen: Vec<_> = detections.iter().map(|d| d.centre_in_body).collect();
         // Names none and hears no one: hold the shape without names.
         let label_free = if lost && aligned && !seen.is_empty() && self.radio_silent(input.tick) {
@@ -715,7 +772,15 @@ impl Robot {
                 v = escape;
             }
         }
-        let (v, unnamed) = self.keep_clear(v, &detections, &identities, &obstacle_returns);
+        let mut obstacle_slide = self.obstacle_slide;
+        let (v, unnamed) = self.keep_clear(
+            v,
+            &detections,
+            &identities,
+            &obstacle_returns,
+            &mut obstacle_slide,
+        );
+        self.obstacle_slide = obstacle_slide;
         let command = if lost && unnamed == 0 && search.is_none() {
             DriveCommand::STOP
         } else {
@@ -738,7 +803,7 @@ impl Robot {
             &detections,
             &identities,
             input.turret_in_body,
-            pose.as_ref(),
+            fitted_pose.as_ref(),
             obstacles_ahead,
         );
         probe(Stage::Radio);
@@ -750,7 +815,7 @@ impl Robot {
             identities,
             broadcast,
             survivors: survivors_changed,
-            formation_pose: pose,
+            formation_pose: fitted_pose,
         }
     }
 }
@@ -861,6 +926,7 @@ impl Robot {
         detections: &[Detection],
         identities: &[Option<RobotId>],
         obstacle_returns: &[nalgebra::Vector2<f64>],
+        obstacle_slide: &mut Option<crate::law::obstacles::Slide>,
     ) -> (nalgebra::Vector2<f64>, usize) {
         let params = &self.config.law_params;
         let unnamed: Vec<NeighbourView> = detections
@@ -883,8 +949,15 @@ impl Robot {
         }
         v += crate::law::repulsion(&unnamed, params.repulsion_distance, gain);
         let obstacles = crate::law::obstacles::nearest_per_obstacle(obstacle_returns);
-        if !obstacles.is_empty() && self.config.law.filters_collisions() {
-            v = crate::law::obstacles::avoid(v, &obstacles, params.obstacle_distance);
+        if obstacles.is_empty() || !self.config.law.filters_collisions() {
+            *obstacle_slide = None;
+        } else {
+            v = crate::law::obstacles::avoid(
+                v,
+                &obstacles,
+                params.obstacle_distance,
+                obstacle_slide,
+            );
         }
         (v, unnamed.len())
     }

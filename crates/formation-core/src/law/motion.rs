@@ -20,6 +20,8 @@
 
 use nalgebra::Vector2;
 
+use crate::association::EgoMotion;
+
 /// The formation's pose as one robot estimates it, in its body frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -53,6 +55,19 @@ impl FormationPose {
     /// The formation's forward axis (its shape's +y) in the body frame, unit length.
     pub fn forward_in_body(&self) -> Vector2<f64> {
         rotate(self.rotation, Vector2::new(0.0, 1.0))
+    }
+
+    /// Where this pose stands a tick of `dt` s later, the formation having moved with
+    /// `motion` and the robot by `ego` (its odometry over that tick), in the new body
+    /// frame: dead reckoning of the formation by one robot that has lost sight of it.
+    pub fn predicted(&self, ego: EgoMotion, motion: Motion, dt: f64) -> FormationPose {
+        let centre = self.centre_in_body + motion.advance * dt * self.forward_in_body();
+        let (c, s) = self.rotation;
+        let angle = s.atan2(c) + motion.turn_rate * dt - ego.rotation;
+        FormationPose {
+            rotation: (angle.cos(), angle.sin()),
+            centre_in_body: ego.apply(centre),
+        }
     }
 }
 
@@ -174,6 +189,45 @@ pub(crate) fn rotate((c, s): (f64, f64), q: Vector2<f64>) -> Vector2<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_predicted_pose_follows_the_formations_motion_in_the_robots_moving_frame() {
+        // The formation 10 m ahead, facing the body's +x (forward axis +y turned by -90°).
+        let pose = FormationPose {
+            rotation: (0.0, -1.0),
+            centre_in_body: Vector2::new(10.0, 0.0),
+        };
+        // It advances 1 m/s for 1 s while the robot stands still: 11 m ahead.
+        let still = EgoMotion::default();
+        let advancing = Motion {
+            advance: 1.0,
+            turn_rate: 0.0,
+        };
+        let p = pose.predicted(still, advancing, 1.0);
+        assert!((p.centre_in_body - Vector2::new(11.0, 0.0)).norm() < 1e-12);
+        // The robot drives 1 m forward and turns 90° left: the centre, 10 m ahead in
+        // the old frame, stands 10 m to its right, and the forward axis is the new -y.
+        let ego = EgoMotion {
+            translation: Vector2::new(1.0, 0.0),
+            rotation: std::f64::consts::FRAC_PI_2,
+        };
+        let p = pose.predicted(ego, advancing, 1.0);
+        assert!(
+            (p.centre_in_body - Vector2::new(0.0, -10.0)).norm() < 1e-12,
+            "{p:?}"
+        );
+        assert!((p.forward_in_body() - Vector2::new(0.0, -1.0)).norm() < 1e-12);
+        // A turn of the formation turns its axes.
+        let turning = Motion {
+            advance: 0.0,
+            turn_rate: std::f64::consts::FRAC_PI_2,
+        };
+        let p = pose.predicted(still, turning, 1.0);
+        assert!(
+            (p.forward_in_body() - Vector2::new(0.0, 1.0)).norm() < 1e-12,
+            "{p:?}"
+        );
+    }
 
     #[test]
     fn a_robot_ahead_of_the_centre_moves_forward_and_sideways_in_a_turn() {
