@@ -245,3 +245,33 @@ fn the_formation_steers_around_obstacles_on_its_straight_path_as_one_body() {
     assert!(m.carried_out, "{m:?}");
     assert!(m.max_error_rel_p99 < 0.02, "{m:?}");
 }
+
+/// Seed 4 of `assault`: a tank met a cylinder with its velocity 45° off the surface's
+/// normal, and the safety layer gave the closing part back turned to the right, against
+/// the part that slid along it: the two cancelled, the tank stood at the cylinder for
+/// good and the others went on (the run ended 10.7 S out of shape, 47 m from the
+/// target). Sliding the way the rest of the velocity goes, kept from tick to tick, it
+/// passes, and the team ends together in its shape, near the target (it is still
+/// closing on the stand-off point when the run ends).
+#[test]
+fn a_tank_meeting_an_obstacle_at_an_angle_slides_around_it_and_stays_with_its_team() {
+    let r = run_file("scenarios/assault.toml", 4);
+    let m = r.motion.expect("the team was ordered to move");
+    println!("{m:?}, final error {} S", r.final_max_error_rel);
+    assert_eq!(r.contacts, 0);
+    assert!(r.converged, "final error {} S", r.final_max_error_rel);
+    assert!(m.target_distance_m.is_some_and(|d| d < 35.0), "{m:?}");
+}
+
+/// Seed 10 of `assault`: a box and a cylinder stand on the line of sight from where the
+/// team forms to the target, so no robot sees it (by ground truth, every tank's line to
+/// it crosses both). A team that knew of no target held still for good; searching, it
+/// finds the target and reaches it.
+#[test]
+fn a_team_that_cannot_see_the_target_from_where_it_formed_searches_and_reaches_it() {
+    let r = run_file("scenarios/assault.toml", 10);
+    let m = r.motion.expect("the team was ordered to move");
+    println!("{m:?}");
+    assert_eq!(r.contacts, 0);
+    assert!(m.carried_out, "{m:?}");
+}

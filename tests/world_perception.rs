@@ -29,7 +29,11 @@ fn ray_circle(c: Vector2<f64>, r: f64, angle: f64) -> Option<f64> {
 
 /// A full-circle scan of `shapes` (360 beams, 40 m), `noise(k)` added to beam k.
 fn scan_of(shapes: &[Shape], noise: impl Fn(usize) -> f64) -> LidarScan {
-    let beams = 360;
+    scan_with_beams(shapes, 360, noise)
+}
+
+/// [`scan_of`] with `beams` beams.
+fn scan_with_beams(shapes: &[Shape], beams: usize, noise: impl Fn(usize) -> f64) -> LidarScan {
     let increment = TAU / beams as f64;
     let angle_min = -PI;
     let ranges = (0..beams)
@@ -422,4 +426,73 @@ fn the_lidar_sees_a_cylinder_and_perceive_calls_it_an_obstacle() {
     assert!(seen.hulls.is_empty(), "{:?}", seen.hulls);
     assert!(seen.target.is_none());
     assert!(!seen.obstacles.is_empty());
+}
+
+/// Uniform noise in ±3 cm for beam `k`, drawn from `seed` (a hash: no RNG state).
+fn hashed_noise(seed: u64) -> impl Fn(usize) -> f64 {
+    move |k| {
+        let h = (k as u64 ^ seed.wrapping_mul(0x9e37_79b9_7f4a_7c15))
+            .wrapping_mul(0x2545_f491_4f6c_dd1d);
+        ((h >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.06
+    }
+}
+
+/// A sliver of a larger cylinder seen between two nearer panels (under a metre of arc:
+/// a circle of the target's radius fits it within the noise) is not taken for the
+/// target, while the target half hidden by a panel (more than its radius in view)
+/// still is. In `assault` such slivers of the obstacles were taken for the target
+/// hundreds of times a run, and a team that believed one stopped 130 m short of the
+/// real target (seed 13). Without the rule, 59 of these 400 scans gave a target.
+#[test]
+fn a_sliver_of_a_cylinder_between_nearer_panels_is_not_the_target() {
+    let params = PerceptionParams {
+        target_radius: Some(2.5),
+        ..PerceptionParams::default()
+    };
+    let panel = |y_from: f64, y_to: f64| {
+        Shape::Rect(Hull {
+            centre: Vector2::new(8.0, 0.5 * (y_from + y_to)),
+            yaw: PI / 2.0,
+            length: y_to - y_from,
+            width: 0.5,
+        })
+    };
+    // Cylinders of radius 3–4.5 m whose face is 15.5 m away, seen through a gap from
+    // bearing −0.4° to 2.1°–5°: 5 to 10 returns of 720 beams near the face.
+    for radius in [3.0, 3.5, 4.0, 4.5] {
+        for open in [0.3, 0.4, 0.5, 0.6, 0.7] {
+            for seed in 0..20 {
+                let cylinder = Shape::Circle(Vector2::new(15.5 + radius, 0.0), radius);
+                let shapes = [panel(-8.0, -0.05), panel(open, 8.0), cylinder];
+                let scan = scan_with_beams(&shapes, 720, hashed_noise(seed));
+                let seen = perceive(&scan, &params);
+                assert!(
+                    seen.target.is_none(),
+                    "radius {radius}, gap to {open} m, noise {seed}: {:?}",
+                    seen.target
+                );
+            }
+        }
+    }
+    // The target (radius 2.5) at 20 m, bearing 5.5°, behind a panel that hides the
+    // bearings up to 3.4°: its left 4 m in view.
+    let centre = polar(20.0, 5.5f64.to_radians());
+    let panel_at_10 = Shape::Rect(Hull {
+        centre: Vector2::new(10.0, -3.4),
+        yaw: PI / 2.0,
+        length: 8.0,
+        width: 0.5,
+    });
+    for seed in 0..20 {
+        let scan = scan_with_beams(
+            &[panel_at_10, Shape::Circle(centre, 2.5)],
+            720,
+            hashed_noise(seed),
+        );
+        let seen = perceive(&scan, &params).target.expect("the target");
+        assert!(
+            (seen.centre_in_body - centre).norm() < TARGET_CENTRE_TOLERANCE_M,
+            "{seen:?}"
+        );
+    }
 }

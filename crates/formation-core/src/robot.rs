@@ -619,7 +619,7 @@ impl Robot {
         // The obstacles it sees ahead of the formation, radioed (advancing on a target).
         let mut obstacles_ahead = Vec::new();
         if let Some(order) = self.config.approach {
-            // Without a fit this tick, the last motion stands; without a target, hold.
+            // Without a fit this tick, the last motion stands; without a target, search.
             match (pose, self.target.in_body()) {
                 (Some(p), Some(t)) => {
                     let own = crate::detour::discs(&obstacle_returns, input.scan.angle_increment);
@@ -659,7 +659,7 @@ impl Robot {
                         heading,
                     );
                 }
-                (_, None) => self.approach_motion = Motion::default(),
+                (_, None) => self.approach_motion = crate::target::search(&order),
                 (None, Some(_)) => {}
             }
         }

@@ -47,8 +47,11 @@ pub struct TargetReport {
     pub velocity_in_formation: Option<[f64; 2]>,
 }
 
-/// Ticks an estimate is kept without news (10 s at 20 Hz).
-pub const TARGET_MEMORY_TICKS: u32 = 200;
+/// Ticks an estimate is kept without news (180 s at 20 Hz). Long: in a field of
+/// obstacles the target can stay hidden from every robot for a minute, and a team that
+/// forgot it would stop where it stood, out of sight of it for good (with a memory of
+/// 10 s, 9 of 100 `assault` runs ended so, in good shape and 130 m short).
+pub const TARGET_MEMORY_TICKS: u32 = 3600;
 
 /// One robot's estimate of the target.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -250,6 +253,24 @@ pub struct ApproachOrder {
     pub stand_off: f64,
     /// Largest advance speed, m/s.
     pub speed: f64,
+}
+
+/// Radius of the circle the formation drives while no robot knows where the target is,
+/// m (see [`search`]).
+pub const SEARCH_RADIUS: f64 = 20.0;
+
+/// The motion under an order to advance on a target that no robot knows of: a circle
+/// of [`SEARCH_RADIUS`] to the left at half the order's speed, until one sees the
+/// target and radios it. Every robot that knows nothing asks for the same motion. Why
+/// move at all: in a field of obstacles the target can be hidden from every robot where
+/// the team formed (by ground truth, in 9 of 100 `assault` runs the team never saw it
+/// and stood still for good); a few tens of metres aside, the line of sight opens.
+pub fn search(order: &ApproachOrder) -> Motion {
+    let advance = 0.5 * order.speed;
+    Motion {
+        advance,
+        turn_rate: advance / SEARCH_RADIUS,
+    }
 }
 
 /// Turn rate per radian of the target's bearing off the formation's forward axis, 1/s.

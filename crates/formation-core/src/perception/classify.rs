@@ -81,10 +81,15 @@ pub fn perceive(scan: &LidarScan, params: &PerceptionParams) -> Perceived {
             .and_then(|(d, _)| rectilinear_residual(&ordered, params).map(|rms| (d, rms)))
             .filter(|(_, rms)| *rms <= params.fit_tolerance)
             .filter(|(_, rms)| !curved(&ordered, *rms, params))
-            .filter(|_| wide_enough(&ordered, scan, params));
-        let target = params
-            .target_radius
-            .and_then(|r| target_fit(&ordered, r, spacing, params));
+            .filter(|_| wide_enough(&ordered, scan, params, params.hull_width));
+        let target = params.target_radius.and_then(|r| {
+            target_fit(&ordered, r, spacing, params).filter(|(centre, _)| {
+                // The circle's silhouette: the chord between its tangent points.
+                let d = centre.norm().max(r);
+                let silhouette = 2.0 * r * (1.0 - (r / d).powi(2)).sqrt();
+                span_across(&ordered) >= r && wide_enough(&ordered, scan, params, silhouette)
+            })
+        });
         match (hull, target) {
             (Some((_, hull_rms)), Some((c, rms))) if rms < 1.5 * hull_rms => {
                 keep_best(
@@ -110,12 +115,18 @@ pub fn perceive(scan: &LidarScan, params: &PerceptionParams) -> Perceived {
     out
 }
 
-/// Free space: a hull's silhouette is at least its width across the line of sight, so a
-/// segment that nothing nearer hides at either end (the beams just beyond its first and
-/// last returns, up to `max_missing_beams + 1` of them, see nothing nearer than its
-/// nearest return) must span that much, short by at most a beam spacing at each end and
-/// `fit_tolerance`. A thin wall or a small face seen whole is not a hull.
-fn wide_enough(points: &[Vector2<f64>], scan: &LidarScan, params: &PerceptionParams) -> bool {
+/// Free space: a hull's silhouette is at least its width across the line of sight (the
+/// target's, its diameter), so a segment that nothing nearer hides at either end (the
+/// beams just beyond its first and last returns, up to `max_missing_beams + 1` of them,
+/// see nothing nearer than its nearest return) must span `width`, short by at most a
+/// beam spacing at each end and `fit_tolerance`. A thin wall or a small face seen whole
+/// is not a hull; a short arc seen whole is no target (a piece of a larger cylinder).
+fn wide_enough(
+    points: &[Vector2<f64>],
+    scan: &LidarScan,
+    params: &PerceptionParams,
+    width: f64,
+) -> bool {
     let (Some(first), Some(last)) = (points.first(), points.last()) else {
         return true;
     };
@@ -145,12 +156,21 @@ fn wide_enough(points: &[Vector2<f64>], scan: &LidarScan, params: &PerceptionPar
     if hidden_beyond(beam_of(first), -1) || hidden_beyond(beam_of(last), 1) {
         return true;
     }
-    let m = points.iter().sum::<Vector2<f64>>();
-    let across = Vector2::new(-m.y, m.x) / m.norm().max(1e-12);
-    let span = (last - first).dot(&across).abs();
+    let span = span_across(points);
     let spacing =
         beam_spacing(points, scan.angle_increment) * (1 + params.max_missing_beams) as f64;
-    span + 2.0 * spacing >= params.hull_width - params.fit_tolerance
+    span + 2.0 * spacing >= width - params.fit_tolerance
+}
+
+/// How far a segment's first and last returns (bearing order) lie apart across the line
+/// of sight to its mean, m.
+fn span_across(points: &[Vector2<f64>]) -> f64 {
+    let (Some(first), Some(last)) = (points.first(), points.last()) else {
+        return 0.0;
+    };
+    let m = points.iter().sum::<Vector2<f64>>();
+    let across = Vector2::new(-m.y, m.x) / m.norm().max(1e-12);
+    (last - first).dot(&across).abs()
 }
 
 /// A segment's returns sorted by bearing about the segment's own mean bearing (the
