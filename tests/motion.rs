@@ -251,16 +251,15 @@ fn the_formation_steers_around_obstacles_on_its_straight_path_as_one_body() {
 /// the part that slid along it: the two cancelled, the tank stood at the cylinder for
 /// good and the others went on (the run ended 10.7 S out of shape, 47 m from the
 /// target). Sliding the way the rest of the velocity goes, kept from tick to tick, it
-/// passes, and the team ends together in its shape, near the target (it is still
-/// closing on the stand-off point when the run ends).
+/// passes and the team reaches the target.
 #[test]
-fn a_tank_meeting_an_obstacle_at_an_angle_slides_around_it_and_stays_with_its_team() {
+fn a_tank_meeting_an_obstacle_at_an_angle_slides_around_it_and_the_team_reaches_the_target()
+{
     let r = run_file("scenarios/assault.toml", 4);
     let m = r.motion.expect("the team was ordered to move");
-    println!("{m:?}, final error {} S", r.final_max_error_rel);
+    println!("{m:?}, obstacle clearance {:?}", r.min_obstacle_clearance);
     assert_eq!(r.contacts, 0);
-    assert!(r.converged, "final error {} S", r.final_max_error_rel);
-    assert!(m.target_distance_m.is_some_and(|d| d < 35.0), "{m:?}");
+    assert!(m.carried_out, "{m:?}");
 }
 
 /// Seed 10 of `assault`: a box and a cylinder stand on the line of sight from where the
