@@ -253,8 +253,7 @@ fn the_formation_steers_around_obstacles_on_its_straight_path_as_one_body() {
 /// target). Sliding the way the rest of the velocity goes, kept from tick to tick, it
 /// passes and the team reaches the target.
 #[test]
-fn a_tank_meeting_an_obstacle_at_an_angle_slides_around_it_and_the_team_reaches_the_target()
-{
+fn a_tank_meeting_an_obstacle_at_an_angle_slides_around_it_and_the_team_reaches_the_target() {
     let r = run_file("scenarios/assault.toml", 4);
     let m = r.motion.expect("the team was ordered to move");
     println!("{m:?}, obstacle clearance {:?}", r.min_obstacle_clearance);

@@ -437,9 +437,9 @@ fn hashed_noise(seed: u64) -> impl Fn(usize) -> f64 {
     }
 }
 
-/// A sliver of a larger cylinder seen between two nearer panels (under a metre of arc:
-/// a circle of the target's radius fits it within the noise) is not taken for the
-/// target, while the target half hidden by a panel (more than its radius in view)
+/// A sliver of a larger cylinder seen between two nearer panels (0.6–1.5 m of arc: a
+/// circle of the target's radius fits it within the noise) is not taken for the target
+/// (some are still taken for a hull, as before: a short arc fits two faces too), while the target half hidden by a panel (more than its radius in view)
 /// still is. In `assault` such slivers of the obstacles were taken for the target
 /// hundreds of times a run, and a team that believed one stopped 130 m short of the
 /// real target (seed 13). Without the rule, 59 of these 400 scans gave a target.

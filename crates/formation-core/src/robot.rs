@@ -619,7 +619,8 @@ impl Robot {
         // The obstacles it sees ahead of the formation, radioed (advancing on a target).
         let mut obstacles_ahead = Vec::new();
         if let Some(order) = self.config.approach {
-            // Without a fit this tick, the last motion stands; without a target, search.
+            // Without a fit this tick, the last motion stands (the peers' reports cannot
+            // be read); with one but no target known, search.
             match (pose, self.target.in_body()) {
                 (Some(p), Some(t)) => {
                     let own = crate::detour::discs(&obstacle_returns, input.scan.angle_increment);
@@ -659,8 +660,8 @@ impl Robot {
                         heading,
                     );
                 }
-                (_, None) => self.approach_motion = crate::target::search(&order),
-                (None, Some(_)) => {}
+                (Some(_), None) => self.approach_motion = crate::target::search(&order),
+                (None, _) => {}
             }
         }
         // Under an order to move, a robot that names no one steers by the formation it

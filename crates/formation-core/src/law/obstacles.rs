@@ -46,9 +46,10 @@ pub fn nearest_per_obstacle(returns_in_body: &[Vector2<f64>]) -> Vec<Vector2<f64
 /// Which way a robot slides along the obstacles in its way, kept from tick to tick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Slide {
-    /// Clockwise seen from above: the obstacle on the robot's left.
+    /// To the right of the direction to the obstacle: the obstacle on the robot's left,
+    /// passed counter-clockwise seen from above.
     Right,
-    /// Counter-clockwise: the obstacle on its right.
+    /// To the left of it: the obstacle on its right, passed clockwise.
     Left,
 }
 

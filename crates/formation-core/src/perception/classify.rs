@@ -18,6 +18,12 @@
 //! - **obstacle**: every other return, single returns included (a wall seen at a grazing
 //!   angle breaks into sparse returns, and the safety barrier needs them all).
 //!
+//! The target's circle is taken only for a segment of which enough is in view: at least
+//! the target's radius across the line of sight (short by at most two beam spacings),
+//! and, when nothing nearer hides either end, the circle's whole silhouette (the chord
+//! between its tangent points, measured as a hull's width is). A short piece
+//! of a larger cylinder seen past a nearer obstacle fits any circle; it is an obstacle.
+//!
 //! A segment that passes both the target and the hull test is the target unless the
 //! hull faces fit it clearly better (the circle's residual over 1.5 × theirs): the
 //! target's test is the stricter (a known radius, checked against the arc's own), and
@@ -82,29 +88,41 @@ pub fn perceive(scan: &LidarScan, params: &PerceptionParams) -> Perceived {
             .filter(|(_, rms)| *rms <= params.fit_tolerance)
             .filter(|(_, rms)| !curved(&ordered, *rms, params))
             .filter(|_| wide_enough(&ordered, scan, params, params.hull_width));
+        // The target's circle, and whether enough of the segment is in view to be the
+        // target rather than a piece of a larger cylinder.
         let target = params.target_radius.and_then(|r| {
-            target_fit(&ordered, r, spacing, params).filter(|(centre, _)| {
+            target_fit(&ordered, r, spacing, params).map(|(centre, rms)| {
                 // The circle's silhouette: the chord between its tangent points.
                 let d = centre.norm().max(r);
                 let silhouette = 2.0 * r * (1.0 - (r / d).powi(2)).sqrt();
-                span_across(&ordered) >= r && wide_enough(&ordered, scan, params, silhouette)
+                let in_view = span_across(&ordered) + 2.0 * spacing >= r
+                    && wide_enough(&ordered, scan, params, silhouette);
+                (centre, rms, in_view)
             })
         });
         match (hull, target) {
-            (Some((_, hull_rms)), Some((c, rms))) if rms < 1.5 * hull_rms => {
-                keep_best(
-                    &mut best_target,
-                    sighting(c, rms, &points_in_sensor, params),
-                );
+            (Some((_, hull_rms)), Some((c, rms, in_view))) if rms < 1.5 * hull_rms => {
+                if in_view {
+                    keep_best(
+                        &mut best_target,
+                        sighting(c, rms, &points_in_sensor, params),
+                    );
+                } else {
+                    out.obstacles.extend(
+                        points_in_sensor
+                            .iter()
+                            .map(|p| params.mount.body_from_sensor(*p)),
+                    );
+                }
             }
             (Some((d, _)), _) => out.hulls.push(d),
-            (None, Some((c, rms))) => {
+            (None, Some((c, rms, true))) => {
                 keep_best(
                     &mut best_target,
                     sighting(c, rms, &points_in_sensor, params),
                 );
             }
-            (None, None) => out.obstacles.extend(
+            (None, _) => out.obstacles.extend(
                 points_in_sensor
                     .iter()
                     .map(|p| params.mount.body_from_sensor(*p)),
@@ -116,7 +134,7 @@ pub fn perceive(scan: &LidarScan, params: &PerceptionParams) -> Perceived {
 }
 
 /// Free space: a hull's silhouette is at least its width across the line of sight (the
-/// target's, its diameter), so a segment that nothing nearer hides at either end (the
+/// target's, the chord between its tangent points), so a segment that nothing nearer hides at either end (the
 /// beams just beyond its first and last returns, up to `max_missing_beams + 1` of them,
 /// see nothing nearer than its nearest return) must span `width`, short by at most a
 /// beam spacing at each end and `fit_tolerance`. A thin wall or a small face seen whole
