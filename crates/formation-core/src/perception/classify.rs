@@ -19,10 +19,12 @@
 //!   angle breaks into sparse returns, and the safety barrier needs them all).
 //!
 //! The target's circle is taken only for a segment of which enough is in view: at least
-//! the target's radius across the line of sight (short by at most two beam spacings),
-//! and, when nothing nearer hides either end, the circle's whole silhouette (the chord
-//! between its tangent points, measured as a hull's width is). A short piece
-//! of a larger cylinder seen past a nearer obstacle fits any circle; it is an obstacle.
+//! the target's radius across the line of sight, and, when nothing nearer hides either
+//! end, the circle's whole silhouette (the chord between its tangent points, measured as
+//! a hull's width is). A short piece of a larger cylinder seen past a nearer obstacle
+//! fits any circle; it is an obstacle. (Allowing the radius two beam spacings, so that a
+//! far target seen with three returns is not missed when one drops out, let such pieces
+//! through at range: in `assault`, seeds 0, 13 and 67 then stopped short on them.)
 //!
 //! A segment that passes both the target and the hull test is the target unless the
 //! hull faces fit it clearly better (the circle's residual over 1.5 × theirs): the
@@ -95,8 +97,8 @@ pub fn perceive(scan: &LidarScan, params: &PerceptionParams) -> Perceived {
                 // The circle's silhouette: the chord between its tangent points.
                 let d = centre.norm().max(r);
                 let silhouette = 2.0 * r * (1.0 - (r / d).powi(2)).sqrt();
-                let in_view = span_across(&ordered) + 2.0 * spacing >= r
-                    && wide_enough(&ordered, scan, params, silhouette);
+                let in_view =
+                    span_across(&ordered) >= r && wide_enough(&ordered, scan, params, silhouette);
                 (centre, rms, in_view)
             })
         });
