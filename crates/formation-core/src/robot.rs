@@ -518,8 +518,8 @@ impl Controller for Robot {
 /// formation's motion. A robot that an obstacle hides from every peer (a pocket between
 /// two) would otherwise stop where it is while its formation went on without it
 /// (`assault` seed 6); while it names no one, it drives on to its vertex of the
-/// predicted pose, which keeps it with the formation until it sees the others again. Forgotten after [`SLOT_MEMORY_TICKS`] or
-/// when the formation holds still.
+/// predicted pose, which keeps it with the formation until it sees the others again.
+/// Forgotten after [`SLOT_MEMORY_TICKS`] or when the formation holds still.
 #[derive(Debug, Clone, Default)]
 struct DeadReckonedPose {
     pose: Option<FormationPose>,
