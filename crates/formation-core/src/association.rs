@@ -543,13 +543,22 @@ impl Signature {
         }
         others.sort_by(nearer);
         // Seen from p_k, a point is hidden by any nearer hull close to its line of sight.
-        let blockers: Vec<Vector2<f64>> = others.iter().copied().chain([-p_k]).collect();
+        // A blocker of u has |w|² = along² + off² < |u|² + r² (along < |u|, off < r), so
+        // only the nearest others need a look (they are sorted by distance); the bound
+        // is padded so that rounding cannot leave out one the exact test would take.
+        let me = -p_k;
         let hidden = |u: &Vector2<f64>| {
             let (len, dir) = (u.norm(), u / u.norm().max(1e-12));
-            blockers.iter().any(|w| {
+            let reach2 = (len + occlusion_radius).powi(2) + 1.0;
+            let hides = |w: &Vector2<f64>| {
                 let along = w.dot(&dir);
                 along > 0.0 && along < len && (w - along * dir).norm() < occlusion_radius
-            })
+            };
+            others
+                .iter()
+                .take_while(|w| w.norm_squared() < reach2)
+                .chain([&me])
+                .any(hides)
         };
         let others: Vec<Vector2<f64>> = others
             .iter()
@@ -645,6 +654,7 @@ impl Signature {
             unmatched: self.others.len(),
             rotation: None,
         };
+        let mut rotated_points = Vec::with_capacity(points.len());
         for (a, r_a) in points.iter().enumerate() {
             let candidate_edge_error = (r_a.norm() - self.edge).abs();
             if candidate_edge_error > tolerance {
@@ -654,13 +664,18 @@ impl Signature {
             // Rotation taking the peer's frame to mine: dir ↦ me_dir.
             let (c, s) = (dir.dot(&me_dir), dir.perp(&me_dir));
             let rotated = |r: &Vector2<f64>| Vector2::new(c * r.x - s * r.y, s * r.x + c * r.y);
+            // Rotated once per placement, not once per point of mine; the nearest is
+            // found on squared distances (√ is monotonic: the same value, one root).
+            rotated_points.clear();
+            rotated_points.extend(points.iter().map(rotated));
             let (mean, unmatched) = score(&mut self.others.iter().map(|u| {
-                points
+                rotated_points
                     .iter()
                     .enumerate()
                     .filter(|&(b, _)| b != a)
-                    .map(|(_, r)| (rotated(r) - u).norm())
+                    .map(|(_, r)| (r - u).norm_squared())
                     .fold(f64::INFINITY, f64::min)
+                    .sqrt()
             }));
             let cost = candidate_edge_error + mean;
             if cost < best.cost {
