@@ -7,6 +7,9 @@
 //!
 //! `cargo run --release -p formation-tests --example obstacle_trace -- scenarios/assault.toml 3 8000`
 //! (scenario file, seed, steps). `TRACE_EVERY_TICKS=20` prints every second instead.
+//! `TRACE_ROBOTS=1` adds a line per robot: where the formation it fitted stands and
+//! where the target it radios is (both turned into the world frame by ground truth),
+//! whom it names and its drive command: a team stopped short shows there why.
 
 use formation_core::nalgebra::Rotation2;
 use formation_sim::{
@@ -33,6 +36,8 @@ struct Window {
 
 struct Trace {
     every_ticks: u64,
+    /// Print each robot's view too (`TRACE_ROBOTS=1`).
+    robots: bool,
     window: Window,
     total: Window,
 }
@@ -89,7 +94,38 @@ impl Observer for Trace {
                 w.named_tanks,
                 w.wrong_names
             );
+            if self.robots {
+                print_robots(r);
+            }
         }
+    }
+}
+
+/// One line per robot: its fitted formation centre and radioed target in the world frame
+/// (against the true target), its names and its command.
+fn print_robots(r: &TickRecord<'_>) {
+    let world = |i: usize, p: formation_core::nalgebra::Vector2<f64>| {
+        let me = &r.poses[i];
+        me.position() + Rotation2::new(me.heading) * p
+    };
+    for (i, out) in r.outputs.iter().enumerate() {
+        let Some(out) = out else { continue };
+        let pose = out.formation_pose;
+        let centre = pose.map(|p| world(i, p.centre_in_body));
+        let target = pose.zip(out.broadcast.target).map(|(p, t)| {
+            let at = p.vertex_in_body(formation_core::nalgebra::Vector2::from(t.in_formation));
+            (world(i, at), t.age_ticks)
+        });
+        let xy = |v: formation_core::nalgebra::Vector2<f64>| format!("({:.1}, {:.1})", v.x, v.y);
+        println!(
+            "    robot {i}: formation centre {} target {} (true {}) names {:?} forward {:.2} m/s yaw {:.2} rad/s",
+            centre.map_or("-".to_owned(), xy),
+            target.map_or("-".to_owned(), |(t, age)| format!("{} age {age}", xy(t))),
+            r.target.map_or("-".to_owned(), xy),
+            out.identities,
+            out.command.forward,
+            out.command.yaw_rate
+        );
     }
 }
 
@@ -110,6 +146,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .and_then(|v| v.parse().ok())
             .filter(|&k| k > 0)
             .unwrap_or(100),
+        robots: std::env::var("TRACE_ROBOTS").is_ok_and(|v| v == "1"),
         window: Window::default(),
         total: Window::default(),
     };
