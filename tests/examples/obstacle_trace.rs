@@ -104,17 +104,16 @@ impl Observer for Trace {
 /// One line per robot: its fitted formation centre and radioed target in the world frame
 /// (against the true target), its names and its command.
 fn print_robots(r: &TickRecord<'_>) {
-    let world = |i: usize, p: formation_core::nalgebra::Vector2<f64>| {
-        let me = &r.poses[i];
-        me.position() + Rotation2::new(me.heading) * p
-    };
-    for (i, out) in r.outputs.iter().enumerate() {
+    for (i, (out, me)) in r.outputs.iter().zip(r.poses).enumerate() {
         let Some(out) = out else { continue };
+        let world = |p: formation_core::nalgebra::Vector2<f64>| {
+            me.position() + Rotation2::new(me.heading) * p
+        };
         let pose = out.formation_pose;
-        let centre = pose.map(|p| world(i, p.centre_in_body));
+        let centre = pose.map(|p| world(p.centre_in_body));
         let target = pose.zip(out.broadcast.target).map(|(p, t)| {
             let at = p.vertex_in_body(formation_core::nalgebra::Vector2::from(t.in_formation));
-            (world(i, at), t.age_ticks)
+            (world(at), t.age_ticks)
         });
         let xy = |v: formation_core::nalgebra::Vector2<f64>| format!("({:.1}, {:.1})", v.x, v.y);
         println!(

@@ -545,7 +545,10 @@ impl Signature {
         // Seen from p_k, a point is hidden by any nearer hull close to its line of sight.
         // A blocker of u has |w|² = along² + off² < |u|² + r² (along < |u|, off < r), so
         // only the nearest others need a look (they are sorted by distance); the bound
-        // is padded so that rounding cannot leave out one the exact test would take.
+        // is padded by 1 m² so that rounding cannot leave out one the exact test would
+        // take at any lidar range (the padding is absolute: it would not suffice at
+        // |u| near 10⁸ m), and detections are finite (perception drops the rest), so no
+        // NaN sorts first and ends the look early.
         let me = -p_k;
         let hidden = |u: &Vector2<f64>| {
             let (len, dir) = (u.norm(), u / u.norm().max(1e-12));
