@@ -11,7 +11,7 @@
 //! where the target it radios is (both turned into the world frame by ground truth),
 //! whom it names and its drive command: a team stopped short shows there why.
 
-use formation_core::nalgebra::Rotation2;
+use formation_core::nalgebra::{Rotation2, Vector2};
 use formation_sim::{
     run::{Observer, TickRecord, run},
     scenario_file::ScenarioFile,
@@ -106,16 +106,14 @@ impl Observer for Trace {
 fn print_robots(r: &TickRecord<'_>) {
     for (i, (out, me)) in r.outputs.iter().zip(r.poses).enumerate() {
         let Some(out) = out else { continue };
-        let world = |p: formation_core::nalgebra::Vector2<f64>| {
-            me.position() + Rotation2::new(me.heading) * p
-        };
+        let world = |p: Vector2<f64>| me.position() + Rotation2::new(me.heading) * p;
         let pose = out.formation_pose;
         let centre = pose.map(|p| world(p.centre_in_body));
         let target = pose.zip(out.broadcast.target).map(|(p, t)| {
-            let at = p.vertex_in_body(formation_core::nalgebra::Vector2::from(t.in_formation));
+            let at = p.to_body(Vector2::from(t.in_formation));
             (world(at), t.age_ticks)
         });
-        let xy = |v: formation_core::nalgebra::Vector2<f64>| format!("({:.1}, {:.1})", v.x, v.y);
+        let xy = |v: Vector2<f64>| format!("({:.1}, {:.1})", v.x, v.y);
         println!(
             "    robot {i}: formation centre {} target {} (true {}) names {:?} forward {:.2} m/s yaw {:.2} rad/s",
             centre.map_or("-".to_owned(), xy),
