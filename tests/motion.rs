@@ -273,3 +273,18 @@ fn a_team_that_cannot_see_the_target_from_where_it_formed_searches_and_reaches_i
     assert_eq!(r.contacts, 0);
     assert!(m.carried_out, "{m:?}");
 }
+
+/// Seed 840 of `assault_sparse`: a box came inside the formation, two tanks passed it on
+/// one side and two on the other, and each then named only its partner. One named
+/// neighbour fits no formation, and only a robot that named no one steered by the
+/// formation it last fitted, so all four stopped by the box for good, 98 m short of the
+/// target. Steering by the dead-reckoned formation whenever it fits none, the team
+/// passes the box, re-forms and reaches the target.
+#[test]
+fn a_team_split_by_an_obstacle_between_its_tanks_goes_on_and_reaches_the_target() {
+    let r = run_file("scenarios/variants/assault_sparse.toml", 840);
+    let m = r.motion.expect("the team was ordered to move");
+    println!("{m:?}, obstacle clearance {:?}", r.min_obstacle_clearance);
+    assert_eq!(r.contacts, 0);
+    assert!(m.carried_out, "{m:?}");
+}

@@ -517,8 +517,10 @@ impl Controller for Robot {
 /// order to move: carried into each new body frame by its own odometry and moved by the
 /// formation's motion. A robot that an obstacle hides from every peer (a pocket between
 /// two) would otherwise stop where it is while its formation went on without it
-/// (`assault` seed 6); while it names no one, it drives on to its vertex of the
-/// predicted pose, which keeps it with the formation until it sees the others again.
+/// (`assault` seed 6), and so would two that a box between them split from the other
+/// two (one named neighbour fits no formation: `assault_sparse` seeds 840 and 849); while
+/// it fits none, it drives on to its vertex of the predicted pose, which keeps it with
+/// the formation until it sees the others again.
 /// Forgotten after [`SLOT_MEMORY_TICKS`] or when the formation holds still.
 #[derive(Debug, Clone, Default)]
 struct DeadReckonedPose {
@@ -664,14 +666,13 @@ impl Robot {
                 (None, _) => {}
             }
         }
-        // Under an order to move, a robot that names no one steers by the formation it
-        // last fitted, dead-reckoned (see `DeadReckonedPose`); reports and the target
-        // keep the fitted pose only.
+        // Under an order to move, a robot that fits no formation this tick steers by the
+        // one it last fitted, dead-reckoned (see `DeadReckonedPose`); reports and the
+        // target keep the fitted pose only.
         let fitted_pose = pose;
-        let predicted = self
-            .dead_reckoned
-            .update(pose, input.odometry, motion, self.config.period_s)
-            .filter(|_| neighbours.is_empty());
+        let predicted =
+            self.dead_reckoned
+                .update(pose, input.odometry, motion, self.config.period_s);
         let (slot, pose) = match predicted {
             Some(p) => (Some(p.vertex_in_body(my_vertex)), Some(p)),
             None => (slot, pose),
