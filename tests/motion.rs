@@ -288,3 +288,20 @@ fn a_team_split_by_an_obstacle_between_its_tanks_goes_on_and_reaches_the_target(
     assert_eq!(r.contacts, 0);
     assert!(m.carried_out, "{m:?}");
 }
+
+/// Seed 203 of `assault_sparse`: one robot took a cylinder for the target once (at 3.3 s)
+/// and no robot saw the real one for minutes; the robots passed that remembered
+/// estimate around by radio, and a report kept from an earlier tick (the
+/// peer's newer ones lost) passed for younger than it was and was read through the
+/// formation's pose of the tick it was used, not of the tick it was sent; as the
+/// formation turned toward the target, the target turned with it, and the team chased it
+/// in circles for 190 s and ended 33 m short. Taking only the reports sent last tick,
+/// the remembered target stays where it was and the team reaches it.
+#[test]
+fn a_remembered_target_stays_put_while_the_formation_turns_toward_it() {
+    let r = run_file("scenarios/variants/assault_sparse.toml", 203);
+    let m = r.motion.expect("the team was ordered to move");
+    println!("{m:?}");
+    assert_eq!(r.contacts, 0);
+    assert!(m.carried_out, "{m:?}");
+}

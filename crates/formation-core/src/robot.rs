@@ -611,10 +611,22 @@ impl Robot {
             let pose = fit.map(|(at, r)| FormationPose::from_slot(r, at, my_vertex));
             (fit.map(|(at, _)| at), pose)
         };
+        // Only the reports heard this tick: a report kept from an earlier tick (the
+        // radio lost the peer's newer ones) would pass for younger than it is, by the
+        // ticks it was kept, and its position in the formation's frame would be read
+        // through today's pose; under a turning formation, robots then passed a
+        // remembered target around among themselves, and it turned with the formation
+        // (`assault_sparse` seed 203: the team chased it in circles for 190 s).
+        let fresh: Vec<&PeerReport> = self
+            .latest
+            .values()
+            .filter(|h| h.at_tick == input.tick)
+            .map(|h| &*h.report)
+            .collect();
         self.target.update(
             input.odometry,
             target_seen,
-            &reports,
+            &fresh,
             pose.as_ref(),
             self.config.period_s,
         );

@@ -134,7 +134,9 @@ impl TargetEstimate {
     /// One tick of `dt` s: carry the estimate along by my odometry, then take the
     /// youngest of it, my own sighting (`seen_in_body`) and the peers' reports (read
     /// through my fit `pose`; without a fit they cannot be read). The velocity likewise:
-    /// my own tracker's once settled, else the youngest radioed.
+    /// my own tracker's once settled, else the youngest radioed. `reports` must be the
+    /// ones sent last tick: each is taken as one tick older than it says, and its
+    /// position read through this tick's pose.
     pub fn update(
         &mut self,
         ego: EgoMotion,
