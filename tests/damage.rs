@@ -37,12 +37,13 @@ mod odometry {
         rotation: 0.02,
     };
 
-    /// The default odometry is the exact motion; with errors, the measured distance and
-    /// turn have the stated mean and spread (20 000 ticks: standard errors about 0.0004
-    /// on the distance ratio and 0.0001 rad on the turn), and the direction is kept.
+    /// Exact odometry (every field 0) is the true motion; with errors, the measured
+    /// distance and turn have the stated mean and spread (20 000 ticks: standard errors
+    /// about 0.0004 on the distance ratio and 0.0001 rad on the turn), and the direction
+    /// is kept.
     #[test]
     fn odometry_errors_have_the_stated_statistics() {
-        let mut exact = Odometer::new(&OdometrySpec::default(), stream(1, Purpose::Odometry(0)));
+        let mut exact = Odometer::new(&OdometrySpec::EXACT, stream(1, Purpose::Odometry(0)));
         assert_eq!(exact.measure(TRUTH, 0.05), TRUTH);
         let spec = noisy();
         let mut odo = Odometer::new(&spec, stream(1, Purpose::Odometry(0)));
@@ -77,6 +78,37 @@ mod odometry {
         assert_eq!(draw(3, 0), draw(3, 0));
         assert_ne!(draw(3, 0), draw(4, 0));
         assert_ne!(draw(3, 0), draw(3, 1));
+    }
+
+    /// A scenario gets odometry with errors unless it asks for exact odometry: the code's
+    /// default, every built-in scenario file, and a file that sets every field to 0.
+    #[test]
+    fn odometry_has_errors_unless_a_scenario_asks_for_exact() {
+        assert!(!OdometrySpec::default().is_exact());
+        assert!(!defensive(1).odometry.is_exact());
+        for name in [
+            "defensive",
+            "offensive",
+            "offensive1",
+            "patrol",
+            "damaged",
+            "jammed",
+            "grid",
+            "advance",
+        ] {
+            let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+            let text = std::fs::read_to_string(&path).unwrap();
+            let s = formation_sim::scenario_file::ScenarioFile::parse(&text, &path)
+                .and_then(|f| f.into_scenario(&path))
+                .unwrap();
+            assert_eq!(s.odometry, OdometrySpec::default(), "{name}");
+        }
+        let text = "[formation]\nbuiltin = \"defensive\"\n[odometry]\nscale_error = 0.0\ndistance_sigma = 0.0\nrotation_sigma = 0.0\nyaw_drift = 0.0\n";
+        let s = formation_sim::scenario_file::ScenarioFile::parse(text, "t.toml")
+            .and_then(|f| f.into_scenario("t.toml"))
+            .unwrap();
+        assert!(s.odometry.is_exact());
+        assert_eq!(s.odometry, OdometrySpec::EXACT);
     }
 
     /// A whole run with noisy odometry replays bit for bit and still forms the square.

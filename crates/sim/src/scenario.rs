@@ -262,8 +262,9 @@ impl Default for SurvivorSpec {
 }
 
 /// Wheel odometry errors, the same model for every robot (each with its own stream): see
-/// [`crate::odometry`]. The default is exact odometry (every field 0).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+/// [`crate::odometry`]. The default is a tracked vehicle's odometry with errors
+/// ([`OdometrySpec::default`]); every field 0 asks for exact odometry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OdometrySpec {
     /// Constant error of the distance travelled, as a fraction (0.01: reads 1% long);
@@ -282,7 +283,29 @@ pub struct OdometrySpec {
     pub yaw_drift: f64,
 }
 
+impl Default for OdometrySpec {
+    /// Tracks slip: the distance reads 2% long with 5% per-tick noise, the turn has 5%
+    /// per-tick noise and a gyro bias of 0.005 rad/s (about 17°/h, an uncalibrated MEMS
+    /// gyro): dead reckoning on it alone is off by 0.1 rad of heading after 20 s.
+    fn default() -> Self {
+        Self {
+            scale_error: 0.02,
+            distance_sigma: 0.05,
+            rotation_sigma: 0.05,
+            yaw_drift: 0.005,
+        }
+    }
+}
+
 impl OdometrySpec {
+    /// Exact odometry: the true change of the pose, nothing drawn.
+    pub const EXACT: OdometrySpec = OdometrySpec {
+        scale_error: 0.0,
+        distance_sigma: 0.0,
+        rotation_sigma: 0.0,
+        yaw_drift: 0.0,
+    };
+
     /// Whether the odometry is the exact ground-truth change (nothing drawn).
     pub fn is_exact(&self) -> bool {
         self.scale_error == 0.0
