@@ -29,6 +29,7 @@ mod odometry {
             distance_sigma: 0.05,
             rotation_sigma: 0.1,
             yaw_drift: 0.01,
+            ..OdometrySpec::EXACT
         }
     }
 
@@ -67,6 +68,53 @@ mod odometry {
         assert!((sd - 0.002).abs() < 1e-4, "turn σ {sd}");
     }
 
+    /// Each robot draws its own constant errors: over 4000 robots' odometers the
+    /// distance error and the gyro bias have the stated mean and spread (standard errors
+    /// about 0.0003 and 0.00003 rad/s), and a robot's measured distance and turn carry
+    /// its own (20 000 ticks of one robot).
+    #[test]
+    fn each_robot_has_its_own_constant_errors_with_the_stated_spread() {
+        let spec = OdometrySpec {
+            scale_error: 0.01,
+            scale_error_sigma: 0.02,
+            yaw_drift: 0.001,
+            yaw_drift_sigma: 0.002,
+            ..OdometrySpec::EXACT
+        };
+        let errors: Vec<(f64, f64)> = (0..4000)
+            .map(|robot| {
+                Odometer::new(&spec, stream(7, Purpose::Odometry(robot))).constant_errors()
+            })
+            .collect();
+        let (mean, sd) = mean_sd(&errors.iter().map(|e| e.0).collect::<Vec<_>>());
+        assert!((mean - 0.01).abs() < 0.0015, "scale mean {mean}");
+        assert!((sd - 0.02).abs() < 0.0015, "scale σ {sd}");
+        let (mean, sd) = mean_sd(&errors.iter().map(|e| e.1).collect::<Vec<_>>());
+        assert!((mean - 0.001).abs() < 0.00015, "bias mean {mean}");
+        assert!((sd - 0.002).abs() < 0.00015, "bias σ {sd}");
+
+        let spec = OdometrySpec {
+            distance_sigma: 0.05,
+            ..spec
+        };
+        let mut odo = Odometer::new(&spec, stream(7, Purpose::Odometry(3)));
+        let (scale, bias) = odo.constant_errors();
+        assert_ne!(scale, 0.01);
+        let samples: Vec<EgoMotion> = (0..20_000).map(|_| odo.measure(TRUTH, 0.05)).collect();
+        let ratio: Vec<f64> = samples
+            .iter()
+            .map(|m| m.translation.norm() / TRUTH.translation.norm())
+            .collect();
+        let (mean, _) = mean_sd(&ratio);
+        assert!(
+            (mean - (1.0 + scale)).abs() < 0.002,
+            "distance ratio mean {mean}, robot's scale {scale}"
+        );
+        for m in &samples {
+            assert!((m.rotation - (TRUTH.rotation + bias * 0.05)).abs() < 1e-15);
+        }
+    }
+
     /// The same seed gives the same odometry errors, another seed others; each robot has
     /// its own stream.
     #[test]
@@ -103,7 +151,7 @@ mod odometry {
                 .unwrap();
             assert_eq!(s.odometry, OdometrySpec::default(), "{name}");
         }
-        let text = "[formation]\nbuiltin = \"defensive\"\n[odometry]\nscale_error = 0.0\ndistance_sigma = 0.0\nrotation_sigma = 0.0\nyaw_drift = 0.0\n";
+        let text = "[formation]\nbuiltin = \"defensive\"\n[odometry]\nscale_error = 0.0\nscale_error_sigma = 0.0\ndistance_sigma = 0.0\nrotation_sigma = 0.0\nyaw_drift = 0.0\nyaw_drift_sigma = 0.0\n";
         let s = formation_sim::scenario_file::ScenarioFile::parse(text, "t.toml")
             .and_then(|f| f.into_scenario("t.toml"))
             .unwrap();

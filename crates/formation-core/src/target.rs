@@ -172,7 +172,8 @@ impl TargetEstimate {
         let carried = aged(self.velocity, |v| ego.turn(v));
         let settled = self.tracker.filter(|t| t.sightings >= TRACKER_SETTLE);
         self.velocity = match (settled, pose) {
-            (Some(t), _) => Some((t.velocity, 0)),
+            (Some(t), Some(pose)) => Some((mean_with_peers(t.velocity, reports, pose), 0)),
+            (Some(t), None) => Some((t.velocity, 0)),
             (None, Some(pose)) => youngest(carried, reports, |t| {
                 let v = finite(t.velocity_in_formation?)?;
                 Some(pose.vector_to_body(v))
@@ -207,6 +208,32 @@ impl TargetEstimate {
             }),
         })
     }
+}
+
+/// The mean of my own tracker's velocity (my body frame) and the velocities radioed by
+/// the peers that see the target themselves (read through my fit `pose`).
+///
+/// Each robot's tracker measures the target from its own moving frame, carried by its
+/// own odometry: a gyro bias `b` makes a still target at range `r` drift across that frame
+/// at `r · b` (0.2 m/s at 100 m for 0.002 rad/s), and each robot's bias is its own. The
+/// approach feeds that velocity forward into the formation's turn, so robots with
+/// different biases would turn the formation at different rates and bend it. Averaging
+/// over the robots that see the target (what they radio is their own average, so this is
+/// a consensus) brings their velocities, and the turns they command, together.
+fn mean_with_peers(
+    mine: Vector2<f64>,
+    reports: &[&PeerReport],
+    pose: &FormationPose,
+) -> Vector2<f64> {
+    let (sum, n) = reports
+        .iter()
+        .filter_map(|r| r.target)
+        .filter(|t| t.age_ticks == 0)
+        .filter_map(|t| finite(t.velocity_in_formation?))
+        .fold((mine, 1.0), |(sum, n), v| {
+            (sum + pose.vector_to_body(v), n + 1.0)
+        });
+    sum / n
 }
 
 /// An estimate carried one tick on (`carry`) and one tick older; forgotten after
@@ -505,6 +532,66 @@ mod tests {
                 assert!(worst_still < STILL_BELOW, "{worst_still}");
             }
         }
+    }
+
+    /// Three robots at rest with different gyro biases see a still target 100 m off:
+    /// each alone takes it for moving across its frame at about r · b; radioing and
+    /// averaging, they agree on its velocity within a third of that spread (the
+    /// consensus's fixed point, own sighting weighted as one peer: a quarter for three).
+    #[test]
+    fn robots_with_different_gyro_biases_agree_on_the_targets_velocity() {
+        let dt = 0.05;
+        let target = Vector2::new(10.0, 100.0);
+        let robots = [
+            (Vector2::new(-4.0, 0.0), 0.4, 0.002),
+            (Vector2::new(4.0, 0.0), -1.0, -0.002),
+            (Vector2::new(0.0, 6.0), 2.0, 0.0005),
+        ];
+        let body = |k: usize, p: Vector2<f64>| {
+            let (at, heading, _) = robots[k];
+            Rotation2::new(-heading) * (p - at)
+        };
+        let poses: Vec<_> = (0..3)
+            .map(|k| pose(0.1 - robots[k].1, body(k, Vector2::zeros())))
+            .collect();
+        let spread = |radio: bool| {
+            let mut e = [TargetEstimate::default(); 3];
+            let mut rng = 11u64;
+            for _ in 0..600 {
+                let sent: Vec<PeerReport> = (0..3)
+                    .map(|k| PeerReport {
+                        target: e[k].report(Some(&poses[k])),
+                        ..PeerReport::default()
+                    })
+                    .collect();
+                for k in 0..3 {
+                    let ego = EgoMotion {
+                        translation: Vector2::zeros(),
+                        rotation: robots[k].2 * dt,
+                    };
+                    let heard: Vec<&PeerReport> = if radio {
+                        (0..3).filter(|&j| j != k).map(|j| &sent[j]).collect()
+                    } else {
+                        Vec::new()
+                    };
+                    let seen = body(k, target)
+                        + Vector2::new(noise(&mut rng, 0.03), noise(&mut rng, 0.03));
+                    e[k].update(ego, Some(seen), &heard, Some(&poses[k]), dt);
+                }
+            }
+            // Each robot's velocity over the ground, in the world (its frame is still).
+            let v: Vec<_> = (0..3)
+                .map(|k| Rotation2::new(robots[k].1) * e[k].velocity_in_body().unwrap())
+                .collect();
+            (0..3)
+                .flat_map(|i| (0..3).map(move |j| (i, j)))
+                .map(|(i, j)| (v[i] - v[j]).norm())
+                .fold(0.0f64, f64::max)
+        };
+        let (alone, averaged) = (spread(false), spread(true));
+        // Biases 0.004 rad/s apart at 100 m: 0.4 m/s.
+        assert!(alone > 0.3, "alone {alone}");
+        assert!(averaged < alone / 3.0, "averaged {averaged}, alone {alone}");
     }
 
     /// A velocity radioed along the formation's axes lands, for a robot that does not

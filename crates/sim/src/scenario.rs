@@ -261,16 +261,21 @@ impl Default for SurvivorSpec {
     }
 }
 
-/// Wheel odometry errors, the same model for every robot (each with its own stream): see
-/// [`crate::odometry`]. The default is a tracked vehicle's odometry with errors
-/// ([`OdometrySpec::default`]); every field 0 asks for exact odometry.
+/// Wheel odometry errors, the same model for every robot, each robot with its own
+/// constant errors and its own stream: see [`crate::odometry`]. The default is a tracked
+/// vehicle's odometry with errors ([`OdometrySpec::default`]); every field 0 asks for
+/// exact odometry.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OdometrySpec {
-    /// Constant error of the distance travelled, as a fraction (0.01: reads 1% long);
-    /// |scale_error| < 0.5.
+    /// Constant error of the distance travelled, as a fraction (0.01: reads 1% long),
+    /// common to every robot; |scale_error| < 0.5.
     #[serde(deserialize_with = "crate::units::finite")]
     pub scale_error: f64,
+    /// Spread of each robot's own constant distance error around `scale_error`: σ of a
+    /// draw made once per robot, fraction.
+    #[serde(deserialize_with = "crate::units::non_negative")]
+    pub scale_error_sigma: f64,
     /// Per-tick Gaussian error of the distance travelled, σ as a fraction of that tick's
     /// distance.
     #[serde(deserialize_with = "crate::units::non_negative")]
@@ -278,21 +283,30 @@ pub struct OdometrySpec {
     /// Per-tick Gaussian error of the turn, σ as a fraction of that tick's turn.
     #[serde(deserialize_with = "crate::units::non_negative")]
     pub rotation_sigma: f64,
-    /// Constant yaw drift added to every measured turn, rad/s (a gyro bias).
+    /// Constant yaw drift added to every measured turn, rad/s (a gyro bias), common to
+    /// every robot.
     #[serde(deserialize_with = "crate::units::finite")]
     pub yaw_drift: f64,
+    /// Spread of each robot's own gyro bias around `yaw_drift`: σ of a draw made once per
+    /// robot, rad/s.
+    #[serde(deserialize_with = "crate::units::non_negative")]
+    pub yaw_drift_sigma: f64,
 }
 
 impl Default for OdometrySpec {
-    /// Tracks slip: the distance reads 2% long with 5% per-tick noise, the turn has 5%
-    /// per-tick noise and a gyro bias of 0.005 rad/s (about 17°/h, an uncalibrated MEMS
-    /// gyro): dead reckoning on it alone is off by 0.1 rad of heading after 20 s.
+    /// Distance from the tracks, turn from a gyro, each robot with its own errors: the
+    /// tracks slip, so a robot's distance reads long or short by its own constant error
+    /// (σ 2% over robots) with 5% per-tick noise; its turn has 1% per-tick noise and its
+    /// own constant gyro bias (σ 0.002 rad/s over robots, about 7°/h: a MEMS gyro
+    /// calibrated at rest when it is switched on).
     fn default() -> Self {
         Self {
-            scale_error: 0.02,
+            scale_error: 0.0,
+            scale_error_sigma: 0.02,
             distance_sigma: 0.05,
-            rotation_sigma: 0.05,
-            yaw_drift: 0.005,
+            rotation_sigma: 0.01,
+            yaw_drift: 0.0,
+            yaw_drift_sigma: 0.002,
         }
     }
 }
@@ -301,17 +315,16 @@ impl OdometrySpec {
     /// Exact odometry: the true change of the pose, nothing drawn.
     pub const EXACT: OdometrySpec = OdometrySpec {
         scale_error: 0.0,
+        scale_error_sigma: 0.0,
         distance_sigma: 0.0,
         rotation_sigma: 0.0,
         yaw_drift: 0.0,
+        yaw_drift_sigma: 0.0,
     };
 
     /// Whether the odometry is the exact ground-truth change (nothing drawn).
     pub fn is_exact(&self) -> bool {
-        self.scale_error == 0.0
-            && self.distance_sigma == 0.0
-            && self.rotation_sigma == 0.0
-            && self.yaw_drift == 0.0
+        *self == Self::EXACT
     }
 }
 
@@ -695,9 +708,18 @@ impl Scenario {
                 "must be a fraction between -0.5 and 0.5",
             );
         }
+        non_negative("odometry.scale_error_sigma", o.scale_error_sigma)?;
+        if o.scale_error_sigma >= 0.1 {
+            return bad(
+                "odometry.scale_error_sigma",
+                o.scale_error_sigma,
+                "must be below 0.1 (a robot's drawn error is kept within ±0.5)",
+            );
+        }
         non_negative("odometry.distance_sigma", o.distance_sigma)?;
         non_negative("odometry.rotation_sigma", o.rotation_sigma)?;
-        finite("odometry.yaw_drift", o.yaw_drift)
+        finite("odometry.yaw_drift", o.yaw_drift)?;
+        non_negative("odometry.yaw_drift_sigma", o.yaw_drift_sigma)
     }
 
     fn check_schedule(&self) -> Result<(), FormationError> {
