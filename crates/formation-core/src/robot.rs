@@ -599,6 +599,8 @@ impl Robot {
             // The common frame turns with the formation (every robot alike).
             let frame_turn = motion.turn_rate * self.config.period_s;
             frame.update(input.odometry.rotation - frame_turn, &heard);
+            frame.heard(!heard.is_empty());
+            frame.hold_to_what_i_see(f, law_me, &law_neighbours);
             let rotation = frame.rotation();
             let seen_slot =
                 rotation.and_then(|r| crate::law::frame::slot(f, law_me, &law_neighbours, r));

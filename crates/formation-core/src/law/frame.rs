@@ -48,6 +48,8 @@ pub struct NeighbourFrame {
 pub struct CommonFrame {
     /// The common x axis in my body frame (not unit length: see the module docs).
     pub x_axis_in_body: Vector2<f64>,
+    /// Ticks in a row on which no neighbour's frame was heard.
+    pub silent_ticks: u32,
 }
 
 impl Default for CommonFrame {
@@ -55,9 +57,15 @@ impl Default for CommonFrame {
     fn default() -> Self {
         Self {
             x_axis_in_body: Vector2::new(1.0, 0.0),
+            silent_ticks: 0,
         }
     }
 }
+
+/// Ticks without any neighbour's frame after which a robot holds its frame to the
+/// formation it sees ([`CommonFrame::hold_to_what_i_see`]); 1 s at 20 Hz, so that radio
+/// loss alone (10% per report) never engages it, a blackout does.
+pub const SILENT_FRAME_TICKS: u32 = 20;
 
 impl CommonFrame {
     /// One tick: rotate by my own turn `rotation` (rad, from odometry), then move
@@ -76,6 +84,59 @@ impl CommonFrame {
         let sum = kept.iter().fold(mine, |s, w| s + w);
         let mean = sum / (kept.len() + 1) as f64;
         self.x_axis_in_body = mine + FRAME_MIXING * (mean - mine);
+    }
+
+    /// Record whether any neighbour's frame was heard this tick.
+    pub fn heard(&mut self, any: bool) {
+        self.silent_ticks = if any {
+            0
+        } else {
+            self.silent_ticks.saturating_add(1)
+        };
+    }
+
+    /// While no neighbour's frame has been heard for [`SILENT_FRAME_TICKS`], move
+    /// [`FRAME_MIXING`] of the way to the rotation that turns the shape's offsets from my
+    /// vertex onto my named neighbours as I see them, counting only the neighbours whose
+    /// own rotation lies within [`OUTLIER_ANGLE`] of my frame (a misnamed one, or an
+    /// unformed team, is left out). Without the radio each frame turns with its own
+    /// gyro's bias, and frames that drift apart bend the shape (a 16-grid under a 30 s
+    /// blackout drifted out of its 2% of S with the default odometry); the formation
+    /// the robot sees holds it instead. With the radio nothing changes.
+    pub fn hold_to_what_i_see(
+        &mut self,
+        formation: &Formation,
+        me: RobotId,
+        neighbours: &[NeighbourView],
+    ) {
+        if self.silent_ticks < SILENT_FRAME_TICKS {
+            return;
+        }
+        let (Some(q_i), Some((c, s))) = (formation.target_position(me), self.rotation()) else {
+            return;
+        };
+        let current = Vector2::new(c, s);
+        let cos_limit = OUTLIER_ANGLE.cos();
+        let sum = neighbours
+            .iter()
+            .filter(|n| n.id != me)
+            .filter_map(|n| {
+                let d_q = formation.target_position(n.id)? - q_i;
+                let d_p = n.position_in_body;
+                let (nq, np) = (d_q.norm(), d_p.norm());
+                if nq < 1e-9 || np < 1e-9 {
+                    return None;
+                }
+                // The rotation taking d_q's direction onto d_p's, as a unit (cos, sin).
+                let u = Vector2::new(d_q.dot(&d_p), d_q.perp(&d_p)) / (nq * np);
+                (u.dot(&current) >= cos_limit).then_some(u)
+            })
+            .fold(Vector2::zeros(), |sum, u| sum + u);
+        if sum.norm() < 1e-9 {
+            return;
+        }
+        let seen = sum / sum.norm() * self.x_axis_in_body.norm();
+        self.x_axis_in_body += FRAME_MIXING * (seen - self.x_axis_in_body);
     }
 
     /// The rotation from the formation frame to my body frame, as (cos, sin); None while
@@ -260,6 +321,7 @@ mod tests {
         let camp = [half_split, half_split, -half_split, -half_split];
         let frames: Vec<CommonFrame> = (0..4)
             .map(|i| CommonFrame {
+                silent_ticks: 0,
                 // The frame's x axis at world angle camp[i], in robot i's body frame.
                 x_axis_in_body: Rotation2::new(camp[i] - theta[i]) * Vector2::new(1.0, 0.0),
             })
@@ -269,6 +331,53 @@ mod tests {
             world.iter().all(|a| (a - world[0]).abs() < 1e-3),
             "{world:?}"
         );
+    }
+
+    /// Robot 3 of a formed 12-ring, its frame right at first, hears no frame for 30 s
+    /// while its gyro reads a bias of 0.003 rad/s: left to its gyro its frame drifts
+    /// 0.09 rad; held to the neighbours it sees (one of them misnamed, 1 rad off), it
+    /// lags them by the gyro's turn per tick over the mixing, 1.35 mrad. With a frame
+    /// heard every tick it is not touched.
+    #[test]
+    fn a_silent_frame_is_held_to_the_formation_the_robot_sees() {
+        let f = Formation::ring(12, 8.0).unwrap();
+        let q = f.target_positions();
+        let truth = 0.7f64;
+        let rot = |a: f64, v: Vector2<f64>| Rotation2::new(a) * v;
+        let mut seen: Vec<NeighbourView> = [1, 2, 4, 5]
+            .iter()
+            .map(|&j| NeighbourView {
+                id: j,
+                position_in_body: rot(truth, q[j] - q[3]),
+            })
+            .collect();
+        seen.push(NeighbourView {
+            id: 9,
+            position_in_body: rot(truth + 1.0, q[9] - q[3]),
+        });
+        let error_after = |hold: bool, heard: bool| {
+            let mut frame = CommonFrame {
+                x_axis_in_body: rot(truth, Vector2::new(1.0, 0.0)),
+                silent_ticks: 0,
+            };
+            for _ in 0..600 {
+                // The robot stands still; its gyro says it turned by the bias.
+                frame.update(0.003 * 0.05, &[]);
+                frame.heard(heard);
+                if hold {
+                    frame.hold_to_what_i_see(&f, 3, &seen);
+                }
+            }
+            let (c, s) = frame.rotation().unwrap();
+            (s.atan2(c) - truth).abs()
+        };
+        assert!(error_after(false, false) > 0.08);
+        assert!(
+            error_after(true, false) < 1.5e-3,
+            "{}",
+            error_after(true, false)
+        );
+        assert_eq!(error_after(true, true), error_after(false, true));
     }
 
     #[test]
