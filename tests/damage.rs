@@ -97,9 +97,17 @@ mod odometry {
             distance_sigma: 0.05,
             ..spec
         };
-        let mut odo = Odometer::new(&spec, stream(7, Purpose::Odometry(3)));
+        // A robot whose own error is far from the common one, so that the check below
+        // tells which of the two its distances carry.
+        let robot = (0..100)
+            .find(|&r| {
+                let (scale, _) =
+                    Odometer::new(&spec, stream(7, Purpose::Odometry(r))).constant_errors();
+                (scale - 0.01).abs() > 0.01
+            })
+            .expect("σ 0.02: most robots are more than 0.01 off");
+        let mut odo = Odometer::new(&spec, stream(7, Purpose::Odometry(robot)));
         let (scale, bias) = odo.constant_errors();
-        assert_ne!(scale, 0.01);
         let samples: Vec<EgoMotion> = (0..20_000).map(|_| odo.measure(TRUTH, 0.05)).collect();
         let ratio: Vec<f64> = samples
             .iter()
@@ -134,17 +142,16 @@ mod odometry {
     fn odometry_has_errors_unless_a_scenario_asks_for_exact() {
         assert!(!OdometrySpec::default().is_exact());
         assert!(!defensive(1).odometry.is_exact());
-        for name in [
-            "defensive",
-            "offensive",
-            "offensive1",
-            "patrol",
-            "damaged",
-            "jammed",
-            "grid",
-            "advance",
-        ] {
-            let path = format!("{}/../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+        let dir = format!("{}/../scenarios", env!("CARGO_MANIFEST_DIR"));
+        let mut files: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .collect();
+        files.sort();
+        assert_eq!(files.len(), 13, "the built-in scenario files: {files:?}");
+        for file in files {
+            let (path, name) = (file.display().to_string(), file.display().to_string());
             let text = std::fs::read_to_string(&path).unwrap();
             let s = formation_sim::scenario_file::ScenarioFile::parse(&text, &path)
                 .and_then(|f| f.into_scenario(&path))
@@ -487,6 +494,18 @@ mod config {
             (
                 "[odometry]\nscale_error = 0.7\n",
                 "odometry.scale_error = 0.7",
+            ),
+            (
+                "[odometry]\nscale_error_sigma = -0.01\n",
+                "odometry.scale_error_sigma = -0.01",
+            ),
+            (
+                "[odometry]\nscale_error_sigma = 0.2\n",
+                "odometry.scale_error_sigma = 0.2",
+            ),
+            (
+                "[odometry]\nyaw_drift_sigma = -0.001\n",
+                "odometry.yaw_drift_sigma = -0.001",
             ),
             ("[survivors]\nsilence_s = 0.0\n", "survivors.silence_s = 0"),
             ("[survivors]\nreduced = \"star\"\n", "survivors.reduced"),

@@ -203,13 +203,29 @@ fn a_formation_advances_on_the_target_it_finds_and_faces_it_turrets_on_it() {
 
 /// A scenario file of the repository for a fixed seed, run.
 fn run_file(relative: &str, seed: u64) -> formation_sim::run::RunSummary {
+    run_file_with(relative, seed, |_| {})
+}
+
+/// [`run_file`] with the scenario changed by `edit` first.
+fn run_file_with(
+    relative: &str,
+    seed: u64,
+    edit: impl FnOnce(&mut formation_sim::Scenario),
+) -> formation_sim::run::RunSummary {
     let path = format!("{}/../{relative}", env!("CARGO_MANIFEST_DIR"));
     let text = std::fs::read_to_string(&path).expect("the file is in the repository");
     let mut file =
         formation_sim::scenario_file::ScenarioFile::parse(&text, &path).expect("the file parses");
     file.seed = Some(seed);
-    let s = file.into_scenario(&path).expect("the file is valid");
+    let mut s = file.into_scenario(&path).expect("the file is valid");
+    edit(&mut s);
     run(&s, &mut formation_sim::run::NoObserver).expect("a valid scenario runs")
+}
+
+/// Exact odometry: the runs the two tests below were traced in (the failures they guard
+/// against were found and fixed before odometry had errors by default).
+fn exact_odometry(s: &mut formation_sim::Scenario) {
+    s.odometry = formation_sim::scenario::OdometrySpec::EXACT;
 }
 
 /// The built-in `assault` for one fixed seed (1) that its sweep counts as a success: the
@@ -282,7 +298,11 @@ fn a_team_that_cannot_see_the_target_from_where_it_formed_searches_and_reaches_i
 /// passes the box, re-forms and reaches the target.
 #[test]
 fn a_team_split_by_an_obstacle_between_its_tanks_goes_on_and_reaches_the_target() {
-    let r = run_file("scenarios/variants/assault_sparse.toml", 840);
+    let r = run_file_with(
+        "scenarios/variants/assault_sparse.toml",
+        840,
+        exact_odometry,
+    );
     let m = r.motion.expect("the team was ordered to move");
     println!("{m:?}, obstacle clearance {:?}", r.min_obstacle_clearance);
     assert_eq!(r.contacts, 0);
@@ -299,7 +319,11 @@ fn a_team_split_by_an_obstacle_between_its_tanks_goes_on_and_reaches_the_target(
 /// the remembered target stays where it was and the team reaches it.
 #[test]
 fn a_remembered_target_stays_put_while_the_formation_turns_toward_it() {
-    let r = run_file("scenarios/variants/assault_sparse.toml", 203);
+    let r = run_file_with(
+        "scenarios/variants/assault_sparse.toml",
+        203,
+        exact_odometry,
+    );
     let m = r.motion.expect("the team was ordered to move");
     println!("{m:?}");
     assert_eq!(r.contacts, 0);

@@ -156,8 +156,8 @@ pub struct RobotInput {
     /// Radio reports received since the last tick (shared: one broadcast reaches many).
     pub inbox: Vec<std::sync::Arc<PeerReport>>,
     /// Its own motion over the last tick as its wheel odometry measured it, in its
-    /// previous body frame. The simulator gives the exact ground-truth change unless the
-    /// scenario's `[odometry]` adds scale error, per-tick noise and yaw drift.
+    /// previous body frame. The simulator gives the ground-truth change with each robot's
+    /// own scale error and gyro bias and per-tick noise (`[odometry]`; all 0: exact).
     pub odometry: EgoMotion,
     /// Its own turret angle relative to its hull (turret encoder), rad.
     pub turret_in_body: f64,

@@ -13,9 +13,10 @@
 //!
 //! **Its motion.** A robot that sees the target filters its own sightings (an alpha-beta
 //! tracker in its body frame, its own motion removed by odometry) for the target's
-//! velocity over the ground; once settled (2 s of sightings) that velocity is radioed
-//! along the formation's axes with the position, and robots that do not see the target
-//! take the youngest one heard.
+//! velocity over the ground; once settled (2 s of sightings) it uses the mean of that
+//! velocity and those radioed by the peers that see the target themselves, and radios
+//! the mean along the formation's axes with the position; robots that do not see the
+//! target take the youngest one heard.
 //!
 //! **Advancing on it** ([`approach`]): the formation turns toward the target at a rate
 //! proportional to the target's bearing off its forward axis and advances at a speed
@@ -61,7 +62,8 @@ pub struct TargetEstimate {
     /// My own sightings, filtered for the target's velocity.
     tracker: Option<Tracker>,
     /// The target's velocity over the ground in my body frame, m/s, and its age, ticks:
-    /// my tracker's once it has settled, else the youngest a peer radioed.
+    /// once my tracker has settled, the mean of its velocity and the peers' who see the
+    /// target ([`mean_with_peers`]), else the youngest a peer radioed.
     velocity: Option<(Vector2<f64>, u32)>,
 }
 
@@ -133,10 +135,11 @@ impl Tracker {
 impl TargetEstimate {
     /// One tick of `dt` s: carry the estimate along by my odometry, then take the
     /// youngest of it, my own sighting (`seen_in_body`) and the peers' reports (read
-    /// through my fit `pose`; without a fit they cannot be read). The velocity likewise:
-    /// my own tracker's once settled, else the youngest radioed. `reports` must be the
-    /// ones sent last tick: each is taken as one tick older than it says, and its
-    /// position read through this tick's pose.
+    /// through my fit `pose`; without a fit they cannot be read). The velocity: once my
+    /// tracker has settled, the mean of its velocity and those of the peers that see the
+    /// target, else the youngest radioed. `reports` must be the ones heard this tick,
+    /// taken as sent last tick (the default radio delay of one tick): each is taken as
+    /// one tick older than it says, and its position read through this tick's pose.
     pub fn update(
         &mut self,
         ego: EgoMotion,

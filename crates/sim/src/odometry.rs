@@ -2,7 +2,8 @@
 //! the errors a real odometer has (see `[odometry]` in `scenarios/README.md`).
 //!
 //! Each robot has its own constant errors, drawn once when its odometer is made: a
-//! distance error `scale = scale_error + N(0, scale_error_sigma)` (kept within ±0.5) and
+//! distance error `scale = scale_error + N(0, scale_error_sigma)` (a drawn one kept within
+//! ±0.49) and
 //! a gyro bias `bias = yaw_drift + N(0, yaw_drift_sigma)`. Each tick the measured distance
 //! is the true one times `1 + scale + N(0, distance_sigma)`, the measured turn is the true
 //! one times `1 + N(0, rotation_sigma)` plus `bias · dt`; the direction of the translation
@@ -34,7 +35,9 @@ impl Odometer {
         if !spec.is_exact() {
             let n_scale: f64 = StandardNormal.sample(&mut rng);
             let n_bias: f64 = StandardNormal.sample(&mut rng);
-            scale = (scale + spec.scale_error_sigma * n_scale).clamp(-0.49, 0.49);
+            if spec.scale_error_sigma > 0.0 {
+                scale = (scale + spec.scale_error_sigma * n_scale).clamp(-0.49, 0.49);
+            }
             bias += spec.yaw_drift_sigma * n_bias;
         }
         Self {

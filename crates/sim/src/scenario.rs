@@ -297,8 +297,8 @@ impl Default for OdometrySpec {
     /// Distance from the tracks, turn from a gyro, each robot with its own errors: the
     /// tracks slip, so a robot's distance reads long or short by its own constant error
     /// (σ 2% over robots) with 5% per-tick noise; its turn has 1% per-tick noise and its
-    /// own constant gyro bias (σ 0.002 rad/s over robots, about 7°/h: a MEMS gyro
-    /// calibrated at rest when it is switched on).
+    /// own constant gyro bias (σ 0.002 rad/s over robots, about 0.11°/s: an uncalibrated
+    /// consumer MEMS gyro; a calibrated one does ten to a hundred times better).
     fn default() -> Self {
         Self {
             scale_error: 0.0,
@@ -713,7 +713,7 @@ impl Scenario {
             return bad(
                 "odometry.scale_error_sigma",
                 o.scale_error_sigma,
-                "must be below 0.1 (a robot's drawn error is kept within ±0.5)",
+                "must be below 0.1 (a 10% spread of distance errors is no odometer's)",
             );
         }
         non_negative("odometry.distance_sigma", o.distance_sigma)?;

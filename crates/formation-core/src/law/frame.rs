@@ -62,9 +62,10 @@ impl Default for CommonFrame {
     }
 }
 
-/// Ticks without any neighbour's frame after which a robot holds its frame to the
-/// formation it sees ([`CommonFrame::hold_to_what_i_see`]); 1 s at 20 Hz, so that radio
-/// loss alone (10% per report) never engages it, a blackout does.
+/// Ticks without any neighbour's frame to read after which a robot holds its frame to the
+/// formation it sees ([`CommonFrame::hold_to_what_i_see`]); 1 s at 20 Hz. A neighbour's
+/// last report is read until it expires (2 s after it was heard), so in a blackout the
+/// hold begins about 3 s in; radio loss alone (10% per report) never lasts that long.
 pub const SILENT_FRAME_TICKS: u32 = 20;
 
 impl CommonFrame {
@@ -86,7 +87,8 @@ impl CommonFrame {
         self.x_axis_in_body = mine + FRAME_MIXING * (mean - mine);
     }
 
-    /// Record whether any neighbour's frame was heard this tick.
+    /// Record whether any neighbour's frame could be read this tick (a named neighbour who
+    /// names me back and whose report, heard within its expiry, carries a frame).
     pub fn heard(&mut self, any: bool) {
         self.silent_ticks = if any {
             0
@@ -95,14 +97,15 @@ impl CommonFrame {
         };
     }
 
-    /// While no neighbour's frame has been heard for [`SILENT_FRAME_TICKS`], move
+    /// While no neighbour's frame has been there to read for [`SILENT_FRAME_TICKS`] (see
+    /// [`CommonFrame::heard`]: a blackout, or no named neighbour who names me back), move
     /// [`FRAME_MIXING`] of the way to the rotation that turns the shape's offsets from my
     /// vertex onto my named neighbours as I see them, counting only the neighbours whose
-    /// own rotation lies within [`OUTLIER_ANGLE`] of my frame (a misnamed one, or an
-    /// unformed team, is left out). Without the radio each frame turns with its own
-    /// gyro's bias, and frames that drift apart bend the shape (a 16-grid under a 30 s
-    /// blackout drifted out of its 2% of S with the default odometry); the formation
-    /// the robot sees holds it instead. With the radio nothing changes.
+    /// own rotation lies within [`OUTLIER_ANGLE`] of my frame (a misnamed one, far off,
+    /// is left out; a frame already farther than that from all of them is left as it is).
+    /// Without the radio each frame turns with its own gyro's bias, and frames that drift
+    /// apart bend the shape (a 16-grid under a 30 s blackout drifted out of its 2% of S
+    /// with the default odometry); the formation the robot sees holds it instead.
     pub fn hold_to_what_i_see(
         &mut self,
         formation: &Formation,
