@@ -35,6 +35,10 @@ struct Trace {
     last: std::collections::BTreeMap<(usize, usize), Option<usize>>,
     /// Robots closer than this are in one part of the team, m (`TRACE_LINK_M`).
     link_m: f64,
+    /// Print this many of the worst edges at each line (`TRACE_WORST`, default 0).
+    worst: usize,
+    /// Write `id x y heading qx qy` per robot here at each line (`TRACE_POSES=path`).
+    poses_to: Option<std::path::PathBuf>,
 }
 
 /// How many robots each group (see [`part_labels`]) holds, by label.
@@ -251,6 +255,58 @@ impl Observer for Trace {
         );
         across_parts(r, &labels, &sizes);
         loners(r, &labels, &sizes);
+        worst_edges(r, self.worst);
+        if let Some(path) = &self.poses_to {
+            // Overwritten at each line: the file holds the last one's poses.
+            let lines: String = (0..r.poses.len())
+                .map(|i| {
+                    let q = r.formation.target_position(i).unwrap_or_default();
+                    let p = &r.poses[i];
+                    format!("{i} {} {} {} {} {}\n", p.x, p.y, p.heading, q.x, q.y)
+                })
+                .collect();
+            if let Err(e) = std::fs::write(path, lines) {
+                eprintln!("TRACE_POSES: cannot write {}: {e}", path.display());
+            }
+        }
+    }
+}
+
+/// The `k` edges farthest from their length (`TRACE_WORST=k`), with each end's wrong
+/// names: where a shape that will not converge is out of shape, and whether names are why.
+fn worst_edges(r: &TickRecord<'_>, k: usize) {
+    let s = r.formation.scale();
+    let mut errors: Vec<(f64, usize, usize)> = r
+        .formation
+        .edges()
+        .iter()
+        .map(|&(i, j)| {
+            let d = (r.poses[i].position() - r.poses[j].position()).norm();
+            ((d - r.formation.target_distance(i, j)) / s, i, j)
+        })
+        .collect();
+    errors.sort_by(|a, b| b.0.abs().total_cmp(&a.0.abs()));
+    for &(e, i, j) in errors.iter().take(k) {
+        let wrong = |me: usize| -> Vec<(usize, usize)> {
+            let Some(out) = &r.outputs[me] else {
+                return Vec::new();
+            };
+            let pose = &r.poses[me];
+            let to_world = Rotation2::new(pose.heading);
+            out.detections
+                .iter()
+                .zip(&out.identities)
+                .filter_map(|(d, id)| {
+                    let truth = nearest_robot(r.poses, pose.position() + to_world * d.centre_in_body);
+                    id.filter(|id| *id != truth).map(|id| (truth, id))
+                })
+                .collect()
+        };
+        println!(
+            "    edge {i}-{j}: {e:+.3} S; {i} names (truth, as) {:?} wrongly, {j} {:?}",
+            wrong(i),
+            wrong(j)
+        );
     }
 }
 
@@ -306,6 +362,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .filter(|&k| k > 0)
                 .unwrap_or(100),
             last: Default::default(),
+            poses_to: std::env::var_os("TRACE_POSES").map(Into::into),
+            worst: std::env::var("TRACE_WORST")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(0),
             link_m: std::env::var("TRACE_LINK_M")
                 .ok()
                 .and_then(|v| v.parse().ok())
