@@ -70,6 +70,12 @@ pub struct PeerReport {
     /// fits no formation.
     #[cfg_attr(feature = "serde", serde(default))]
     pub obstacles: Vec<[f64; 3]>,
+    /// The sender's goal (the slot it drives to), relative to where it expects to stand
+    /// when the report is read a tick later, in the common frame's axes (see
+    /// [`crate::law::frame::slot`]); None when it keeps no common frame or is under
+    /// orders to move.
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub goal_in_frame: Option<[f64; 2]>,
 }
 
 /// How the robot moved during the last tick, in its previous body frame, as its own

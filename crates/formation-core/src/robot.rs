@@ -257,6 +257,11 @@ pub struct Robot {
     label_free: crate::law::label_free::LabelFree,
     /// My tick when I last heard a peer's report, or my first tick before any.
     last_heard_tick: Option<u64>,
+    /// The goal of the common-frame law, in the body frame: the last tick's slot carried
+    /// by odometry, the memory of the consensus on goals ([`crate::law::frame::slot`]).
+    goal: Option<nalgebra::Vector2<f64>>,
+    /// What this tick's report says of that goal (`PeerReport::goal_in_frame`).
+    goal_report: Option<[f64; 2]>,
 }
 
 /// A robot turns its hull onto its course before the team sets off (see
@@ -329,6 +334,8 @@ impl Robot {
             obstacle_slide: None,
             label_free: crate::law::label_free::LabelFree::default(),
             last_heard_tick: None,
+            goal: None,
+            goal_report: None,
             config,
         })
     }
@@ -602,8 +609,46 @@ impl Robot {
             frame.heard(!heard.is_empty());
             frame.hold_to_what_i_see(f, law_me, &law_neighbours);
             let rotation = frame.rotation();
-            let seen_slot =
-                rotation.and_then(|r| crate::law::frame::slot(f, law_me, &law_neighbours, r));
+            // Consensus on goals while holding still: my last goal and my neighbours'
+            // radioed goals (where they are going, not where they stand), so that a
+            // correction crosses the formation at the radio's pace, not the tanks'.
+            let holding = motion.is_still() && !ordered && survivors_changed.is_none();
+            let own_goal = self
+                .goal
+                .take()
+                .filter(|_| holding)
+                .map(|g| input.odometry.apply(g))
+                .unwrap_or_default();
+            let goals: Vec<NeighbourView> = match rotation.filter(|_| holding) {
+                Some((c, s)) => neighbours
+                    .iter()
+                    .map(|n| {
+                        let radioed = self
+                            .latest
+                            .get(&n.id)
+                            .filter(|h| h.at_tick == input.tick)
+                            .and_then(|h| h.report.goal_in_frame);
+                        let ahead = radioed.map_or_else(nalgebra::Vector2::zeros, |[x, y]| {
+                            nalgebra::Vector2::new(c * x - s * y, s * x + c * y)
+                        });
+                        NeighbourView {
+                            id: n.id,
+                            position_in_body: n.position_in_body + ahead,
+                        }
+                    })
+                    .collect(),
+                None => neighbours.clone(),
+            };
+            let (_, _, goal_neighbours) = crate::survivors::law_view(
+                &self.config.formation,
+                me,
+                self.survivors.as_ref(),
+                &goals,
+            );
+            let seen_slot = rotation.and_then(|r| {
+                crate::law::frame::slot(f, law_me, &goal_neighbours, r, own_goal)
+            });
+            self.goal = seen_slot.filter(|_| holding);
             let pose = rotation
                 .zip(seen_slot)
                 .map(|(r, at)| FormationPose::from_slot(r, at, my_vertex));
@@ -809,6 +854,15 @@ impl Robot {
             )
         };
         let command = self.brake(command, &seen, &obstacle_returns);
+        // My goal as my peers will read it next tick: from where this command takes me.
+        self.goal_report = match (self.goal, self.frame.and_then(|fr| fr.rotation())) {
+            (Some(goal), Some((c, s))) => {
+                let dt = self.config.period_s;
+                let g = goal - nalgebra::Vector2::new(command.forward, command.lateral) * dt;
+                Some([c * g.x + s * g.y, -s * g.x + c * g.y])
+            }
+            _ => None,
+        };
         // Feed the hull's own turn forward so the turret holds its world direction.
         let unnamed_team = label_free.is_some().then_some(seen.as_slice());
         let turret_rate =
@@ -1069,6 +1123,7 @@ impl Robot {
                 .as_ref()
                 .map_or_else(Vec::new, crate::survivors::Survivors::heartbeats),
             obstacles,
+            goal_in_frame: self.goal_report,
         }
     }
 }

@@ -188,12 +188,15 @@ pub const COHERENT: f64 = 0.8;
 
 /// Robot `me`'s goal, in its body frame, in the common frame `(c, s)`: its own vertex of
 /// the formation translated by the weighted mean offset of itself and its named
-/// neighbours.
+/// neighbours. `own` is where it stands for itself: its body origin (zero) for a law on
+/// positions, its last goal for a consensus on goals (then `neighbours` are their
+/// goals too).
 pub fn slot(
     formation: &Formation,
     me: RobotId,
     neighbours: &[NeighbourView],
     (c, s): (f64, f64),
+    own: Vector2<f64>,
 ) -> Option<Vector2<f64>> {
     // Per neighbour, not per robot of the team: a robot's work must not grow with
     // robots it does not see.
@@ -205,7 +208,7 @@ pub fn slot(
     // weigh less: 1 / max(1, |q_j − q_i| / S)². Weights keep it a consensus on a
     // (weighted) connected graph. A robot named twice counts once (its first view).
     let scale = formation.scale();
-    let mut offsets: Vec<(Vector2<f64>, f64)> = vec![(-q_me, 1.0)];
+    let mut offsets: Vec<(Vector2<f64>, f64)> = vec![(own - q_me, 1.0)];
     for (k, n) in neighbours.iter().enumerate() {
         let repeated = n.id == me || neighbours[..k].iter().any(|m| m.id == n.id);
         let Some(q_j) = formation.target_position(n.id).filter(|_| !repeated) else {
@@ -397,7 +400,7 @@ mod tests {
                 position_in_body: rot(q[j] - q[3]),
             })
             .collect();
-        let goal = slot(&f, 3, &seen, (c, s)).unwrap();
+        let goal = slot(&f, 3, &seen, (c, s), Vector2::zeros()).unwrap();
         assert!(goal.norm() < 1e-9, "{goal:?}");
     }
 
@@ -419,7 +422,7 @@ mod tests {
                 position_in_body: q[j] - q[3] + by,
             })
             .collect();
-        slot(&f, 3, &seen, (1.0, 0.0)).unwrap()
+        slot(&f, 3, &seen, (1.0, 0.0), Vector2::zeros()).unwrap()
     }
 
     #[test]
