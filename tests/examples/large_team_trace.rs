@@ -262,10 +262,21 @@ impl Observer for Trace {
                 .map(|i| {
                     let q = r.formation.target_position(i).unwrap_or_default();
                     let p = &r.poses[i];
-                    format!("{i} {} {} {} {} {}\n", p.x, p.y, p.heading, q.x, q.y)
+                    // The formation centre robot i fitted, in the world (NaN: none).
+                    let c = r.outputs[i]
+                        .as_ref()
+                        .and_then(|o| o.formation_pose)
+                        .map_or(Vector2::new(f64::NAN, f64::NAN), |f| {
+                            p.position() + Rotation2::new(p.heading) * f.centre_in_body
+                        });
+                    format!(
+                        "{i} {} {} {} {} {} {} {}\n",
+                        p.x, p.y, p.heading, q.x, q.y, c.x, c.y
+                    )
                 })
                 .collect();
-            if let Err(e) = std::fs::write(path, lines) {
+            let path = path.with_extension(format!("{}", r.tick));
+            if let Err(e) = std::fs::write(&path, lines) {
                 eprintln!("TRACE_POSES: cannot write {}: {e}", path.display());
             }
         }

@@ -612,28 +612,39 @@ impl Robot {
             // Consensus on goals while holding still: my last goal and my neighbours'
             // radioed goals (where they are going, not where they stand), so that a
             // correction crosses the formation at the radio's pace, not the tanks'.
-            let holding = motion.is_still() && !ordered && survivors_changed.is_none();
+            // Only once my frame agrees with every frame I read: goals kept through a frame
+            // still turning into agreement carried the team's goal 75 m off in the first
+            // 3 s of the 16-grid of seed 0, and nothing brings a goal back to the tanks.
+            let holding = motion.is_still()
+                && !ordered
+                && survivors_changed.is_none()
+                && frame.agrees_with(&heard);
             let own_goal = self
                 .goal
                 .take()
                 .filter(|_| holding)
                 .map(|g| input.odometry.apply(g))
                 .unwrap_or_default();
+            // Where I see them, not the edge's range averaged with theirs: a range they
+            // radioed ticks ago lags their motion, and goals, unlike positions, keep
+            // every such error (robots closing in would push their goals apart).
             let goals: Vec<NeighbourView> = match rotation.filter(|_| holding) {
-                Some((c, s)) => neighbours
+                Some((c, s)) => detections
                     .iter()
-                    .map(|n| {
+                    .zip(&identities)
+                    .filter_map(|(d, id)| id.map(|id| (id, d.centre_in_body)))
+                    .map(|(id, seen)| {
                         let radioed = self
                             .latest
-                            .get(&n.id)
+                            .get(&id)
                             .filter(|h| h.at_tick == input.tick)
                             .and_then(|h| h.report.goal_in_frame);
                         let ahead = radioed.map_or_else(nalgebra::Vector2::zeros, |[x, y]| {
                             nalgebra::Vector2::new(c * x - s * y, s * x + c * y)
                         });
                         NeighbourView {
-                            id: n.id,
-                            position_in_body: n.position_in_body + ahead,
+                            id,
+                            position_in_body: seen + ahead,
                         }
                     })
                     .collect(),

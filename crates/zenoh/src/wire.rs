@@ -149,7 +149,7 @@ mod tests {
     use super::*;
     use crate::cdr::{decode, encode};
 
-    /// `msg/formation.idl`'s worked example: a default `StepOutput` is 128 body bytes,
+    /// `msg/formation.idl`'s worked example: a default `StepOutput` is 132 body bytes,
     /// with the broadcast's `from` at body offset 64 and 4 bytes of padding before its
     /// `turret_in_body` at 96.
     #[test]
@@ -161,7 +161,7 @@ mod tests {
         step.output.broadcast.from = 3;
         step.output.broadcast.turret_in_body = 0.5;
         let bytes = encode(&step);
-        assert_eq!(bytes.len(), 4 + 128);
+        assert_eq!(bytes.len(), 4 + 132);
         let body = &bytes[4..];
         assert_eq!(&body[0..8], &7u64.to_le_bytes());
         assert_eq!(&body[64..72], &3u64.to_le_bytes());

@@ -142,6 +142,19 @@ impl CommonFrame {
         self.x_axis_in_body += FRAME_MIXING * (seen - self.x_axis_in_body);
     }
 
+    /// Whether my frame lies within [`AGREED_ANGLE`] of every one of `neighbours`' (and
+    /// there is at least one): the frames have settled, so a consensus on goals in this
+    /// frame can begin (see [`slot`]).
+    pub fn agrees_with(&self, neighbours: &[NeighbourFrame]) -> bool {
+        let cos_limit = AGREED_ANGLE.cos();
+        let mine = self.x_axis_in_body / self.x_axis_in_body.norm().max(1e-12);
+        !neighbours.is_empty()
+            && neighbours.iter().all(|n| {
+                let w = Rotation2::new(n.relative_heading) * n.frame_in_their_body;
+                w.dot(&mine) >= cos_limit * w.norm()
+            })
+    }
+
     /// The rotation from the formation frame to my body frame, as (cos, sin); None while
     /// the frame has collapsed to nothing (no direction to agree on).
     pub fn rotation(&self) -> Option<(f64, f64)> {
@@ -182,6 +195,9 @@ fn agreeing(mine: Vector2<f64>, theirs: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
 
 /// See [`agreeing`], rad.
 pub const OUTLIER_ANGLE: f64 = 0.35;
+
+/// See [`CommonFrame::agrees_with`], rad (10°).
+pub const AGREED_ANGLE: f64 = 0.175;
 
 /// See [`agreeing`].
 pub const COHERENT: f64 = 0.8;
