@@ -308,7 +308,8 @@ fn worst_edges(r: &TickRecord<'_>, k: usize) {
                 .iter()
                 .zip(&out.identities)
                 .filter_map(|(d, id)| {
-                    let truth = nearest_robot(r.poses, pose.position() + to_world * d.centre_in_body);
+                    let truth =
+                        nearest_robot(r.poses, pose.position() + to_world * d.centre_in_body);
                     id.filter(|id| *id != truth).map(|id| (truth, id))
                 })
                 .collect()

@@ -656,9 +656,8 @@ impl Robot {
                 self.survivors.as_ref(),
                 &goals,
             );
-            let seen_slot = rotation.and_then(|r| {
-                crate::law::frame::slot(f, law_me, &goal_neighbours, r, own_goal)
-            });
+            let seen_slot = rotation
+                .and_then(|r| crate::law::frame::slot(f, law_me, &goal_neighbours, r, own_goal));
             self.goal = seen_slot.filter(|_| holding);
             let pose = rotation
                 .zip(seen_slot)

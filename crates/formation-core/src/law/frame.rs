@@ -459,4 +459,46 @@ mod tests {
         let goal = goal_with_shifted(&[1, 2, 4, 5], &[8, 9], shift);
         assert!(goal.norm() < 1e-9, "{goal:?}");
     }
+
+    /// The 64-line's strip of 32 robots a rank, standing compressed to half its length
+    /// (a gradient of offsets along it, as a team that gathered leaves it) and seeing 40 m.
+    /// Each interior robot's offsets balance on either side, so on positions its slot is
+    /// where it stands and only the ends move: the correction crosses the strip at the
+    /// tanks' pace. A consensus on goals, one exchange per tick, lays the goals out in
+    /// the shape within 10 s of ticks while no tank moves.
+    #[test]
+    fn goals_of_a_compressed_line_reach_its_shape_at_the_radios_pace() {
+        let f = Formation::line(64, 8.0).expect("valid");
+        let q: Vec<Vector2<f64>> = (0..64).map(|k| f.target_position(k).unwrap()).collect();
+        let p: Vec<Vector2<f64>> = q.iter().map(|v| Vector2::new(0.5 * v.x, v.y)).collect();
+        let seen_by = |k: usize, at: &[Vector2<f64>]| -> Vec<NeighbourView> {
+            (0..64)
+                .filter(|&j| j != k && (p[j] - p[k]).norm() <= 40.0)
+                .map(|j| NeighbourView {
+                    id: j,
+                    position_in_body: at[j] - p[k],
+                })
+                .collect()
+        };
+        let worst_edge = |at: &[Vector2<f64>]| {
+            f.edges()
+                .iter()
+                .map(|&(i, j)| ((at[i] - at[j]).norm() - f.target_distance(i, j)).abs() / 8.0)
+                .fold(0.0, f64::max)
+        };
+        // On positions: the middle robots' slots are where they stand.
+        let middle = slot(&f, 31, &seen_by(31, &p), (1.0, 0.0), Vector2::zeros()).unwrap();
+        assert!(middle.norm() < 0.05 * 8.0, "{middle:?}");
+        let mut goals = p.clone();
+        for _ in 0..200 {
+            goals = (0..64)
+                .map(|k| {
+                    let own = goals[k] - p[k];
+                    p[k] + slot(&f, k, &seen_by(k, &goals), (1.0, 0.0), own).unwrap()
+                })
+                .collect();
+        }
+        assert!(worst_edge(&p) > 0.4, "the strip starts out of shape");
+        assert!(worst_edge(&goals) < 0.02, "goals {}", worst_edge(&goals));
+    }
 }
