@@ -7,7 +7,10 @@
 //! name as it appears or goes; `TRACE_EVERY_TICKS=20` prints every second instead.
 //! `parts` lists the sizes of the groups the team stands in, robots closer than
 //! `TRACE_LINK_M` (default 20 m) to one another being one group: a team that gathered in
-//! parts shows there.
+//! parts shows there. `TRACE_WORST=k` lists the k edges farthest from their length and
+//! the wrong names at their ends; `TRACE_POSES=path` writes, at each line, `path.<tick>`
+//! with `id x y heading qx qy cx cy` per robot (its pose, its vertex, and the formation
+//! centre it fitted, in the world; NaN when it fitted none).
 
 use formation_core::nalgebra::{Rotation2, Vector2};
 use formation_sim::{
@@ -37,7 +40,8 @@ struct Trace {
     link_m: f64,
     /// Print this many of the worst edges at each line (`TRACE_WORST`, default 0).
     worst: usize,
-    /// Write `id x y heading qx qy` per robot here at each line (`TRACE_POSES=path`).
+    /// Write `id x y heading qx qy cx cy` per robot to `path.<tick>` at each line
+    /// (`TRACE_POSES=path`).
     poses_to: Option<std::path::PathBuf>,
 }
 
@@ -257,7 +261,6 @@ impl Observer for Trace {
         loners(r, &labels, &sizes);
         worst_edges(r, self.worst);
         if let Some(path) = &self.poses_to {
-            // Overwritten at each line: the file holds the last one's poses.
             let lines: String = (0..r.poses.len())
                 .map(|i| {
                     let q = r.formation.target_position(i).unwrap_or_default();

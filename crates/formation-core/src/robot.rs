@@ -613,7 +613,7 @@ impl Robot {
             // radioed goals (where they are going, not where they stand), so that a
             // correction crosses the formation at the radio's pace, not the tanks'.
             // Only once my frame agrees with every frame I read: goals kept through a frame
-            // still turning into agreement carried the team's goal 75 m off in the first
+            // still turning into agreement carried the team's goal about 70 m off in the first
             // 3 s of the 16-grid of seed 0, and nothing brings a goal back to the tanks.
             let holding = motion.is_still()
                 && !ordered

@@ -20,6 +20,17 @@
 //!    `v_i ∝ mean_j ((p_j − p_i) − R (q_j − q_i))`, consensus on the offsets
 //!    `p_j − R q_j`, which converges on any connected graph. No rigidity is needed for
 //!    the law; the formation's graph says which distances the shape is judged on.
+//! 3. **Consensus on goals** (estimation-based control, as in Oh & Ahn's formation
+//!    control with position estimation). On positions a correction crosses the team
+//!    only as fast as tanks drive: on a chain (a line 32 robots long, a 64-ring) the
+//!    slowest mode of the consensus decays as λ₂ ∝ 1/N², and a line that gathered
+//!    compressed stays so in the middle, each robot's offsets balanced on either side.
+//!    So once its frame agrees with its neighbours' (within [`AGREED_ANGLE`]), and while
+//!    the formation holds still, a robot runs the same mean over *goals*: its own last
+//!    goal (carried by odometry) and each neighbour's, where it sees it plus the goal it
+//!    radioed (`PeerReport::goal_in_frame`, in the common frame's axes, relative to
+//!    where its command takes it by the time the report is read). The goals agree at
+//!    one exchange per tick while the tanks drive straight to them.
 //!
 //! Every quantity is in the robot's own body frame; nothing needs a clock, a compass or
 //! a global position.
