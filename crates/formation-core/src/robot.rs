@@ -260,8 +260,6 @@ pub struct Robot {
     /// The goal of the common-frame law, in the body frame: the last tick's slot carried
     /// by odometry, the memory of the consensus on goals ([`crate::law::frame::slot`]).
     goal: Option<nalgebra::Vector2<f64>>,
-    /// What this tick's report says of that goal (`PeerReport::goal_in_frame`).
-    goal_report: Option<[f64; 2]>,
 }
 
 /// A robot turns its hull onto its course before the team sets off (see
@@ -335,7 +333,6 @@ impl Robot {
             label_free: crate::law::label_free::LabelFree::default(),
             last_heard_tick: None,
             goal: None,
-            goal_report: None,
             config,
         })
     }
@@ -628,36 +625,39 @@ impl Robot {
             // Where I see them, not the edge's range averaged with theirs: a range they
             // radioed ticks ago lags their motion, and goals, unlike positions, keep
             // every such error (robots closing in would push their goals apart).
-            let goals: Vec<NeighbourView> = match rotation.filter(|_| holding) {
-                Some((c, s)) => detections
+            let goals: Option<Vec<NeighbourView>> = rotation.filter(|_| holding).map(|r| {
+                detections
                     .iter()
                     .zip(&identities)
                     .filter_map(|(d, id)| id.map(|id| (id, d.centre_in_body)))
                     .map(|(id, seen)| {
-                        let radioed = self
+                        let ahead = self
                             .latest
                             .get(&id)
                             .filter(|h| h.at_tick == input.tick)
-                            .and_then(|h| h.report.goal_in_frame);
-                        let ahead = radioed.map_or_else(nalgebra::Vector2::zeros, |[x, y]| {
-                            nalgebra::Vector2::new(c * x - s * y, s * x + c * y)
-                        });
+                            .and_then(|h| h.report.goal_in_frame)
+                            .map_or_else(nalgebra::Vector2::zeros, |[x, y]| {
+                                crate::law::motion::rotate(r, nalgebra::Vector2::new(x, y))
+                            });
                         NeighbourView {
                             id,
                             position_in_body: seen + ahead,
                         }
                     })
-                    .collect(),
-                None => neighbours.clone(),
-            };
-            let (_, _, goal_neighbours) = crate::survivors::law_view(
-                &self.config.formation,
-                me,
-                self.survivors.as_ref(),
-                &goals,
-            );
+                    .collect()
+            });
+            let goal_view = goals.as_deref().map(|goals| {
+                crate::survivors::law_view(
+                    &self.config.formation,
+                    me,
+                    self.survivors.as_ref(),
+                    goals,
+                )
+                .2
+            });
+            let slot_neighbours = goal_view.as_deref().unwrap_or(&law_neighbours);
             let seen_slot = rotation
-                .and_then(|r| crate::law::frame::slot(f, law_me, &goal_neighbours, r, own_goal));
+                .and_then(|r| crate::law::frame::slot(f, law_me, slot_neighbours, r, own_goal));
             self.goal = seen_slot.filter(|_| holding);
             let pose = rotation
                 .zip(seen_slot)
@@ -864,28 +864,33 @@ impl Robot {
             )
         };
         let command = self.brake(command, &seen, &obstacle_returns);
-        // My goal as my peers will read it next tick: from where this command takes me.
-        self.goal_report = match (self.goal, self.frame.and_then(|fr| fr.rotation())) {
-            (Some(goal), Some((c, s))) => {
-                let dt = self.config.period_s;
-                let g = goal - nalgebra::Vector2::new(command.forward, command.lateral) * dt;
-                Some([c * g.x + s * g.y, -s * g.x + c * g.y])
-            }
-            _ => None,
-        };
+        // My goal as my peers will read it next tick: from where this command takes me,
+        // in the common frame's axes.
+        let goal_in_frame =
+            self.goal
+                .zip(self.frame.and_then(|fr| fr.rotation()))
+                .map(|(goal, (c, s))| {
+                    let dt = self.config.period_s;
+                    let g = goal - nalgebra::Vector2::new(command.forward, command.lateral) * dt;
+                    let g = crate::law::motion::rotate((c, -s), g);
+                    [g.x, g.y]
+                });
         // Feed the hull's own turn forward so the turret holds its world direction.
         let unnamed_team = label_free.is_some().then_some(seen.as_slice());
         let turret_rate =
             self.turret_rate(&neighbours, unnamed_team, input.turret_in_body) - command.yaw_rate;
         probe(Stage::Law);
-        let broadcast = self.report(
-            input.tick,
-            &detections,
-            &identities,
-            input.turret_in_body,
-            fitted_pose.as_ref(),
-            obstacles_ahead,
-        );
+        let broadcast = PeerReport {
+            goal_in_frame,
+            ..self.report(
+                input.tick,
+                &detections,
+                &identities,
+                input.turret_in_body,
+                fitted_pose.as_ref(),
+                obstacles_ahead,
+            )
+        };
         probe(Stage::Radio);
         RobotOutput {
             command,
@@ -1133,7 +1138,8 @@ impl Robot {
                 .as_ref()
                 .map_or_else(Vec::new, crate::survivors::Survivors::heartbeats),
             obstacles,
-            goal_in_frame: self.goal_report,
+            // Set by the step, which knows this tick's command.
+            goal_in_frame: None,
         }
     }
 }
