@@ -20,8 +20,8 @@
 //!    `v_i ∝ mean_j ((p_j − p_i) − R (q_j − q_i))`, consensus on the offsets
 //!    `p_j − R q_j`, which converges on any connected graph. No rigidity is needed for
 //!    the law; the formation's graph says which distances the shape is judged on.
-//! 3. **Consensus on goals** (estimation-based control, as in Oh & Ahn's formation
-//!    control with position estimation). On positions a correction crosses the team
+//! 3. **Consensus on goals** (the robots agree on where to go before the tanks get
+//!    there: an estimate run at the radio's pace). On positions a correction crosses the team
 //!    only as fast as tanks drive: on a chain (a line 32 robots long, a 64-ring) the
 //!    slowest mode of the consensus decays as λ₂ ∝ 1/N², and a line that gathered
 //!    compressed stays so in the middle, each robot's offsets balanced on either side.
