@@ -988,9 +988,9 @@ mod large_teams {
     }
 
     /// The 64-line is a strip 32 robots long, a chain: on positions alone a correction
-    /// crossed it at the tanks' pace, and seed 0 of `formation run line --robots 64` was
-    /// still half a spacing out of shape at 500 s. With the consensus on goals it
-    /// converges at 141 s.
+    /// crossed it at the tanks' pace, and `scenarios/line.toml` with 64 robots, seed 0,
+    /// was still half a spacing out of shape at 400 s (`large_team_trace`). With the
+    /// consensus on goals it converges at 141 s.
     #[test]
     fn sixty_four_robots_in_a_line_converge_contact_free_with_local_sensing() {
         let s = realistic(Formation::line(64, 8.0).expect("valid"), 0, 4000);
