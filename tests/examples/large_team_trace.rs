@@ -288,6 +288,7 @@ impl Observer for Trace {
 
 /// The `k` edges farthest from their length (`TRACE_WORST=k`), with each end's wrong
 /// names: where a shape that will not converge is out of shape, and whether names are why.
+/// Judged on the commanded formation: after a destruction, edges to wrecks show too.
 fn worst_edges(r: &TickRecord<'_>, k: usize) {
     let s = r.formation.scale();
     let mut errors: Vec<(f64, usize, usize)> = r
