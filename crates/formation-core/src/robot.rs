@@ -479,7 +479,7 @@ fn neighbour_frames(
     latest: &std::collections::BTreeMap<RobotId, Heard>,
     me: RobotId,
     neighbours: &[NeighbourView],
-) -> Vec<crate::law::frame::NeighbourFrame> {
+) -> Vec<(RobotId, crate::law::frame::NeighbourFrame)> {
     neighbours
         .iter()
         .filter_map(|n| {
@@ -488,10 +488,13 @@ fn neighbour_frames(
             let k = report.identities.iter().position(|id| *id == Some(me))?;
             let bearing_ji = *report.bearings.get(k)?;
             let bearing_ij = n.position_in_body.y.atan2(n.position_in_body.x);
-            Some(crate::law::frame::NeighbourFrame {
-                relative_heading: orientation::relative_heading(bearing_ij, bearing_ji),
-                frame_in_their_body: nalgebra::Vector2::new(w[0], w[1]),
-            })
+            Some((
+                n.id,
+                crate::law::frame::NeighbourFrame {
+                    relative_heading: orientation::relative_heading(bearing_ij, bearing_ji),
+                    frame_in_their_body: nalgebra::Vector2::new(w[0], w[1]),
+                },
+            ))
         })
         .collect()
 }
@@ -599,7 +602,9 @@ impl Robot {
         let (slot, pose) = if !aligned {
             (None, None)
         } else if let Some(frame) = &mut self.frame {
-            let heard = neighbour_frames(&self.latest, me, &neighbours);
+            let mut heard_from = neighbour_frames(&self.latest, me, &neighbours);
+            let heard: Vec<_> = heard_from.iter().map(|(_, frame)| *frame).collect();
+            heard_from.sort_by_key(|(from, _)| *from); // stable: a robot's first frame first
             // The common frame turns with the formation (every robot alike).
             let frame_turn = motion.turn_rate * self.config.period_s;
             frame.update(input.odometry.rotation - frame_turn, &heard);
@@ -639,9 +644,26 @@ impl Robot {
                             .map_or_else(nalgebra::Vector2::zeros, |[x, y]| {
                                 crate::law::motion::rotate(r, nalgebra::Vector2::new(x, y))
                             });
+                        // The edge read in the mean of both ends' frames, so that it closes.
+                        // Its first frame, as `slot` takes a robot named twice by its first view.
+                        let theirs = heard_from
+                            .get(heard_from.partition_point(|(from, _)| *from < id))
+                            .filter(|(from, _)| *from == id);
+                        let q_j = crate::survivors::law_vertex(me, self.survivors.as_ref(), id)
+                            .and_then(|v| f.target_position(v));
+                        let edge = theirs.zip(q_j).map_or_else(
+                            nalgebra::Vector2::zeros,
+                            |((_, theirs), q_j)| {
+                                crate::law::frame::shared_edge_correction(
+                                    r,
+                                    theirs,
+                                    q_j - my_vertex,
+                                )
+                            },
+                        );
                         NeighbourView {
                             id,
-                            position_in_body: seen + ahead,
+                            position_in_body: seen + ahead - edge,
                         }
                     })
                     .collect()

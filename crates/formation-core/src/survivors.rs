@@ -230,8 +230,7 @@ pub fn law_view<'a>(
     survivors: Option<&'a Survivors>,
     neighbours: &'a [NeighbourView],
 ) -> (&'a Formation, RobotId, Cow<'a, [NeighbourView]>) {
-    let reduced = survivors.and_then(Survivors::reduced);
-    match reduced.and_then(|r| Some((r, r.index_of(me)?))) {
+    match held_reduced(me, survivors).and_then(|r| Some((r, r.index_of(me)?))) {
         Some((r, my_vertex)) => {
             let by_vertex = neighbours
                 .iter()
@@ -246,6 +245,22 @@ pub fn law_view<'a>(
         }
         None => (formation, me, Cow::Borrowed(neighbours)),
     }
+}
+
+/// Robot `id`'s vertex in the formation [`law_view`] gives robot `me`: its vertex of the
+/// reduced formation once `me` holds one (None when `id` is not a member), else `id`.
+pub fn law_vertex(me: RobotId, survivors: Option<&Survivors>, id: RobotId) -> Option<RobotId> {
+    match held_reduced(me, survivors) {
+        Some(r) => r.index_of(id),
+        None => Some(id),
+    }
+}
+
+/// The reduced formation, when robot `me` is one of its members.
+fn held_reduced(me: RobotId, survivors: Option<&Survivors>) -> Option<&Reduced> {
+    survivors
+        .and_then(Survivors::reduced)
+        .filter(|r| r.index_of(me).is_some())
 }
 
 /// A reduced formation and who holds which of its vertices.

@@ -30,7 +30,10 @@
 //!    goal (carried by odometry) and each neighbour's, where it sees it plus the goal it
 //!    radioed (`PeerReport::goal_in_frame`, in the common frame's axes, relative to
 //!    where its command takes it by the time the report is read). The goals agree at
-//!    one exchange per tick while the tanks drive straight to them.
+//!    one exchange per tick while the tanks drive straight to them. Each edge is read
+//!    in the mean of its two ends' frames ([`shared_edge_correction`]), so that frames a
+//!    little apart still want edges that close: nothing brings goals back to the tanks,
+//!    and goals that slid would take the tanks with them.
 //!
 //! Every quantity is in the robot's own body frame; nothing needs a clock, a compass or
 //! a global position.
@@ -281,6 +284,29 @@ pub fn slot(
     (total > 0.0).then(|| q_me + sum / total)
 }
 
+/// How far reading the shape's edge `q_j − q_i` in the mean of my frame `mine` and
+/// neighbour j's (`theirs`, as I read it) instead of in mine alone moves j's offset:
+/// `(R̄ − R_i)(q_j − q_i)`, in my body frame, to subtract from where j stands for the
+/// consensus on goals. Both ends then want the same edge, reversed, so the consensus
+/// conserves the team's weighted centre. Read in each robot's own frame, frames that
+/// disagree want edges that do not close, and the goals slide at the radio's pace with
+/// the tanks after them (`damaged_grid16` seed 20: frames 1.5° apart, the held grid slid
+/// 1.2 m in 100 s and out of its 2% of S).
+pub fn shared_edge_correction(
+    mine: (f64, f64),
+    theirs: &NeighbourFrame,
+    edge_in_shape: Vector2<f64>,
+) -> Vector2<f64> {
+    let w = Rotation2::new(theirs.relative_heading) * theirs.frame_in_their_body;
+    let mean = Vector2::new(mine.0, mine.1) + w / w.norm().max(1e-12);
+    let norm = mean.norm();
+    if norm < 1e-9 || !norm.is_finite() {
+        return Vector2::zeros();
+    }
+    let shared = (mean.x / norm, mean.y / norm);
+    super::motion::rotate(shared, edge_in_shape) - super::motion::rotate(mine, edge_in_shape)
+}
+
 /// Offsets within this fraction of S of the group's median are always kept (see
 /// [`slot`]). At 0.25 S, half-hidden hulls' offsets stayed in and held a converged
 /// 16-ring about 2 % of S out of shape; at 0.05 S the same run settles at 0.8 %.
@@ -511,5 +537,66 @@ mod tests {
         }
         assert!(worst_edge(&p) > 0.4, "the strip starts out of shape");
         assert!(worst_edge(&goals) < 0.02, "goals {}", worst_edge(&goals));
+    }
+
+    /// A 16-grid standing on its goals, every robot's frame a little off the others'
+    /// (±1.5°, as a damaged grid's frames spread): iterate the consensus on goals while no
+    /// tank moves (body frames = world, so every relative heading is 0). Each robot reads
+    /// its neighbours' edges in its own frame, and the edges do not close: the goals'
+    /// centre slides tick after tick. Read in the mean frame of each edge's two ends, both
+    /// ends want the same edge and the centre stays.
+    #[test]
+    fn goals_read_in_frames_that_disagree_stay_with_the_team_when_edges_share_their_frame() {
+        let f = Formation::grid(16, 8.0).expect("valid");
+        let q: Vec<Vector2<f64>> = (0..16).map(|k| f.target_position(k).unwrap()).collect();
+        let angle = |k: usize| {
+            if k % 3 == 0 {
+                0.026
+            } else {
+                -0.013 * (k % 2) as f64
+            }
+        };
+        let frame = |k: usize| (angle(k).cos(), angle(k).sin());
+        let centre_slide = |shared: bool| {
+            let mut goals = q.clone();
+            for _ in 0..400 {
+                goals = (0..16)
+                    .map(|k| {
+                        let seen: Vec<NeighbourView> = (0..16)
+                            .filter(|&j| j != k && (q[j] - q[k]).norm() <= 40.0)
+                            .map(|j| {
+                                let theirs = NeighbourFrame {
+                                    relative_heading: 0.0,
+                                    frame_in_their_body: Vector2::new(frame(j).0, frame(j).1),
+                                };
+                                let edge = if shared {
+                                    shared_edge_correction(frame(k), &theirs, q[j] - q[k])
+                                } else {
+                                    Vector2::zeros()
+                                };
+                                NeighbourView {
+                                    id: j,
+                                    position_in_body: goals[j] - q[k] - edge,
+                                }
+                            })
+                            .collect();
+                        q[k] + slot(&f, k, &seen, frame(k), goals[k] - q[k]).unwrap()
+                    })
+                    .collect();
+            }
+            let centre: Vector2<f64> = goals.iter().sum::<Vector2<f64>>() / 16.0;
+            let start: Vector2<f64> = q.iter().sum::<Vector2<f64>>() / 16.0;
+            (centre - start).norm()
+        };
+        let own_frames = centre_slide(false);
+        let shared = centre_slide(true);
+        assert!(
+            own_frames > 0.5,
+            "read in own frames the goals slide: {own_frames} m"
+        );
+        assert!(
+            shared < 0.05,
+            "read in shared frames the goals stay: {shared} m"
+        );
     }
 }
