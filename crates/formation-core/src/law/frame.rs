@@ -539,12 +539,12 @@ mod tests {
         assert!(worst_edge(&goals) < 0.02, "goals {}", worst_edge(&goals));
     }
 
-    /// A 16-grid standing on its goals, every robot's frame a little off the others'
-    /// (±1.5°, as a damaged grid's frames spread): iterate the consensus on goals while no
-    /// tank moves (body frames = world, so every relative heading is 0). Each robot reads
-    /// its neighbours' edges in its own frame, and the edges do not close: the goals'
-    /// centre slides tick after tick. Read in the mean frame of each edge's two ends, both
-    /// ends want the same edge and the centre stays.
+    /// A 16-grid standing on its goals, every robot's frame a little off the others' (0°, −0.75° or
+    /// +1.5°, as a damaged grid's frames spread): iterate the consensus on goals while no tank
+    /// moves (body frames = world, so every relative heading is 0). Each robot reads its
+    /// neighbours' edges in its own frame, and the edges do not close: the goals' centre slides
+    /// tick after tick. Read in the mean frame of each edge's two ends, both ends want the same
+    /// edge and the centre stays.
     #[test]
     fn goals_read_in_frames_that_disagree_stay_with_the_team_when_edges_share_their_frame() {
         let f = Formation::grid(16, 8.0).expect("valid");
