@@ -990,7 +990,8 @@ mod large_teams {
     /// The 64-line is a strip 32 robots long, a chain: on positions alone a correction
     /// crossed it at the tanks' pace, and `scenarios/line.toml` with 64 robots, seed 0,
     /// was still half a spacing out of shape at 400 s (`large_team_trace`). With the
-    /// consensus on goals it converges at 141 s.
+    /// consensus on goals it converged at 141 s, with its edges read in shared frames at
+    /// 127.6 s (`formation sweep line --robots 64`, seed 0).
     #[test]
     fn sixty_four_robots_in_a_line_converge_contact_free_with_local_sensing() {
         let s = realistic(Formation::line(64, 8.0).expect("valid"), 0, 4000);

@@ -230,7 +230,7 @@ pub fn law_view<'a>(
     survivors: Option<&'a Survivors>,
     neighbours: &'a [NeighbourView],
 ) -> (&'a Formation, RobotId, Cow<'a, [NeighbourView]>) {
-    match held_reduced(me, survivors).and_then(|r| Some((r, r.index_of(me)?))) {
+    match held_reduced(me, survivors) {
         Some((r, my_vertex)) => {
             let by_vertex = neighbours
                 .iter()
@@ -251,16 +251,15 @@ pub fn law_view<'a>(
 /// reduced formation once `me` holds one (None when `id` is not a member), else `id`.
 pub fn law_vertex(me: RobotId, survivors: Option<&Survivors>, id: RobotId) -> Option<RobotId> {
     match held_reduced(me, survivors) {
-        Some(r) => r.index_of(id),
+        Some((r, _)) => r.index_of(id),
         None => Some(id),
     }
 }
 
-/// The reduced formation, when robot `me` is one of its members.
-fn held_reduced(me: RobotId, survivors: Option<&Survivors>) -> Option<&Reduced> {
-    survivors
-        .and_then(Survivors::reduced)
-        .filter(|r| r.index_of(me).is_some())
+/// The reduced formation and robot `me`'s vertex in it, when `me` is one of its members.
+fn held_reduced(me: RobotId, survivors: Option<&Survivors>) -> Option<(&Reduced, RobotId)> {
+    let reduced = survivors.and_then(Survivors::reduced)?;
+    Some((reduced, reduced.index_of(me)?))
 }
 
 /// A reduced formation and who holds which of its vertices.

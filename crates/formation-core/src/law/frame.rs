@@ -57,6 +57,13 @@ pub struct NeighbourFrame {
     pub frame_in_their_body: Vector2<f64>,
 }
 
+impl NeighbourFrame {
+    /// The neighbour's `w` read in my body frame.
+    pub fn in_my_body(&self) -> Vector2<f64> {
+        Rotation2::new(self.relative_heading) * self.frame_in_their_body
+    }
+}
+
 /// One robot's estimate of the common frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CommonFrame {
@@ -93,7 +100,7 @@ impl CommonFrame {
                 n.relative_heading.is_finite()
                     && n.frame_in_their_body.iter().all(|x| x.is_finite())
             })
-            .map(|n| Rotation2::new(n.relative_heading) * n.frame_in_their_body)
+            .map(NeighbourFrame::in_my_body)
             .collect();
         let kept = agreeing(mine, &theirs);
         let sum = kept.iter().fold(mine, |s, w| s + w);
@@ -164,7 +171,7 @@ impl CommonFrame {
         let mine = self.x_axis_in_body / self.x_axis_in_body.norm().max(1e-12);
         !neighbours.is_empty()
             && neighbours.iter().all(|n| {
-                let w = Rotation2::new(n.relative_heading) * n.frame_in_their_body;
+                let w = n.in_my_body();
                 w.dot(&mine) >= cos_limit * w.norm()
             })
     }
@@ -297,7 +304,7 @@ pub fn shared_edge_correction(
     theirs: &NeighbourFrame,
     edge_in_shape: Vector2<f64>,
 ) -> Vector2<f64> {
-    let w = Rotation2::new(theirs.relative_heading) * theirs.frame_in_their_body;
+    let w = theirs.in_my_body();
     let mean = Vector2::new(mine.0, mine.1) + w / w.norm().max(1e-12);
     let norm = mean.norm();
     if norm < 1e-9 || !norm.is_finite() {
