@@ -260,6 +260,10 @@ pub struct Robot {
     /// The goal of the common-frame law, in the body frame: the last tick's slot carried
     /// by odometry, the memory of the consensus on goals ([`crate::law::frame::slot`]).
     goal: Option<nalgebra::Vector2<f64>>,
+    /// Where it saw each robot it named last tick, by id (its first sighting of one named
+    /// twice), in last tick's body frame: the constellation whose turn carries the common
+    /// frame while the formation moves ([`crate::law::frame::constellation_turn`]).
+    last_named: Vec<(RobotId, nalgebra::Vector2<f64>)>,
 }
 
 /// A robot turns its hull onto its course before the team sets off (see
@@ -333,6 +337,7 @@ impl Robot {
             label_free: crate::law::label_free::LabelFree::default(),
             last_heard_tick: None,
             goal: None,
+            last_named: Vec::new(),
             config,
         })
     }
@@ -473,6 +478,22 @@ impl Robot {
     }
 }
 
+/// Where I see each robot I name, in my body frame, sorted by id: a robot named twice by
+/// its first detection.
+fn named_sightings(
+    detections: &[Detection],
+    identities: &[Option<RobotId>],
+) -> Vec<(RobotId, nalgebra::Vector2<f64>)> {
+    let mut named: Vec<_> = detections
+        .iter()
+        .zip(identities)
+        .filter_map(|(d, id)| id.map(|id| (id, d.centre_in_body)))
+        .collect();
+    named.sort_by_key(|(id, _)| *id); // stable: a robot's first sighting first
+    named.dedup_by_key(|(id, _)| *id);
+    named
+}
+
 /// The frames of the named neighbours that named me back and radioed one (their
 /// relative heading from the bearings both ends measured).
 fn neighbour_frames(
@@ -605,11 +626,27 @@ impl Robot {
             let mut heard_from = neighbour_frames(&self.latest, me, &neighbours);
             let heard: Vec<_> = heard_from.iter().map(|(_, frame)| *frame).collect();
             heard_from.sort_by_key(|(from, _)| *from); // stable: a robot's first frame first
-            // The common frame turns with the formation (every robot alike).
-            let frame_turn = motion.turn_rate * self.config.period_s;
-            frame.update(input.odometry.rotation - frame_turn, &heard);
+            // The common frame turns with the formation. Holding still, it is carried by
+            // my gyro; moving, by the turn of the constellation I see, which is the
+            // formation's own turn (the commanded one, as the tanks carry it out) plus my
+            // gyro's error this tick, so the gyro's bias does not turn the team: with it,
+            // a 16-grid ordered through 90° turned 78–108° (frames carried by 16 biased
+            // gyros turn at their mean bias, ≈ 8° over the 270 s of the motion).
+            let named_now = named_sightings(&detections, &identities);
+            let seen_turn = if motion.is_still() {
+                None
+            } else {
+                crate::law::frame::constellation_turn(&self.last_named, &named_now, input.odometry)
+            };
+            let formation_turn = seen_turn.unwrap_or(motion.turn_rate * self.config.period_s);
+            self.last_named = named_now;
+            frame.update(input.odometry.rotation - formation_turn, &heard);
             frame.heard(!heard.is_empty());
-            frame.hold_to_what_i_see(f, law_me, &law_neighbours);
+            if seen_turn.is_some() {
+                frame.pull_to_what_i_see(f, law_me, &law_neighbours);
+            } else {
+                frame.hold_to_what_i_see(f, law_me, &law_neighbours);
+            }
             let rotation = frame.rotation();
             // Consensus on goals while holding still: my last goal and my neighbours'
             // radioed goals (where they are going, not where they stand), so that a

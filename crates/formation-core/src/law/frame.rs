@@ -14,6 +14,9 @@
 //!    neighbours' `w`s. In world coordinates this is linear consensus of vectors, which
 //!    converges on any connected graph, from any start but the measure-zero one where
 //!    the vectors cancel; `w` is not normalized, so the iteration stays linear.
+//!    While the formation moves, `w` is carried instead by the turn of the constellation
+//!    of named neighbours ([`constellation_turn`]): a gyro's bias, common to no two robots
+//!    but averaged by the consensus, would otherwise turn the whole moving team.
 //! 2. **Displacement law** (Cortés, Automatica 2009). With the rotation R known, robot i's
 //!    best translation of the shape onto what it sees is the mean of `p_j − R q_j` over
 //!    itself (p = 0) and its named neighbours, and its goal is `R q_i` plus that mean:
@@ -41,7 +44,7 @@
 use nalgebra::{Rotation2, Vector2};
 
 use super::NeighbourView;
-use crate::{Formation, RobotId};
+use crate::{Formation, RobotId, association::EgoMotion};
 
 /// Fraction of the disagreement with its neighbours' frames a robot removes per tick.
 /// At 20 Hz a fully connected group agrees within about a second; noise in the relative
@@ -133,9 +136,25 @@ impl CommonFrame {
         me: RobotId,
         neighbours: &[NeighbourView],
     ) {
-        if self.silent_ticks < SILENT_FRAME_TICKS {
-            return;
+        if self.silent_ticks >= SILENT_FRAME_TICKS {
+            self.pull_to_what_i_see(formation, me, neighbours);
         }
+    }
+
+    /// Move [`FRAME_MIXING`] of the way to the rotation that turns the shape's offsets from
+    /// my vertex onto my named neighbours as I see them (those within [`OUTLIER_ANGLE`] of
+    /// my frame; see [`CommonFrame::hold_to_what_i_see`]). Called every tick while the
+    /// formation moves, where the frame is carried by what the robot sees
+    /// ([`constellation_turn`]): a frame carried so keeps any lead it had on the tanks when
+    /// the motion began, the tanks chase it, and the team turns for ever (a 16-grid whose
+    /// frames had drifted at its gyros' mean bias while it formed went on turning at 0.04°/s,
+    /// 11° too far over 270 s); pulled to the formation it sees, the lead decays.
+    pub fn pull_to_what_i_see(
+        &mut self,
+        formation: &Formation,
+        me: RobotId,
+        neighbours: &[NeighbourView],
+    ) {
         let (Some(q_i), Some((c, s))) = (formation.target_position(me), self.rotation()) else {
             return;
         };
@@ -325,6 +344,52 @@ pub const OFFSET_FLOOR: f64 = 0.05;
 /// robots at its edge as several agreeing offsets.
 pub const SECOND_PART: usize = 3;
 
+/// How much the constellation of the robots I name turned between two ticks beyond what my
+/// odometry says I turned, rad (counter-clockwise): the rotation, about their centroid,
+/// taking where last tick's sightings should appear now (`ego` applied, as for static
+/// points) onto where I see them now. Both lists are sorted by id; only robots in both
+/// count, and not one that seems to have jumped [`CONSTELLATION_JUMP`] (a name that moved
+/// to another hull). With my gyro reading `ω + b` and the formation turning at `Ω` in the
+/// world, this is `(Ω + b) dt`: so `ego.rotation` minus it is my turn relative to the
+/// formation, without the gyro's bias, and a frame carried by that turns with the
+/// formation the tanks hold. None with fewer than two robots in both ticks, or ones
+/// closer together than a metre (no direction to read).
+pub fn constellation_turn(
+    before: &[(RobotId, Vector2<f64>)],
+    now: &[(RobotId, Vector2<f64>)],
+    ego: EgoMotion,
+) -> Option<f64> {
+    let mut pairs = Vec::with_capacity(now.len().min(before.len()));
+    let mut old = before.iter().peekable();
+    for (id, seen) in now {
+        while old.next_if(|(o, _)| o < id).is_some() {}
+        if let Some((_, was)) = old.next_if(|(o, _)| o == id) {
+            let was = ego.apply(*was);
+            if (seen - was).norm() <= CONSTELLATION_JUMP {
+                pairs.push((was, *seen));
+            }
+        }
+    }
+    if pairs.len() < 2 {
+        return None;
+    }
+    let n = pairs.len() as f64;
+    let (ca, cb) = pairs
+        .iter()
+        .fold((Vector2::zeros(), Vector2::zeros()), |(sa, sb), (a, b)| {
+            (sa + a, sb + b)
+        });
+    let (ca, cb) = (ca / n, cb / n);
+    let (dot, cross, spread) = pairs.iter().fold((0.0, 0.0, 0.0), |(d, c, s), (a, b)| {
+        let (a, b) = (a - ca, b - cb);
+        (d + a.dot(&b), c + a.perp(&b), s + a.norm_squared())
+    });
+    (spread >= 1.0).then(|| cross.atan2(dot))
+}
+
+/// See [`constellation_turn`], m: farther than a tank drives in a tick, relative to another.
+pub const CONSTELLATION_JUMP: f64 = 1.0;
+
 /// Coordinate-wise median of weighted points (weights ignored: a robust centre).
 fn median(points: &[(Vector2<f64>, f64)]) -> Vector2<f64> {
     let middle = |mut v: Vec<f64>| {
@@ -340,6 +405,55 @@ fn median(points: &[(Vector2<f64>, f64)]) -> Vector2<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Where a world point appears from a robot standing at `at` with heading `heading`.
+    fn in_body(at: Vector2<f64>, heading: f64, world: Vector2<f64>) -> Vector2<f64> {
+        Rotation2::new(-heading) * (world - at)
+    }
+
+    #[test]
+    fn constellation_turn_is_the_formations_turn_plus_the_gyros_error() {
+        // Four robots around (10, 5) turn 0.01 rad about it and drift 5 cm, while I
+        // advance 4 cm and turn 0.03 rad; my gyro reads 0.002 rad too much.
+        let centre = Vector2::new(10.0, 5.0);
+        let world: Vec<Vector2<f64>> = [(8.0, 0.0), (16.0, 4.0), (12.0, 11.0), (4.0, 7.0)]
+            .iter()
+            .map(|&(x, y)| Vector2::new(x, y))
+            .collect();
+        let (turn, drift) = (0.01, Vector2::new(0.03, 0.04));
+        let moved: Vec<_> = world
+            .iter()
+            .map(|w| centre + Rotation2::new(turn) * (w - centre) + drift)
+            .collect();
+        let (at0, h0) = (Vector2::new(0.0, 0.0), 0.3);
+        let (at1, h1) = (Vector2::new(0.04 * 0.3f64.cos(), 0.04 * 0.3f64.sin()), 0.33);
+        let bias = 0.002;
+        let ego = EgoMotion {
+            translation: Rotation2::new(-h0) * (at1 - at0),
+            rotation: h1 - h0 + bias,
+        };
+        let sightings = |at, h, points: &[Vector2<f64>]| -> Vec<(RobotId, Vector2<f64>)> {
+            points
+                .iter()
+                .enumerate()
+                .map(|(k, w)| (k as RobotId + 1, in_body(at, h, *w)))
+                .collect()
+        };
+        let before = sightings(at0, h0, &world);
+        let mut now = sightings(at1, h1, &moved);
+        let read = constellation_turn(&before, &now, ego).unwrap();
+        assert!((read - (turn + bias)).abs() < 1e-9, "read {read}");
+        // A name that moved to another hull 5 m off is left out, not averaged in.
+        now[2].1 += Vector2::new(5.0, 0.0);
+        let read = constellation_turn(&before, &now, ego).unwrap();
+        assert!(
+            (read - (turn + bias)).abs() < 1e-9,
+            "read {read} with a jumped name"
+        );
+        // A robot seen on one tick only counts for nothing; one robot in both is too few.
+        assert_eq!(constellation_turn(&before[..1], &now[..1], ego), None);
+        assert!(constellation_turn(&before[1..], &now, ego).is_some());
+    }
 
     /// Robots with headings `theta`, all seeing each other, run `ticks` of frame
     /// consensus from `frames`; returns each one's frame as a world angle, rad.
