@@ -478,20 +478,49 @@ impl Robot {
     }
 }
 
+/// Each named detection's name and centre in my body frame, in detection order.
+fn named_centres<'a>(
+    detections: &'a [Detection],
+    identities: &'a [Option<RobotId>],
+) -> impl Iterator<Item = (RobotId, nalgebra::Vector2<f64>)> + 'a {
+    detections
+        .iter()
+        .zip(identities)
+        .filter_map(|(d, id)| id.map(|id| (id, d.centre_in_body)))
+}
+
 /// Where I see each robot I name, in my body frame, sorted by id: a robot named twice by
 /// its first detection.
 fn named_sightings(
     detections: &[Detection],
     identities: &[Option<RobotId>],
 ) -> Vec<(RobotId, nalgebra::Vector2<f64>)> {
-    let mut named: Vec<_> = detections
-        .iter()
-        .zip(identities)
-        .filter_map(|(d, id)| id.map(|id| (id, d.centre_in_body)))
-        .collect();
+    let mut named: Vec<_> = named_centres(detections, identities).collect();
     named.sort_by_key(|(id, _)| *id); // stable: a robot's first sighting first
     named.dedup_by_key(|(id, _)| *id);
     named
+}
+
+/// My turn over the last tick relative to the formation, rad, which turns my common frame
+/// back ([`crate::law::frame::CommonFrame::update`]), and whether it was read from what I
+/// see. Holding still: my odometry's turn, gyro bias included (so a still team's frames,
+/// and the tanks with them, turn slowly at the mean of its gyros' biases). Moving: my odometry's turn less the constellation's
+/// ([`crate::law::frame::constellation_turn`]), in which the gyro's error cancels and the
+/// formation's turn is the one the tanks carry out: carried by 16 biased gyros, a 16-grid
+/// ordered through 90° turned 78–108°. With fewer than two robots to read there, my
+/// odometry's turn less the commanded one, as holding still.
+fn my_turn_in_formation(
+    named_before: &[(RobotId, nalgebra::Vector2<f64>)],
+    named_now: &[(RobotId, nalgebra::Vector2<f64>)],
+    odometry: EgoMotion,
+    motion: Motion,
+    period_s: f64,
+) -> (f64, bool) {
+    let seen = (!motion.is_still())
+        .then(|| crate::law::frame::constellation_turn(named_before, named_now, odometry))
+        .flatten();
+    let formation_turn = seen.unwrap_or(motion.turn_rate * period_s);
+    (odometry.rotation - formation_turn, seen.is_some())
 }
 
 /// The frames of the named neighbours that named me back and radioed one (their
@@ -626,23 +655,19 @@ impl Robot {
             let mut heard_from = neighbour_frames(&self.latest, me, &neighbours);
             let heard: Vec<_> = heard_from.iter().map(|(_, frame)| *frame).collect();
             heard_from.sort_by_key(|(from, _)| *from); // stable: a robot's first frame first
-            // The common frame turns with the formation. Holding still, it is carried by
-            // my gyro; moving, by the turn of the constellation I see, which is the
-            // formation's own turn (the commanded one, as the tanks carry it out) plus my
-            // gyro's error this tick, so the gyro's bias does not turn the team: with it,
-            // a 16-grid ordered through 90° turned 78–108° (frames carried by 16 biased
-            // gyros turn at their mean bias, ≈ 8° over the 270 s of the motion).
+            // The common frame turns with the formation: by my own turn relative to it.
             let named_now = named_sightings(&detections, &identities);
-            let seen_turn = if motion.is_still() {
-                None
-            } else {
-                crate::law::frame::constellation_turn(&self.last_named, &named_now, input.odometry)
-            };
-            let formation_turn = seen_turn.unwrap_or(motion.turn_rate * self.config.period_s);
+            let (my_turn, seen) = my_turn_in_formation(
+                &self.last_named,
+                &named_now,
+                input.odometry,
+                motion,
+                self.config.period_s,
+            );
             self.last_named = named_now;
-            frame.update(input.odometry.rotation - formation_turn, &heard);
+            frame.update(my_turn, &heard);
             frame.heard(!heard.is_empty());
-            if seen_turn.is_some() {
+            if seen {
                 frame.pull_to_what_i_see(f, law_me, &law_neighbours);
             } else {
                 frame.hold_to_what_i_see(f, law_me, &law_neighbours);
@@ -668,10 +693,7 @@ impl Robot {
             // radioed ticks ago lags their motion, and goals, unlike positions, keep
             // every such error (robots closing in would push their goals apart).
             let goals: Option<Vec<NeighbourView>> = rotation.filter(|_| holding).map(|r| {
-                detections
-                    .iter()
-                    .zip(&identities)
-                    .filter_map(|(d, id)| id.map(|id| (id, d.centre_in_body)))
+                named_centres(&detections, &identities)
                     .map(|(id, seen)| {
                         let ahead = self
                             .latest

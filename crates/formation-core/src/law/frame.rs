@@ -14,9 +14,11 @@
 //!    neighbours' `w`s. In world coordinates this is linear consensus of vectors, which
 //!    converges on any connected graph, from any start but the measure-zero one where
 //!    the vectors cancel; `w` is not normalized, so the iteration stays linear.
-//!    While the formation moves, `w` is carried instead by the turn of the constellation
-//!    of named neighbours ([`constellation_turn`]): a gyro's bias, common to no two robots
-//!    but averaged by the consensus, would otherwise turn the whole moving team.
+//!    While the formation moves, `w` is turned instead by my turn relative to the
+//!    constellation of named neighbours ([`constellation_turn`]; with fewer than two of
+//!    them, by odometry less the commanded turn) and pulled to the shape I see
+//!    ([`CommonFrame::pull_to_what_i_see`]): a gyro's bias, averaged by the consensus,
+//!    would otherwise turn the whole moving team.
 //! 2. **Displacement law** (Cortés, Automatica 2009). With the rotation R known, robot i's
 //!    best translation of the shape onto what it sees is the mean of `p_j − R q_j` over
 //!    itself (p = 0) and its named neighbours, and its goal is `R q_i` plus that mean:
@@ -93,7 +95,8 @@ impl Default for CommonFrame {
 pub const SILENT_FRAME_TICKS: u32 = 20;
 
 impl CommonFrame {
-    /// One tick: rotate by my own turn `rotation` (rad, from odometry), then move
+    /// One tick: rotate by my own turn `rotation` relative to the formation (rad: from
+    /// odometry, less the formation's turn; see [`constellation_turn`]), then move
     /// [`FRAME_MIXING`] of the way to the mean of mine and my neighbours' frames.
     pub fn update(&mut self, rotation: f64, neighbours: &[NeighbourFrame]) {
         let mine = Rotation2::new(-rotation) * self.x_axis_in_body;
@@ -345,15 +348,18 @@ pub const OFFSET_FLOOR: f64 = 0.05;
 pub const SECOND_PART: usize = 3;
 
 /// How much the constellation of the robots I name turned between two ticks beyond what my
-/// odometry says I turned, rad (counter-clockwise): the rotation, about their centroid,
-/// taking where last tick's sightings should appear now (`ego` applied, as for static
-/// points) onto where I see them now. Both lists are sorted by id; only robots in both
-/// count, and not one that seems to have jumped [`CONSTELLATION_JUMP`] (a name that moved
-/// to another hull). With my gyro reading `ω + b` and the formation turning at `Ω` in the
-/// world, this is `(Ω + b) dt`: so `ego.rotation` minus it is my turn relative to the
-/// formation, without the gyro's bias, and a frame carried by that turns with the
-/// formation the tanks hold. None with fewer than two robots in both ticks, or ones
-/// closer together than a metre (no direction to read).
+/// odometry says I turned, rad (counter-clockwise): the least-squares rotation, about
+/// their centroid, taking where last tick's sightings should appear now (`ego` applied, as
+/// for static points) onto where I see them now. Both lists are sorted by id; only robots
+/// in both count, and not one that seems to have jumped [`CONSTELLATION_JUMP`] (a name
+/// that moved to another hull). With my gyro reading `ω + b` and robots that move as one
+/// rigid body turning at `Ω` in the world, this is `(Ω + b) dt`: so `ego.rotation` minus
+/// it is my turn relative to the formation, with the gyro's error gone, and a frame
+/// carried by that turns with the formation the tanks hold. A robot moving against the
+/// rest (catching up with its slot, a wreck not yet known for one) reads as a turn too;
+/// the pull to the shape ([`CommonFrame::pull_to_what_i_see`]) keeps what that adds up to
+/// bounded. None with fewer than two robots kept, or with their spread about their
+/// centroid (the sum of squared distances) under 1 m² (no direction to read).
 pub fn constellation_turn(
     before: &[(RobotId, Vector2<f64>)],
     now: &[(RobotId, Vector2<f64>)],
