@@ -146,9 +146,10 @@ fn a_16_tank_grid_advances_and_turns_as_one_body() {
 
 /// `advance_grid16` (the README's row) for seed 10, with the default odometry: its
 /// gyros' biases (σ 0.002 rad/s each) turned the team 106.7° for the 90° ordered while
-/// the common frame was carried by them, and 101.6° while it was carried by the
-/// constellation the robots see but kept the lead it had gained on the tanks while they
-/// formed; with the frame pulled to what each robot sees, 90.1° (exact odometry: 90.1°).
+/// the common frame was carried by them, and 101.6° in a variant (not kept) where it was
+/// carried by the constellation the robots see but kept the lead it had gained on the
+/// tanks while they formed; with the frame also pulled to what each robot sees, 90.1°
+/// (exact odometry: 89.9°).
 #[test]
 fn a_16_tank_grid_turns_as_ordered_although_each_gyro_has_its_own_bias() {
     let r = run_file("scenarios/variants/advance_grid16.toml", 10);
