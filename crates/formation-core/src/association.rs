@@ -101,6 +101,40 @@ impl EgoMotion {
     }
 }
 
+/// The 2-D Kabsch fit of point pairs `(a, b)` (see [`kabsch`]).
+pub(crate) struct Kabsch {
+    /// Centroid of the `a`s.
+    pub from: Vector2<f64>,
+    /// Centroid of the `b`s.
+    pub to: Vector2<f64>,
+    /// The rotation angle maximizing Σ (b − to) · R (a − from), rad.
+    pub angle: f64,
+    /// Σ |a − from|², m²: how well the points determine the angle.
+    pub spread: f64,
+}
+
+/// The rotation (about the centroids) that best takes each pair's `a` onto its `b`.
+/// `pairs` must not be empty.
+pub(crate) fn kabsch(pairs: &[(Vector2<f64>, Vector2<f64>)]) -> Kabsch {
+    let count = pairs.len() as f64;
+    let (from, to) = pairs
+        .iter()
+        .fold((Vector2::zeros(), Vector2::zeros()), |(a, b), (x, y)| {
+            (a + x, b + y)
+        });
+    let (from, to) = (from / count, to / count);
+    let (dot, cross, spread) = pairs.iter().fold((0.0, 0.0, 0.0), |(d, c, s), (x, y)| {
+        let (x, y) = (x - from, y - to);
+        (d + x.dot(&y), c + x.perp(&y), s + x.norm_squared())
+    });
+    Kabsch {
+        from,
+        to,
+        angle: cross.atan2(dot),
+        spread,
+    }
+}
+
 /// Association settings. SI units.
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -466,19 +500,13 @@ impl<'r> PeerView<'r> {
         if pairs.len() < NAMES_TO_LOCATE {
             return None;
         }
-        let count = pairs.len() as f64;
-        let (a0, b0) = pairs
-            .iter()
-            .fold((Vector2::zeros(), Vector2::zeros()), |(a, b), (x, y)| {
-                (a + x, b + y)
-            });
-        let (a0, b0) = (a0 / count, b0 / count);
-        // 2-D Kabsch: the rotation angle maximizing Σ (b − b0) · R (a − a0).
-        let (dot, cross) = pairs.iter().fold((0.0, 0.0), |(d, c), (x, y)| {
-            let (x, y) = (x - a0, y - b0);
-            (d + x.dot(&y), c + x.perp(&y))
-        });
-        let rotation = Rotation2::new(cross.atan2(dot));
+        let Kabsch {
+            from: a0,
+            to: b0,
+            angle,
+            ..
+        } = kabsch(&pairs);
+        let rotation = Rotation2::new(angle);
         let fits = pairs
             .iter()
             .all(|(x, y)| (rotation * (x - a0) + b0 - y).norm() <= tolerance);

@@ -379,18 +379,8 @@ pub fn constellation_turn(
     if pairs.len() < 2 {
         return None;
     }
-    let n = pairs.len() as f64;
-    let (ca, cb) = pairs
-        .iter()
-        .fold((Vector2::zeros(), Vector2::zeros()), |(sa, sb), (a, b)| {
-            (sa + a, sb + b)
-        });
-    let (ca, cb) = (ca / n, cb / n);
-    let (dot, cross, spread) = pairs.iter().fold((0.0, 0.0, 0.0), |(d, c, s), (a, b)| {
-        let (a, b) = (a - ca, b - cb);
-        (d + a.dot(&b), c + a.perp(&b), s + a.norm_squared())
-    });
-    (spread >= 1.0).then(|| cross.atan2(dot))
+    let fit = crate::association::kabsch(&pairs);
+    (fit.spread >= 1.0).then_some(fit.angle)
 }
 
 /// See [`constellation_turn`], m: farther than a tank drives in a tick, relative to another.
