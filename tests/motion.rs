@@ -165,6 +165,60 @@ fn a_16_tank_grid_turns_as_ordered_although_each_gyro_has_its_own_bias() {
     assert!(m.carried_out, "{m:?}");
 }
 
+/// The world rotation of the team's shape (the Procrustes rotation of the formation's
+/// vertices onto the true positions) at two ticks.
+struct ShapeRotation {
+    formation: Formation,
+    at_ticks: [u64; 2],
+    read: Vec<f64>,
+}
+
+impl Observer for ShapeRotation {
+    fn on_tick(&mut self, r: &TickRecord<'_>) {
+        if !self.at_ticks.contains(&r.tick) {
+            return;
+        }
+        let q = self.formation.target_positions();
+        let p: Vec<Vector2<f64>> = r.poses.iter().map(|p| p.position()).collect();
+        let (qc, pc) = (
+            q.iter().sum::<Vector2<f64>>() / q.len() as f64,
+            p.iter().sum::<Vector2<f64>>() / p.len() as f64,
+        );
+        let (dot, cross) = q.iter().zip(&p).fold((0.0, 0.0), |(d, c), (q, p)| {
+            let (a, b) = (q - qc, p - pc);
+            (d + a.dot(&b), c + a.perp(&b))
+        });
+        self.read.push(cross.atan2(dot));
+    }
+}
+
+/// A formed 16-grid holding still does not turn in the world although each robot's gyro
+/// has its own bias: with the common frame carried by the gyros while still, `grid` seed 1
+/// turned −4.71° between 100 s and 550 s (their mean bias); carried by the settled
+/// constellation, +0.06°.
+#[test]
+fn a_still_16_tank_grid_keeps_its_heading_although_each_gyro_has_its_own_bias() {
+    let path = format!("{}/../scenarios/grid.toml", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).expect("the file is in the repository");
+    let mut file =
+        formation_sim::scenario_file::ScenarioFile::parse(&text, &path).expect("the file parses");
+    file.seed = Some(1);
+    let mut s = file.into_scenario(&path).expect("the file is valid");
+    s.steps = 11_000;
+    let mut watch = ShapeRotation {
+        formation: Formation::grid(16, 8.0).unwrap(),
+        at_ticks: [2_000, 11_000 - 1],
+        read: Vec::new(),
+    };
+    let r = run(&s, &mut watch).expect("a valid scenario runs");
+    assert!(r.converged, "{r:?}");
+    let [early, late] = watch.read[..] else {
+        panic!("both ticks observed: {:?}", watch.read);
+    };
+    let turned = (late - early).to_degrees();
+    assert!(turned.abs() < 0.5, "the still grid turned {turned:.2}°");
+}
+
 /// The last tick's poses, turrets and the target (ground truth).
 #[derive(Default)]
 struct LastTick {

@@ -503,25 +503,38 @@ fn named_sightings(
 
 /// My turn over the last tick relative to the formation, rad, which turns my common frame
 /// back ([`crate::law::frame::CommonFrame::update`]), and whether it was read from what I
-/// see. Holding still: my odometry's turn, gyro bias included (so a still team's frames,
-/// and the tanks with them, turn slowly at the mean of its gyros' biases). Moving: my odometry's turn less the constellation's
+/// see. Moving: my odometry's turn less the constellation's
 /// ([`crate::law::frame::constellation_turn`]), in which the gyro's error cancels and the
 /// formation's turn is the one the tanks carry out: carried by 16 biased gyros, a 16-grid
-/// ordered through 90° turned 78–108°. With fewer than two robots to read there, my
-/// odometry's turn less the commanded one, as holding still.
+/// ordered through 90° turned 78–108°. Holding still, the same once my frame `agrees` with
+/// the frames I hear and every robot I name moved less than [`SETTLED_JUMP`] in the tick
+/// (carried by the gyros, a still 16-grid turned −4.7° in 450 s, at its gyros' mean bias).
+/// Otherwise (or with fewer than two robots to read) my odometry's turn less the
+/// commanded one.
 fn my_turn_in_formation(
     named_before: &[(RobotId, nalgebra::Vector2<f64>)],
     named_now: &[(RobotId, nalgebra::Vector2<f64>)],
     odometry: EgoMotion,
     motion: Motion,
     period_s: f64,
+    agrees: bool,
 ) -> (f64, bool) {
-    let seen = (!motion.is_still())
-        .then(|| crate::law::frame::constellation_turn(named_before, named_now, odometry))
-        .flatten();
+    use crate::law::frame::{constellation_turn, constellation_turn_within};
+    let seen = if !motion.is_still() {
+        constellation_turn(named_before, named_now, odometry)
+    } else if agrees {
+        constellation_turn_within(named_before, named_now, odometry, SETTLED_JUMP, true)
+    } else {
+        None
+    };
     let formation_turn = seen.unwrap_or(motion.turn_rate * period_s);
     (odometry.rotation - formation_turn, seen.is_some())
 }
+
+/// Holding still, the constellation carries the frame only while every robot in it moved
+/// less than this in a tick relative to me, m: the team has settled (at the default 50 ms
+/// tick, 2 m/s relative: a robot still closing in on its slot at speed stops it).
+const SETTLED_JUMP: f64 = 0.1;
 
 /// The frames of the named neighbours that named me back and radioed one (their
 /// relative heading from the bearings both ends measured).
@@ -663,6 +676,7 @@ impl Robot {
                 input.odometry,
                 motion,
                 self.config.period_s,
+                frame.agrees_with(&heard),
             );
             self.last_named = named_now;
             frame.update(my_turn, &heard);

@@ -14,11 +14,12 @@
 //!    neighbours' `w`s. In world coordinates this is linear consensus of vectors, which
 //!    converges on any connected graph, from any start but the measure-zero one where
 //!    the vectors cancel; `w` is not normalized, so the iteration stays linear.
-//!    While the formation moves, `w` is turned instead by my turn relative to the
-//!    constellation of named neighbours ([`constellation_turn`]; with fewer than two of
-//!    them, by odometry less the commanded turn) and pulled to the shape I see
-//!    ([`CommonFrame::pull_to_what_i_see`]): a gyro's bias, averaged by the consensus,
-//!    would otherwise turn the whole moving team.
+//!    While the formation moves, and while it holds still once it has settled (my frame
+//!    agrees with my neighbours' and none of them moved 0.1 m in the tick), `w` is
+//!    turned instead by my turn relative to the constellation of named neighbours
+//!    ([`constellation_turn`]; with fewer than two of them, by odometry less the
+//!    commanded turn) and pulled to the shape I see ([`CommonFrame::pull_to_what_i_see`]):
+//!    a gyro's bias, averaged by the consensus, would otherwise turn the whole team.
 //! 2. **Displacement law** (Cortés, Automatica 2009). With the rotation R known, robot i's
 //!    best translation of the shape onto what it sees is the mean of `p_j − R q_j` over
 //!    itself (p = 0) and its named neighbours, and its goal is `R q_i` plus that mean:
@@ -146,8 +147,8 @@ impl CommonFrame {
 
     /// Move [`FRAME_MIXING`] of the way to the rotation that turns the shape's offsets from
     /// my vertex onto my named neighbours as I see them (those within [`OUTLIER_ANGLE`] of
-    /// my frame; see [`CommonFrame::hold_to_what_i_see`]). Called every tick while the
-    /// formation moves, where the frame is carried by what the robot sees
+    /// my frame; see [`CommonFrame::hold_to_what_i_see`]). Called every tick the frame is
+    /// carried by what the robot sees
     /// ([`constellation_turn`]): a frame carried so keeps any lead it had on the tanks when
     /// the motion began, the tanks chase it, and the team turns for ever (a 16-grid whose
     /// frames had drifted at its gyros' mean bias while it formed went on turning at 0.04°/s,
@@ -365,14 +366,29 @@ pub fn constellation_turn(
     now: &[(RobotId, Vector2<f64>)],
     ego: EgoMotion,
 ) -> Option<f64> {
+    constellation_turn_within(before, now, ego, CONSTELLATION_JUMP, false)
+}
+
+/// [`constellation_turn`] with robots that moved farther than `jump` (m) left out, or,
+/// with `every_one_settled`, None if any did: holding still, a team still forming moves
+/// against itself, and only a settled constellation is a rigid body to read.
+pub fn constellation_turn_within(
+    before: &[(RobotId, Vector2<f64>)],
+    now: &[(RobotId, Vector2<f64>)],
+    ego: EgoMotion,
+    jump: f64,
+    every_one_settled: bool,
+) -> Option<f64> {
     let mut pairs = Vec::with_capacity(now.len().min(before.len()));
     let mut old = before.iter().peekable();
     for (id, seen) in now {
         while old.next_if(|(o, _)| o < id).is_some() {}
         if let Some((_, was)) = old.next_if(|(o, _)| o == id) {
             let was = ego.apply(*was);
-            if (seen - was).norm() <= CONSTELLATION_JUMP {
+            if (seen - was).norm() <= jump {
                 pairs.push((was, *seen));
+            } else if every_one_settled {
+                return None;
             }
         }
     }
