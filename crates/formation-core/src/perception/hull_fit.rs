@@ -41,35 +41,33 @@ pub fn fit(points: &[Vector2<f64>], length: f64, width: f64, beam_spacing: f64) 
         beam_spacing,
         line_of_sight,
     };
-    // Candidate axes are reached by rotating a unit vector step by step (no sin/cos per
-    // candidate), and a candidate stops being scored once its partial cost exceeds the
-    // best so far: the result is the same as scoring every candidate in full.
-    let x_axis = Vector2::new(1.0, 0.0);
+    // The candidate axes were reached by rotating a unit vector step by step (no sin/cos
+    // per candidate); they are the same for every fit, so they are worked out once
+    // ([`AXES`]). A candidate stops being scored once its partial cost exceeds the best so
+    // far: the result is the same as scoring every candidate in full.
+    let axes = &*AXES;
     let mut step = pi / COARSE as f64;
-    let coarse = rotation(step);
-    let mut axes = [x_axis; COARSE];
-    for k in 1..COARSE {
-        axes[k] = rotate(coarse, axes[k - 1]);
-    }
     // The coarse search is an argmin over the candidates, the lowest index winning a
     // tie. Scoring first the two candidates nearest the segment's own direction (a face's
     // direction is the hull's length or width axis) makes the bound tight early, so the
     // others stop being scored sooner; the tie rule keeps the winner the one the search in
     // index order finds.
     let first = first_guess(points, step);
-    let extremes = coarse_extremes(points, &axes);
+    let extremes = extremes_along(points, &axes.coarse);
     let mut best: Option<(usize, Candidate)> = None;
     let order = [first, (first + COARSE / 2) % COARSE]
         .into_iter()
         .chain((0..COARSE).filter(|&k| k != first && k != (first + COARSE / 2) % COARSE));
     for k in order {
-        let (bound, tie_wins) = match &best {
-            None => (f64::INFINITY, false),
-            Some((best_k, b)) => (b.cost, k < *best_k),
+        let (yaw, axis) = (k as f64 * step, axes.coarse[k]);
+        let scored = match &best {
+            None => fitter.score::<false>(yaw, axis, &extremes[k], f64::INFINITY),
+            Some((best_k, b)) if k < *best_k => {
+                fitter.score::<true>(yaw, axis, &extremes[k], b.cost)
+            }
+            Some((_, b)) => fitter.score::<false>(yaw, axis, &extremes[k], b.cost),
         };
-        if let Some(candidate) =
-            fitter.score(k as f64 * step, axes[k], &extremes[k], bound, tie_wins)
-        {
+        if let Some(candidate) = scored {
             best = Some((k, candidate));
         }
     }
@@ -78,24 +76,29 @@ pub fn fit(points: &[Vector2<f64>], length: f64, width: f64, beam_spacing: f64) 
         || Candidate {
             centre: points.iter().sum::<Vector2<f64>>() / points.len().max(1) as f64,
             yaw: 0.0,
-            axis: x_axis,
+            axis: Vector2::new(1.0, 0.0),
             cost: f64::INFINITY,
         },
         |(_, b)| b,
     );
-    for _ in 0..REFINEMENTS {
+    for fine in axes.fine {
         let (centre, centre_axis) = (best.yaw, best.axis);
         step /= 4.0;
-        let fine = rotation(step);
+        // ±1…4 fine steps about the best so far, in the order they are scored: +1, −1,
+        // +2, −2, …
+        let mut candidates = [(0.0, centre_axis); 2 * FINE_STEPS];
         let (mut up, mut down) = (centre_axis, centre_axis);
-        for k in 1..=4 {
+        for k in 1..=FINE_STEPS {
             up = rotate(fine, up);
             down = rotate((fine.0, -fine.1), down);
             let kf = k as f64 * step;
-            for (yaw, axis) in [(centre + kf, up), (centre - kf, down)] {
-                if let Some(candidate) = fitter.place(yaw, axis, best.cost, false) {
-                    best = candidate;
-                }
+            candidates[2 * (k - 1)] = (centre + kf, up);
+            candidates[2 * (k - 1) + 1] = (centre - kf, down);
+        }
+        let extremes = extremes_along(points, &candidates.map(|(_, axis)| axis));
+        for ((yaw, axis), extremes) in candidates.into_iter().zip(&extremes) {
+            if let Some(candidate) = fitter.score::<false>(yaw, axis, extremes, best.cost) {
+                best = candidate;
             }
         }
     }
@@ -116,55 +119,23 @@ struct Extremes {
     max2: f64,
 }
 
-impl Extremes {
-    const EMPTY: Extremes = Extremes {
-        min1: f64::INFINITY,
-        max1: f64::NEG_INFINITY,
-        min2: f64::INFINITY,
-        max2: f64::NEG_INFINITY,
-    };
-
-    /// Widen to hold coordinates `(a, b)`. Comparisons rather than f64::min/max: the same
-    /// values for finite returns (the only kind a segment holds), and cheaper.
-    fn add(&mut self, a: f64, b: f64) {
-        if a < self.min1 {
-            self.min1 = a;
-        }
-        if a > self.max1 {
-            self.max1 = a;
-        }
-        if b < self.min2 {
-            self.min2 = b;
-        }
-        if b > self.max2 {
-            self.max2 = b;
-        }
-    }
-
-    /// Over `points` along `e1` and `e2`.
-    fn of(points: &[Vector2<f64>], e1: Vector2<f64>) -> Self {
-        let e2 = Vector2::new(-e1.y, e1.x);
-        let mut ext = Extremes::EMPTY;
-        for p in points {
-            ext.add(p.dot(&e1), p.dot(&e2));
-        }
-        ext
-    }
-}
-
-/// [`Extremes::of`] for every coarse axis, in one pass over the points: the products are
-/// those of `p.dot(e1)` and `p.dot(e2)`, laid out so that the axes vectorize.
-fn coarse_extremes(points: &[Vector2<f64>], axes: &[Vector2<f64>; COARSE]) -> [Extremes; COARSE] {
-    let cos: [f64; COARSE] = std::array::from_fn(|k| axes[k].x);
-    let sin: [f64; COARSE] = std::array::from_fn(|k| axes[k].y);
-    let (mut min1, mut max1) = ([f64::INFINITY; COARSE], [f64::NEG_INFINITY; COARSE]);
-    let (mut min2, mut max2) = ([f64::INFINITY; COARSE], [f64::NEG_INFINITY; COARSE]);
+/// The [`Extremes`] of the returns along each of `axes`, in one pass over the points: the
+/// products are those of `p.dot(e1)` and `p.dot(e2)`, laid out so that the axes
+/// vectorize. Comparisons rather than f64::min/max: the same values for finite returns
+/// (the only kind a segment holds), and cheaper.
+fn extremes_along<const N: usize>(
+    points: &[Vector2<f64>],
+    axes: &[Vector2<f64>; N],
+) -> [Extremes; N] {
+    let cos: [f64; N] = std::array::from_fn(|k| axes[k].x);
+    let sin: [f64; N] = std::array::from_fn(|k| axes[k].y);
+    let (mut min1, mut max1) = ([f64::INFINITY; N], [f64::NEG_INFINITY; N]);
+    let (mut min2, mut max2) = ([f64::INFINITY; N], [f64::NEG_INFINITY; N]);
     for p in points {
-        for k in 0..COARSE {
+        for k in 0..N {
             // p · e1 and p · e2 with e1 = (cos, sin), e2 = (−sin, cos), as nalgebra's dot.
             let a = p.x * cos[k] + p.y * sin[k];
             let b = p.x * -sin[k] + p.y * cos[k];
-            // As in Extremes::add.
             min1[k] = if a < min1[k] { a } else { min1[k] };
             max1[k] = if a > max1[k] { a } else { max1[k] };
             min2[k] = if b < min2[k] { b } else { min2[k] };
@@ -219,8 +190,34 @@ struct Candidate {
 /// range: p99 centre error 0.36 m instead of 0.31 m at 3–8 m, worst 0.66 m; measured
 /// with `cargo run --release -p formation-tests --example perception_accuracy`.)
 const COARSE: usize = 36;
-/// Refinements after it, each ±4 steps of a quarter of the previous step.
+/// Refinements after it, each ±[`FINE_STEPS`] steps of a quarter of the previous step.
 const REFINEMENTS: usize = 2;
+/// See [`REFINEMENTS`].
+const FINE_STEPS: usize = 4;
+
+/// The search's fixed directions, the same for every fit.
+struct Axes {
+    /// Coarse candidate `k`'s unit axis, at `k · π / COARSE`: the x axis rotated `k`
+    /// times by one coarse step.
+    coarse: [Vector2<f64>; COARSE],
+    /// Each refinement's step as a rotation `(cos, sin)`.
+    fine: [(f64, f64); REFINEMENTS],
+}
+
+/// Worked out on first use (nine sines and cosines' worth of work per fit otherwise).
+static AXES: std::sync::LazyLock<Axes> = std::sync::LazyLock::new(|| {
+    let mut step = std::f64::consts::PI / COARSE as f64;
+    let coarse = rotation(step);
+    let mut axes = [Vector2::new(1.0, 0.0); COARSE];
+    for k in 1..COARSE {
+        axes[k] = rotate(coarse, axes[k - 1]);
+    }
+    let fine = std::array::from_fn(|_| {
+        step /= 4.0;
+        rotation(step)
+    });
+    Axes { coarse: axes, fine }
+});
 
 /// One fit's fixed inputs and scratch space (this is the robot's hottest loop).
 struct Fitter<'a> {
@@ -233,27 +230,15 @@ struct Fitter<'a> {
 }
 
 impl Fitter<'_> {
-    /// Place the rectangle with its length along `e1` (the unit vector at `yaw`) and score
-    /// it; None as soon as its cost reaches `bound` (passes it, when `tie_wins`).
-    fn place(
-        &mut self,
-        yaw: f64,
-        e1: Vector2<f64>,
-        bound: f64,
-        tie_wins: bool,
-    ) -> Option<Candidate> {
-        let extremes = Extremes::of(self.points, e1);
-        self.score(yaw, e1, &extremes, bound, tie_wins)
-    }
-
-    /// [`Fitter::place`] with the extremes along the axes already found.
-    fn score(
+    /// Place the rectangle with its length along `e1` (the unit vector at `yaw`), given the
+    /// returns' extremes along it, and score it; None as soon as its cost reaches `bound`
+    /// (passes it, with `TIE_WINS`).
+    fn score<const TIE_WINS: bool>(
         &mut self,
         yaw: f64,
         e1: Vector2<f64>,
         extremes: &Extremes,
         bound: f64,
-        tie_wins: bool,
     ) -> Option<Candidate> {
         let e2 = Vector2::new(-e1.y, e1.x);
         let Extremes {
@@ -263,7 +248,7 @@ impl Fitter<'_> {
             max2,
         } = *extremes;
         let over = |cost: f64| {
-            if tie_wins {
+            if TIE_WINS {
                 cost > bound
             } else {
                 cost >= bound
