@@ -122,8 +122,12 @@ enum Command {
     /// as a table and an SVG.
     Scale {
         /// Scenarios (built-in names or TOML files), one curve each.
-        #[arg(required = true)]
+        #[arg(required_unless_present = "from")]
         scenarios: Vec<String>,
+        /// Instead of sweeping, read these reports of `formation sweep … --json` (one
+        /// curve per family, e.g. `16-grid` and `64-grid` on one curve).
+        #[arg(long, num_args = 1.., value_name = "FILE", conflicts_with_all = ["scenarios", "robots", "seeds", "steps", "jobs"])]
+        from: Vec<PathBuf>,
         /// Team sizes, comma-separated.
         #[arg(long, value_delimiter = ',', default_value = "4,16,64")]
         robots: Vec<usize>,
@@ -375,6 +379,16 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
         Command::Scale {
+            from, out, json, ..
+        } if !from.is_empty() => {
+            let points = from
+                .iter()
+                .map(|path| scale::read_point(path))
+                .collect::<anyhow::Result<Vec<_>>>()
+                .map_err(Failure::BadInput)?;
+            scale::report(&points, out.as_deref(), json).map_err(Failure::Run)
+        }
+        Command::Scale {
             scenarios: names,
             robots,
             seeds,
@@ -382,6 +396,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             jobs,
             out,
             json,
+            ..
         } => {
             if seeds == 0 || robots.is_empty() {
                 return Err(Failure::BadInput(anyhow::anyhow!(
@@ -413,7 +428,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                 let point = scale::ScalePoint {
                     scenario: name,
                     robots: n,
-                    steps: s.steps,
+                    steps: Some(s.steps),
                     report,
                 };
                 if !json {

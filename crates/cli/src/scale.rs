@@ -16,10 +16,55 @@ pub struct ScalePoint {
     pub scenario: String,
     /// Team size.
     pub robots: usize,
-    /// Ticks per run.
-    pub steps: u64,
+    /// Ticks per run (None: read from a report, which does not say).
+    pub steps: Option<u64>,
     /// What the sweep found.
     pub report: SweepReport,
+}
+
+/// One point from the JSON report of `formation sweep … --json` at `path`: the curve is
+/// the formation's family and the team size its count, from the report's formation name
+/// (`64-grid`: the grid family, 64 robots).
+pub fn read_point(path: &Path) -> anyhow::Result<ScalePoint> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
+    let report: SweepReport = serde_json::from_str(&text).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: not the report of `formation sweep --json`: {e}",
+            path.display()
+        )
+    })?;
+    let (robots, family) = report
+        .formation
+        .split_once('-')
+        .and_then(|(n, family)| Some((n.parse::<usize>().ok()?, family.to_owned())))
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "{}: formation = {:?} does not give its team size (a family's name, such as \"64-grid\", does)",
+                path.display(),
+                report.formation
+            )
+        })?;
+    Ok(ScalePoint {
+        scenario: family,
+        robots,
+        steps: None,
+        report,
+    })
+}
+
+/// Print the table (or the points as JSON) and draw the SVG to `out`, if given.
+pub fn report(points: &[ScalePoint], out: Option<&Path>, json: bool) -> anyhow::Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(points)?);
+    } else {
+        print_header();
+        points.iter().for_each(print_row);
+    }
+    if let Some(out) = out {
+        plot(points, out)?;
+    }
+    Ok(())
 }
 
 /// The table's header; [`print_row`] prints each sweep's line as it finishes, so a long

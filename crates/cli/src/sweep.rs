@@ -4,10 +4,10 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use formation_sim::{RunSummary, Scenario, run::NoObserver};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-/// What a sweep found. Stable, snake_case: scripts read it.
-#[derive(Debug, Serialize)]
+/// What a sweep found. Stable, snake_case: scripts read it (and `formation scale --from`).
+#[derive(Debug, Serialize, Deserialize)]
 pub struct SweepReport {
     /// Formation name.
     pub formation: String,

@@ -1145,6 +1145,90 @@ mod memory {
 
 /// `sweep --runs FILE`: one JSON line per run, each the run's own summary, agreeing with
 /// the sweep's report.
+/// `scale --from` draws the sweeps' own reports: one curve per family, each report's team
+/// size read from its formation's name; a report it cannot place is refused by name.
+#[test]
+fn scale_draws_the_reports_of_earlier_sweeps() {
+    let dir = temp_dir("scale-from");
+    let sweep = |robots: &str, seeds: &str, file: &str| {
+        let out = formation()
+            .args(["sweep", "grid", "--robots", robots, "--seeds", seeds])
+            .args(["--steps", "100", "--json"])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let path = dir.join(file);
+        std::fs::write(&path, &out.stdout).unwrap();
+        path
+    };
+    let (four, nine) = (sweep("4", "2", "grid4.json"), sweep("9", "1", "grid9.json"));
+    let svg = dir.join("scale.svg");
+    let out = formation()
+        .args(["scale", "--json", "--out"])
+        .arg(&svg)
+        .arg("--from")
+        .args([&four, &nine])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let points: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let read: Vec<(String, u64, u64)> = points
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| {
+            (
+                p["scenario"].as_str().unwrap().to_owned(),
+                p["robots"].as_u64().unwrap(),
+                p["report"]["runs"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(read, [("grid".into(), 4, 2), ("grid".into(), 9, 1)]);
+    assert!(std::fs::read_to_string(&svg).unwrap().contains("grid"));
+    // A sweep of a shape with no team size in its name, and a file that is no report.
+    let square = dir.join("defensive.json");
+    let out = formation()
+        .args([
+            "sweep",
+            "defensive",
+            "--seeds",
+            "1",
+            "--steps",
+            "20",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    std::fs::write(&square, &out.stdout).unwrap();
+    let not_json = dir.join("notes.txt");
+    std::fs::write(&not_json, "not a report").unwrap();
+    for (bad, says) in [
+        (&square, "\"defensive\" does not give its team size"),
+        (&not_json, "not the report"),
+    ] {
+        let out = formation()
+            .args(["scale", "--from"])
+            .arg(bad)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            stderr.contains(&*bad.to_string_lossy()) && stderr.contains(says),
+            "{stderr}"
+        );
+    }
+}
+
 #[test]
 fn a_sweep_writes_each_runs_summary_as_a_json_line() {
     let dir = temp_dir("sweep-runs");
