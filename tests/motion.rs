@@ -194,7 +194,7 @@ impl Observer for ShapeRotation {
 
 /// A formed 16-grid holding still does not turn in the world although each robot's gyro
 /// has its own bias: with the common frame carried by the gyros while still, `grid` seed 1
-/// turned −4.71° between 100 s and 550 s (their mean bias); carried by the settled
+/// turned −4.70° between 100 s and 550 s here (their mean bias); carried by the settled
 /// constellation, +0.06°.
 #[test]
 fn a_still_16_tank_grid_keeps_its_heading_although_each_gyro_has_its_own_bias() {
@@ -204,18 +204,29 @@ fn a_still_16_tank_grid_keeps_its_heading_although_each_gyro_has_its_own_bias() 
         formation_sim::scenario_file::ScenarioFile::parse(&text, &path).expect("the file parses");
     file.seed = Some(1);
     let mut s = file.into_scenario(&path).expect("the file is valid");
+    assert!(
+        s.odometry.yaw_drift_sigma > 0.0,
+        "each gyro has its own bias"
+    );
     s.steps = 11_000;
     let mut watch = ShapeRotation {
-        formation: Formation::grid(16, 8.0).unwrap(),
+        formation: s.formation.clone(),
         at_ticks: [2_000, 11_000 - 1],
         read: Vec::new(),
     };
     let r = run(&s, &mut watch).expect("a valid scenario runs");
+    assert!(
+        r.converged_step.is_some_and(|t| t < 2_000),
+        "formed by 100 s: {r:?}"
+    );
     assert!(r.converged, "{r:?}");
     let [early, late] = watch.read[..] else {
         panic!("both ticks observed: {:?}", watch.read);
     };
-    let turned = (late - early).to_degrees();
+    let turned = (late - early + std::f64::consts::PI)
+        .rem_euclid(std::f64::consts::TAU)
+        .to_degrees()
+        - 180.0;
     assert!(turned.abs() < 0.5, "the still grid turned {turned:.2}°");
 }
 

@@ -1,7 +1,8 @@
 //! How long the rectangle fit takes, per fit and per return, on the segments of random
 //! hulls 3–25 m away (360 beams, ±5 cm uniform range noise, as `perception_accuracy`),
 //! and a hash of every result's bits, so that two versions of the fit can be shown to
-//! agree exactly on 20 000 segments while one is faster.
+//! agree exactly on the same 20 000-odd segments while one is faster (compare hashes of
+//! binaries built with the same toolchain: the hasher is std's).
 //!
 //! `cargo run --release -p formation-tests --example hull_fit_speed`
 

@@ -381,11 +381,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
         Command::Scale {
             from, out, json, ..
         } if !from.is_empty() => {
-            let points = from
-                .iter()
-                .map(|path| scale::read_point(path))
-                .collect::<anyhow::Result<Vec<_>>>()
-                .map_err(Failure::BadInput)?;
+            let points = scale::read_points(&from).map_err(Failure::BadInput)?;
             scale::report(&points, out.as_deref(), json).map_err(Failure::Run)
         }
         Command::Scale {

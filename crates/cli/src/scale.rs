@@ -34,6 +34,14 @@ pub fn read_point(path: &Path) -> anyhow::Result<ScalePoint> {
             path.display()
         )
     })?;
+    // Fields an older binary did not write default, so a JSON object that is no sweep's
+    // report (a run's summary, `{}`) parses too: its count of runs tells it apart.
+    if report.runs == 0 {
+        anyhow::bail!(
+            "{}: runs = 0: not the report of `formation sweep --json`",
+            path.display()
+        );
+    }
     let (robots, family) = report
         .formation
         .split_once('-')
@@ -51,6 +59,30 @@ pub fn read_point(path: &Path) -> anyhow::Result<ScalePoint> {
         steps: None,
         report,
     })
+}
+
+/// [`read_point`] of each file, refusing two of one family at one team size (which the
+/// figure would draw as two points at one N: e.g. `grid` and `damaged_grid16` are both
+/// `16-grid`).
+pub fn read_points(paths: &[std::path::PathBuf]) -> anyhow::Result<Vec<ScalePoint>> {
+    let mut points: Vec<ScalePoint> = Vec::with_capacity(paths.len());
+    for path in paths {
+        let p = read_point(path)?;
+        if let Some(j) = points
+            .iter()
+            .position(|q| q.scenario == p.scenario && q.robots == p.robots)
+        {
+            anyhow::bail!(
+                "{} and {}: both {} robots of {}; give one report per family and size",
+                paths[j].display(),
+                path.display(),
+                p.robots,
+                p.scenario
+            );
+        }
+        points.push(p);
+    }
+    Ok(points)
 }
 
 /// Print the table (or the points as JSON) and draw the SVG to `out`, if given.

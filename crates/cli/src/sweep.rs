@@ -6,8 +6,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use formation_sim::{RunSummary, Scenario, run::NoObserver};
 use serde::{Deserialize, Serialize};
 
-/// What a sweep found. Stable, snake_case: scripts read it (and `formation scale --from`).
-#[derive(Debug, Serialize, Deserialize)]
+/// What a sweep found. Stable, snake_case: scripts read it (and `formation scale --from`,
+/// which takes a field missing from an older binary's report as its default).
+#[derive(Debug, Default, Serialize, Deserialize)]
+#[serde(default)]
 pub struct SweepReport {
     /// Formation name.
     pub formation: String,

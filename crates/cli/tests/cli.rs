@@ -1143,8 +1143,6 @@ mod memory {
     }
 }
 
-/// `sweep --runs FILE`: one JSON line per run, each the run's own summary, agreeing with
-/// the sweep's report.
 /// `scale --from` draws the sweeps' own reports: one curve per family, each report's team
 /// size read from its formation's name; a report it cannot place is refused by name.
 #[test]
@@ -1208,12 +1206,24 @@ fn scale_draws_the_reports_of_earlier_sweeps() {
         ])
         .output()
         .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     std::fs::write(&square, &out.stdout).unwrap();
     let not_json = dir.join("notes.txt");
     std::fs::write(&not_json, "not a report").unwrap();
+    let summary = dir.join("summary.json");
+    std::fs::write(
+        &summary,
+        r#"{"formation": "16-grid", "seed": 3, "robots": 16}"#,
+    )
+    .unwrap();
     for (bad, says) in [
         (&square, "\"defensive\" does not give its team size"),
         (&not_json, "not the report"),
+        (&summary, "runs = 0: not the report"),
     ] {
         let out = formation()
             .args(["scale", "--from"])
@@ -1227,8 +1237,19 @@ fn scale_draws_the_reports_of_earlier_sweeps() {
             "{stderr}"
         );
     }
+    // Two reports of one family at one size would be two points at one N: refused.
+    let out = formation()
+        .args(["scale", "--from"])
+        .args([&four, &nine, &four])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("both 4 robots of grid"), "{stderr}");
 }
 
+/// `sweep --runs FILE`: one JSON line per run, each the run's own summary, agreeing with
+/// the sweep's report.
 #[test]
 fn a_sweep_writes_each_runs_summary_as_a_json_line() {
     let dir = temp_dir("sweep-runs");

@@ -262,7 +262,7 @@ pub struct Robot {
     goal: Option<nalgebra::Vector2<f64>>,
     /// Where it saw each robot it named last tick, by id (its first sighting of one named
     /// twice), in last tick's body frame: the constellation whose turn carries the common
-    /// frame while the formation moves ([`crate::law::frame::constellation_turn`]).
+    /// frame ([`crate::law::frame::constellation_turn`], see `my_turn_in_formation`).
     last_named: Vec<(RobotId, nalgebra::Vector2<f64>)>,
 }
 
@@ -507,8 +507,10 @@ fn named_sightings(
 /// ([`crate::law::frame::constellation_turn`]), in which the gyro's error cancels and the
 /// formation's turn is the one the tanks carry out: carried by 16 biased gyros, a 16-grid
 /// ordered through 90° turned 78–108°. Holding still, the same once my frame `agrees` with
-/// the frames I hear and every robot I name moved less than [`SETTLED_JUMP`] in the tick
-/// (carried by the gyros, a still 16-grid turned −4.7° in 450 s, at its gyros' mean bias).
+/// the frames I hear (last tick's frame, before this tick's turn: off by at most one
+/// tick's turn, 0.05 rad at the default yaw rate limit, against the 10° it allows) and no
+/// robot I name on both ticks moved more than [`SETTLED_JUMP`] relative to me (carried
+/// by the gyros, a still 16-grid turned −4.7° in 450 s, at its gyros' mean bias).
 /// Otherwise (or with fewer than two robots to read) my odometry's turn less the
 /// commanded one.
 fn my_turn_in_formation(
@@ -531,9 +533,12 @@ fn my_turn_in_formation(
     (odometry.rotation - formation_turn, seen.is_some())
 }
 
-/// Holding still, the constellation carries the frame only while every robot in it moved
-/// less than this in a tick relative to me, m: the team has settled (at the default 50 ms
-/// tick, 2 m/s relative: a robot still closing in on its slot at speed stops it).
+/// Holding still, the constellation carries the frame only while no robot in it moved
+/// more than this in a tick relative to me, m. At the default 50 ms tick that is 2 m/s,
+/// the default top speed: it keeps out a name that moved to another hull, not a team
+/// still forming (the frames' agreement gates that, loosely: measured, `grid` seed 1
+/// converged at 41.95 s with it against 58.05 s without, so it acts while the team
+/// closes in).
 const SETTLED_JUMP: f64 = 0.1;
 
 /// The frames of the named neighbours that named me back and radioed one (their

@@ -14,8 +14,8 @@
 //!    neighbours' `w`s. In world coordinates this is linear consensus of vectors, which
 //!    converges on any connected graph, from any start but the measure-zero one where
 //!    the vectors cancel; `w` is not normalized, so the iteration stays linear.
-//!    While the formation moves, and while it holds still once it has settled (my frame
-//!    agrees with my neighbours' and none of them moved 0.1 m in the tick), `w` is
+//!    While the formation moves, and while it holds still once my frame agrees with my
+//!    neighbours' and none of them moved more than 0.1 m relative to me in the tick, `w` is
 //!    turned instead by my turn relative to the constellation of named neighbours
 //!    ([`constellation_turn`]; with fewer than two of them, by odometry less the
 //!    commanded turn) and pulled to the shape I see ([`CommonFrame::pull_to_what_i_see`]):
@@ -148,7 +148,9 @@ impl CommonFrame {
     /// Move [`FRAME_MIXING`] of the way to the rotation that turns the shape's offsets from
     /// my vertex onto my named neighbours as I see them (those within [`OUTLIER_ANGLE`] of
     /// my frame; see [`CommonFrame::hold_to_what_i_see`]). Called every tick the frame is
-    /// carried by what the robot sees
+    /// carried by what the robot sees (holding still too, where it pulls each frame toward
+    /// that robot's own partial fit as well as the consensus does toward the neighbours'
+    /// frames)
     /// ([`constellation_turn`]): a frame carried so keeps any lead it had on the tanks when
     /// the motion began, the tanks chase it, and the team turns for ever (a 16-grid whose
     /// frames had drifted at its gyros' mean bias while it formed went on turning at 0.04°/s,
@@ -370,8 +372,8 @@ pub fn constellation_turn(
 }
 
 /// [`constellation_turn`] with robots that moved farther than `jump` (m) left out, or,
-/// with `every_one_settled`, None if any did: holding still, a team still forming moves
-/// against itself, and only a settled constellation is a rigid body to read.
+/// with `every_one_settled`, None if any did: a constellation read as one rigid body
+/// while some of it drives is read wrong.
 pub fn constellation_turn_within(
     before: &[(RobotId, Vector2<f64>)],
     now: &[(RobotId, Vector2<f64>)],
@@ -465,6 +467,20 @@ mod tests {
         // A robot seen on one tick only counts for nothing; one robot in both is too few.
         assert_eq!(constellation_turn(&before[..1], &now[..1], ego), None);
         assert!(constellation_turn(&before[1..], &now, ego).is_some());
+        // Holding still, one robot that moved farther than the limit voids the reading,
+        // while leaving it out is what the moving case does.
+        now[2].1 -= Vector2::new(5.0, 0.0);
+        // (The constellation's own turn and drift move each sighting up to 0.12 m.)
+        now[1].1 += Vector2::new(0.5, 0.0);
+        assert_eq!(
+            constellation_turn_within(&before, &now, ego, 0.3, true),
+            None
+        );
+        let without = constellation_turn_within(&before, &now, ego, 0.3, false).unwrap();
+        assert!((without - (turn + bias)).abs() < 1e-9, "read {without}");
+        now[1].1 -= Vector2::new(0.5, 0.0);
+        let settled = constellation_turn_within(&before, &now, ego, 0.3, true).unwrap();
+        assert!((settled - (turn + bias)).abs() < 1e-9, "read {settled}");
     }
 
     /// Robots with headings `theta`, all seeing each other, run `ticks` of frame

@@ -204,7 +204,7 @@ struct Axes {
     fine: [(f64, f64); REFINEMENTS],
 }
 
-/// Worked out on first use (nine sines and cosines' worth of work per fit otherwise).
+/// Worked out on first use (three `sin_cos` and 35 rotations per fit otherwise).
 static AXES: std::sync::LazyLock<Axes> = std::sync::LazyLock::new(|| {
     let mut step = std::f64::consts::PI / COARSE as f64;
     let coarse = rotation(step);
