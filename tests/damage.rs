@@ -149,7 +149,7 @@ mod odometry {
             .filter(|p| p.extension().is_some_and(|x| x == "toml"))
             .collect();
         files.sort();
-        assert_eq!(files.len(), 13, "the built-in scenario files: {files:?}");
+        assert_eq!(files.len(), 14, "the built-in scenario files: {files:?}");
         for file in files {
             let (path, name) = (file.display().to_string(), file.display().to_string());
             let text = std::fs::read_to_string(&path).unwrap();

@@ -7,7 +7,7 @@ use formation_sim::{Scenario, scenario_file::ScenarioFile};
 use crate::ScenarioArgs;
 
 /// Built-in scenarios: the files of `scenarios/`, so that a user copies one and edits it.
-pub const BUILTINS: [(&str, &str); 13] = [
+pub const BUILTINS: [(&str, &str); 14] = [
     (
         "defensive",
         include_str!("../../../scenarios/defensive.toml"),
@@ -26,6 +26,7 @@ pub const BUILTINS: [(&str, &str); 13] = [
         include_str!("../../../scenarios/switching.toml"),
     ),
     ("ring", include_str!("../../../scenarios/ring.toml")),
+    ("annulus", include_str!("../../../scenarios/annulus.toml")),
     ("grid", include_str!("../../../scenarios/grid.toml")),
     ("wedge", include_str!("../../../scenarios/wedge.toml")),
     ("line", include_str!("../../../scenarios/line.toml")),

@@ -5,9 +5,17 @@
 //! | family | shape at spacing S | graph |
 //! |---|---|---|
 //! | [`Formation::ring`] | regular n-gon of side S | each robot to its first and second neighbours (2n edges) |
+//! | [`Formation::annulus`] | a ring in two staggered ranks: the inner a regular polygon of side S, the outer at S from its two inner neighbours | a closed triangle strip (2n edges) |
 //! | [`Formation::grid`] | phalanx: ⌈√n⌉ columns, rows at S, the last row partial | lattice edges plus one diagonal per cell |
 //! | [`Formation::wedge`] | filled arrowhead: row r of a triangular lattice holds r + 1 robots, apex (robot 0) in front | the lattice triangles |
 //! | [`Formation::line`] | line abreast in two staggered ranks | a triangle strip (2n − 3 edges, minimally rigid) |
+//!
+//! A large ring is a single file locally: from each robot its second neighbour lies
+//! π/n off its first neighbour's bearing, at twice the range, so beyond a few tens of
+//! robots it hides behind the first (in the 64-ring at 8 m it shows 0.13° beyond the
+//! first's hull, under the lidar's 1° beam spacing) and a robot sees its first
+//! neighbours only. `annulus` keeps every edge in view at any n, as the two-rank `line`
+//! does.
 //!
 //! A single-file line is never rigid (its rigidity matrix has rank n − 1 < 2n − 3), which
 //! is why `line` uses two ranks. Every family is infinitesimally rigid for every n ≥ 3
@@ -22,7 +30,8 @@ const ROW: f64 = 0.866_025_403_784_438_6;
 
 impl Formation {
     /// Names of the families, each taking a robot count (see [`Formation::family`]).
-    pub const FAMILY_NAMES: [&'static str; 5] = ["polygon", "ring", "grid", "wedge", "line"];
+    pub const FAMILY_NAMES: [&'static str; 6] =
+        ["polygon", "ring", "annulus", "grid", "wedge", "line"];
 
     /// Family `name` with `n` robots at spacing `scale`, or `None` for an unknown name.
     /// `polygon` is the regular n-gon on the complete graph (kept for small teams).
@@ -30,6 +39,7 @@ impl Formation {
         match name {
             "polygon" => Some(Self::regular_polygon(n, scale)),
             "ring" => Some(Self::ring(n, scale)),
+            "annulus" => Some(Self::annulus(n, scale)),
             "grid" => Some(Self::grid(n, scale)),
             "wedge" => Some(Self::wedge(n, scale)),
             "line" => Some(Self::line(n, scale)),
@@ -46,6 +56,39 @@ impl Formation {
             .map(|(a, b)| (a.min(b), a.max(b)))
             .collect();
         polygon.sparse(format!("{n}-ring"), edges)
+    }
+
+    /// A ring of `n` robots in two staggered ranks: robot 2k is the k-th of the inner
+    /// rank, a regular polygon of side `scale` (one robot more than the outer rank when
+    /// `n` is odd), and robot 2k + 1 stands outside the middle of the inner side from 2k
+    /// to 2k + 2, `scale` from both. Edges: the closed triangle strip (i, i + 1), (i, i + 2)
+    /// around the ring. The outer rank's sides are longer than `scale` (at most twice it,
+    /// for n of 6 or 7), so nearest neighbours stand `scale` apart; with `n` odd one side
+    /// of the inner rank, from its last robot to robot 0, has no robot outside it.
+    /// With a tank's hull (half diagonal 1.39 m) at 8 m no third hull covers the line of
+    /// sight of an edge for any n from 18, nor for even n from 8.
+    pub fn annulus(n: usize, scale: f64) -> Result<Self, FormationError> {
+        too_few(n)?;
+        let inner = n.div_ceil(2);
+        let half_step = std::f64::consts::PI / inner as f64;
+        // Inner polygon of unit side; an outer robot at unit distance from both ends of
+        // the inner side it stands over: the apex of an equilateral triangle on it.
+        let r_inner = 0.5 / half_step.sin();
+        let r_outer = r_inner * half_step.cos() + ROW;
+        let vertices: Vec<Vector2<f64>> = (0..n)
+            .map(|i| {
+                let (radius, angle) = if i % 2 == 0 {
+                    (r_inner, 2.0 * half_step * (i / 2) as f64)
+                } else {
+                    (r_outer, 2.0 * half_step * (i / 2) as f64 + half_step)
+                };
+                Vector2::new(radius * angle.cos(), radius * angle.sin())
+            })
+            .collect();
+        let edges = (0..n)
+            .flat_map(|i| [(i, (i + 1) % n), (i, (i + 2) % n)])
+            .collect();
+        Self::from_unit_lattice(format!("{n}-annulus"), &vertices, scale, edges)
     }
 
     /// A phalanx of `n` robots: ⌈√n⌉ columns at spacing `scale`, rows `scale` apart,
@@ -170,7 +213,7 @@ mod tests {
     #[test]
     fn every_family_is_infinitesimally_rigid_with_edges_no_longer_than_twice_the_spacing() {
         for n in (3..=64).chain([99, 100, 101, 255, 256, 300]) {
-            for name in ["ring", "grid", "wedge", "line"] {
+            for name in ["ring", "annulus", "grid", "wedge", "line"] {
                 let f = Formation::family(name, n, 8.0).unwrap().unwrap();
                 assert_eq!(f.len(), n);
                 let r = f.rigidity();
@@ -200,7 +243,7 @@ mod tests {
 
     #[test]
     fn nearest_neighbours_stand_one_spacing_apart() {
-        for name in ["ring", "grid", "wedge", "line"] {
+        for name in ["ring", "annulus", "grid", "wedge", "line"] {
             let f = Formation::family(name, 40, 8.0).unwrap().unwrap();
             let p = f.target_positions();
             for i in 0..p.len() {
@@ -214,5 +257,42 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// Whether some third vertex lies within `radius` of the segment from vertex `i` to
+    /// vertex `j` (a hull there would hide `j` from `i`'s lidar).
+    fn line_of_sight_blocked(f: &Formation, i: usize, j: usize, radius: f64) -> bool {
+        let p = f.target_positions();
+        let (a, b) = (p[i], p[j]);
+        (0..p.len()).filter(|&k| k != i && k != j).any(|k| {
+            let t = ((p[k] - a).dot(&(b - a)) / (b - a).norm_squared()).clamp(0.0, 1.0);
+            (a + t * (b - a) - p[k]).norm() < radius
+        })
+    }
+
+    #[test]
+    fn every_edge_of_an_annulus_is_in_view_but_a_large_rings_second_neighbours_are_not() {
+        // A tank's half diagonal, 1.39 m: a hull centred nearer the line of sight than
+        // this can cover it.
+        const HULL: f64 = 1.39;
+        // As its doc says: every n from 18, and even n from 8 (n = 6 and small odd n are
+        // not: the outer sides of a triangle pass over its corners, and an odd annulus's
+        // two edges across its empty side pass by the robot at that side's end).
+        for n in (8..=64)
+            .filter(|n| n % 2 == 0 || *n >= 18)
+            .chain([101, 256, 300])
+        {
+            let f = Formation::annulus(n, 8.0).unwrap();
+            for &(i, j) in f.edges() {
+                assert!(
+                    !line_of_sight_blocked(&f, i, j, HULL),
+                    "annulus n={n}: edge ({i}, {j}) hidden"
+                );
+            }
+        }
+        let ring16 = Formation::ring(16, 8.0).unwrap();
+        assert!(!line_of_sight_blocked(&ring16, 0, 2, HULL));
+        let ring64 = Formation::ring(64, 8.0).unwrap();
+        assert!(line_of_sight_blocked(&ring64, 0, 2, HULL));
     }
 }
