@@ -972,6 +972,7 @@ mod large_teams {
     fn sixteen_robots_converge_contact_free_in_every_family_with_local_sensing() {
         for (name, f) in [
             ("ring", Formation::ring(16, 8.0)),
+            ("annulus", Formation::annulus(16, 8.0)),
             ("grid", Formation::grid(16, 8.0)),
             ("wedge", Formation::wedge(16, 8.0)),
             ("line", Formation::line(16, 8.0)),
@@ -985,6 +986,16 @@ mod large_teams {
     fn sixty_four_robots_converge_contact_free_with_local_sensing() {
         let s = realistic(Formation::grid(64, 8.0).expect("valid"), 1, 4000);
         assert_converged_contact_free(&s, "64-robot grid");
+    }
+
+    /// A 64-ring of one rank is a single file locally: each robot's second neighbours hide
+    /// behind its first, and seed 1 of `formation run ring --robots 64` ends a wrong shape
+    /// at 500 s. In two ranks (`annulus`) every edge is in view; seed 2 converged at
+    /// 81.05 s in `formation sweep annulus --robots 64`.
+    #[test]
+    fn sixty_four_robots_in_an_annulus_converge_contact_free_with_local_sensing() {
+        let s = realistic(Formation::annulus(64, 8.0).expect("valid"), 2, 2600);
+        assert_converged_contact_free(&s, "64-robot annulus");
     }
 
     /// The 64-line is a strip 32 robots long, a chain: on positions alone a correction

@@ -463,6 +463,20 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             println!("rigidity eigenvalue: {:.4}", r.rigidity_eigenvalue);
             println!("laplacian lambda2: {:.4}", r.laplacian_lambda2);
             println!("globally rigid: {:?}", r.global);
+            let half_diagonal = 0.5 * s.hull.length.hypot(s.hull.width);
+            let hidden = s.formation.edges_out_of_view(half_diagonal);
+            match hidden.first() {
+                None => println!(
+                    "edges in view: all {} (no third hull across an edge in the shape)",
+                    r.edges
+                ),
+                Some(&(i, j)) => println!(
+                    "edges in view: {} of {}; {} pass within {half_diagonal:.2} m (half a hull's diagonal) of a third robot's place in the shape, e.g. {i}-{j}, whose ends that robot's hull may hide from each other",
+                    r.edges - hidden.len(),
+                    r.edges,
+                    hidden.len()
+                ),
+            }
             if !r.infinitesimally_rigid {
                 return Err(Failure::BadInput(anyhow::anyhow!(
                     "formation {} is not infinitesimally rigid (rank {} < {}): distances alone cannot hold its shape",

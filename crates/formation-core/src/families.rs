@@ -259,17 +259,6 @@ mod tests {
         }
     }
 
-    /// Whether some third vertex lies within `radius` of the segment from vertex `i` to
-    /// vertex `j` (a hull there would hide `j` from `i`'s lidar).
-    fn line_of_sight_blocked(f: &Formation, i: usize, j: usize, radius: f64) -> bool {
-        let p = f.target_positions();
-        let (a, b) = (p[i], p[j]);
-        (0..p.len()).filter(|&k| k != i && k != j).any(|k| {
-            let t = ((p[k] - a).dot(&(b - a)) / (b - a).norm_squared()).clamp(0.0, 1.0);
-            (a + t * (b - a) - p[k]).norm() < radius
-        })
-    }
-
     #[test]
     fn every_edge_of_an_annulus_is_in_view_but_a_large_rings_second_neighbours_are_not() {
         // A tank's half diagonal, 1.39 m: a hull centred nearer the line of sight than
@@ -283,16 +272,16 @@ mod tests {
             .chain([101, 256, 300])
         {
             let f = Formation::annulus(n, 8.0).unwrap();
-            for &(i, j) in f.edges() {
-                assert!(
-                    !line_of_sight_blocked(&f, i, j, HULL),
-                    "annulus n={n}: edge ({i}, {j}) hidden"
-                );
-            }
+            assert_eq!(f.edges_out_of_view(HULL), vec![], "annulus n={n}");
         }
-        let ring16 = Formation::ring(16, 8.0).unwrap();
-        assert!(!line_of_sight_blocked(&ring16, 0, 2, HULL));
+        assert_eq!(
+            Formation::ring(16, 8.0).unwrap().edges_out_of_view(HULL),
+            vec![]
+        );
         let ring64 = Formation::ring(64, 8.0).unwrap();
-        assert!(line_of_sight_blocked(&ring64, 0, 2, HULL));
+        let hidden = ring64.edges_out_of_view(HULL);
+        // Every second-neighbour edge, no first-neighbour one.
+        assert_eq!(hidden.len(), 64);
+        assert!(hidden.iter().all(|&(i, j)| j - i == 2 || i + 62 == j));
     }
 }

@@ -293,6 +293,26 @@ impl Formation {
         self.unit_vertices.iter().map(|u| u * self.scale).collect()
     }
 
+    /// Edges whose ends cannot see each other where the shape stands: a third robot's
+    /// target lies within `radius` m of the straight line between them (a hull centred
+    /// there covers it; give half a hull's diagonal). A robot that cannot see an edge's
+    /// far end serves it only through others (for a large `ring`, its second neighbours).
+    pub fn edges_out_of_view(&self, radius: f64) -> Vec<(RobotId, RobotId)> {
+        let p = self.target_positions();
+        let blocked = |i: RobotId, j: RobotId| {
+            let (a, ab) = (p[i], p[j] - p[i]);
+            (0..p.len()).filter(|&k| k != i && k != j).any(|k| {
+                let t = ((p[k] - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+                (a + t * ab - p[k]).norm() < radius
+            })
+        };
+        self.edges
+            .iter()
+            .copied()
+            .filter(|&(i, j)| blocked(i, j))
+            .collect()
+    }
+
     /// The full target distance matrix in metres.
     pub fn target_distances(&self) -> Vec<Vec<f64>> {
         let n = self.len();

@@ -7,6 +7,11 @@
 //! a part of 61 and a part of 3, some 40 m apart, for good). No robot can know where the
 //! rest stands, but one can notice that it is missing and remember where it last saw it.
 //!
+//! A robot that sees no hull at all for [`REJOIN_AFTER_TICKS`] goes back the same way:
+//! it lost the whole team (measured: in the 64-annulus of seed 6 robot 5 drifted beyond
+//! the lidar's range of everyone at 40 s, drove on to its last slot and stood there,
+//! 55–60 m from the nearest robot, to the end of the run).
+//!
 //! A robot at its slot notices it from the formation it holds: a neighbour of its vertex
 //! (an edge of that formation's graph) that it does not name should stand where its fit
 //! puts that vertex. When that place is within the lidar's range, no seen hull lies
@@ -121,17 +126,21 @@ impl Rejoin {
             self.goal = Some((goal, ticks));
             return Some(goal);
         }
-        let vacant = pose.is_some_and(|pose| {
-            missing.any(|&j| {
-                let at = pose.vertex_in_body(f.target_position(j).unwrap_or_default());
-                at.norm() < view.range_max
-                    && !hidden(at, view.seen, view.occlusion_radius)
-                    && view
-                        .seen
-                        .iter()
-                        .all(|s| (s - at).norm() > VACANT_REL * f.scale())
-            })
-        });
+        // A robot that sees no hull at all has lost the whole team (it drove on to its
+        // last slot, and stops there): the same wait, then the same walk back.
+        let alone = view.seen.is_empty();
+        let vacant = alone
+            || pose.is_some_and(|pose| {
+                missing.any(|&j| {
+                    let at = pose.vertex_in_body(f.target_position(j).unwrap_or_default());
+                    at.norm() < view.range_max
+                        && !hidden(at, view.seen, view.occlusion_radius)
+                        && view
+                            .seen
+                            .iter()
+                            .all(|s| (s - at).norm() > VACANT_REL * f.scale())
+                })
+            });
         self.vacant_ticks = if vacant { self.vacant_ticks + 1 } else { 0 };
         if self.vacant_ticks < REJOIN_AFTER_TICKS {
             return None;
@@ -258,18 +267,19 @@ mod tests {
     }
 
     /// A named neighbour is no vacancy, wherever it stands; nor is a vertex hidden
-    /// behind a hull, or one that is not at its slot (no pose).
+    /// behind a hull, or one that is not at its slot (no pose) while it sees a hull.
     #[test]
     fn named_hidden_or_unfitted_neighbours_start_no_search() {
         let (f, pose) = line();
         let far = Vector2::new(30.0, 5.0);
         let blocker = Vector2::new(3.0, 0.5);
+        let elsewhere = Vector2::new(-20.0, 10.0);
         // (names in the formation, hulls seen, the fit at the slot)
         type Case<'a> = (&'a [RobotId], &'a [Vector2<f64>], Option<&'a FormationPose>);
         let cases: [Case; 3] = [
-            (&[1], &[], Some(&pose)),
+            (&[1], &[elsewhere], Some(&pose)),
             (&[], &[blocker], Some(&pose)),
-            (&[], &[], None),
+            (&[], &[elsewhere], None),
         ];
         for (named_in_f, seen, pose) in cases {
             let mut r = Rejoin::default();
@@ -279,6 +289,28 @@ mod tests {
                 assert_eq!(goal, None, "{named_in_f:?} {seen:?}");
             }
         }
+    }
+
+    /// A robot that sees no hull at all, with no fit of its slot, goes back to where it
+    /// last saw the team after REJOIN_AFTER_TICKS of it, not before.
+    #[test]
+    fn a_robot_that_sees_no_one_goes_where_it_last_saw_the_team() {
+        let (f, _) = line();
+        let mut r = Rejoin::default();
+        let (a, b) = (Vector2::new(30.0, 5.0), Vector2::new(34.0, -3.0));
+        r.update(
+            still(),
+            view(&[(1, a), (2, b)], &[a, b]),
+            &f,
+            0,
+            &[1, 2],
+            None,
+        );
+        for _ in 1..REJOIN_AFTER_TICKS {
+            assert_eq!(r.update(still(), view(&[], &[]), &f, 0, &[], None), None);
+        }
+        let goal = r.update(still(), view(&[], &[]), &f, 0, &[], None);
+        assert_eq!(goal, Some((a + b) / 2.0));
     }
 
     /// A memory where a hull still stands, or behind one, is no reason to move.
