@@ -147,7 +147,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Validate a scenario and print its formation's rigidity report, without running.
+    /// Validate a scenario and print its formation's rigidity report and which edges a third
+    /// robot's hull covers where the shape stands, without running.
     Check {
         #[command(flatten)]
         scenario: ScenarioArgs,
