@@ -241,6 +241,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             transport,
         } => {
             let s = scenarios::build(&scenario).map_err(Failure::BadInput)?;
+            scenarios::warn_edges_out_of_view(&s);
             let out = out.unwrap_or_else(|| {
                 PathBuf::from(format!(
                     "runs/{}-seed{}.mcap",
@@ -362,6 +363,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             runs,
         } => {
             let s = scenarios::build(&scenario).map_err(Failure::BadInput)?;
+            scenarios::warn_edges_out_of_view(&s);
             if seeds == 0 {
                 return Err(Failure::BadInput(anyhow::anyhow!(
                     "--seeds must be at least 1"
@@ -412,6 +414,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
                         robots: Some(n),
                     };
                     let s = scenarios::build(&args).map_err(Failure::BadInput)?;
+                    scenarios::warn_edges_out_of_view(&s);
                     planned.push((name.clone(), n, s));
                 }
             }
@@ -464,20 +467,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             println!("rigidity eigenvalue: {:.4}", r.rigidity_eigenvalue);
             println!("laplacian lambda2: {:.4}", r.laplacian_lambda2);
             println!("globally rigid: {:?}", r.global);
-            let half_diagonal = 0.5 * s.hull.length.hypot(s.hull.width);
-            let hidden = s.formation.edges_out_of_view(half_diagonal);
-            match hidden.first() {
-                None => println!(
-                    "edges in view: all {} (no third hull across an edge in the shape)",
-                    r.edges
-                ),
-                Some(&(i, j)) => println!(
-                    "edges in view: {} of {}; {} pass within {half_diagonal:.2} m (half a hull's diagonal) of a third robot's place in the shape, e.g. {i}-{j}, whose ends that robot's hull may hide from each other",
-                    r.edges - hidden.len(),
-                    r.edges,
-                    hidden.len()
-                ),
-            }
+            println!("{}", scenarios::edges_in_view_line(&s));
             if !r.infinitesimally_rigid {
                 return Err(Failure::BadInput(anyhow::anyhow!(
                     "formation {} is not infinitesimally rigid (rank {} < {}): distances alone cannot hold its shape",

@@ -117,3 +117,40 @@ pub fn short_name(args: &ScenarioArgs) -> String {
         .file_stem()
         .map_or_else(|| "run".to_owned(), |s| s.to_string_lossy().into_owned())
 }
+
+/// The edges of a scenario's formation that a third robot's hull covers where the shape
+/// stands (see [`formation_core::Formation::edges_out_of_view`]), with the radius used:
+/// half a hull's diagonal.
+pub fn edges_out_of_view(s: &Scenario) -> (f64, Vec<(usize, usize)>) {
+    let half_diagonal = 0.5 * s.hull.length.hypot(s.hull.width);
+    (half_diagonal, s.formation.edges_out_of_view(half_diagonal))
+}
+
+/// One line on edges out of view, for `check`; the same as a warning for `run`, `sweep`
+/// and `scale`, which print nothing when every edge is in view.
+pub fn edges_in_view_line(s: &Scenario) -> String {
+    let (radius, hidden) = edges_out_of_view(s);
+    let edges = s.formation.edges().len();
+    match hidden.first() {
+        None => format!("edges in view: all {edges} (no third hull across an edge in the shape)"),
+        Some(&(i, j)) => {
+            let hint = if s.formation.name().ends_with("-ring") {
+                "; a large ring's second neighbours hide behind its first: `annulus` is the ring in two ranks"
+            } else {
+                ""
+            };
+            format!(
+                "edges in view: {} of {edges}; {} pass within {radius:.2} m (half a hull's diagonal) of a third robot's place in the shape, e.g. {i}-{j}, whose ends that robot's hull may hide from each other{hint}",
+                edges - hidden.len(),
+                hidden.len()
+            )
+        }
+    }
+}
+
+/// Warn on stderr, once, when some edge of the formation is out of view.
+pub fn warn_edges_out_of_view(s: &Scenario) {
+    if !edges_out_of_view(s).1.is_empty() {
+        eprintln!("warning: {}: {}", s.formation.name(), edges_in_view_line(s));
+    }
+}

@@ -780,6 +780,40 @@ mod scenarios {
         }
         assert!(n >= 4);
     }
+
+    /// `check` says which edges a third hull covers: a 64-ring's 64 second-neighbour
+    /// edges (pointing to the annulus), none of the 64-annulus's; `run` warns of them.
+    #[test]
+    fn check_names_the_edges_out_of_view_and_run_warns_of_them() {
+        let check = |family: &str| {
+            let out = formation()
+                .args(["check", family, "--robots", "64"])
+                .output()
+                .unwrap();
+            assert!(out.status.success());
+            String::from_utf8(out.stdout).unwrap()
+        };
+        let ring = check("ring");
+        assert!(
+            ring.contains("edges in view: 64 of 128; 64 pass within 1.39 m")
+                && ring.contains("`annulus`"),
+            "{ring}"
+        );
+        let annulus = check("annulus");
+        assert!(annulus.contains("edges in view: all 128"), "{annulus}");
+        let run = |family: &str| {
+            let out = formation()
+                .args([
+                    "run", family, "--robots", "64", "--steps", "1", "--no-log", "--quiet",
+                ])
+                .output()
+                .unwrap();
+            assert!(out.status.success());
+            String::from_utf8(out.stderr).unwrap()
+        };
+        assert!(run("ring").contains("warning: 64-ring: edges in view: 64 of 128"));
+        assert!(!run("annulus").contains("warning"));
+    }
 }
 
 mod interrupt {
