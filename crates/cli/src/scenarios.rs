@@ -129,7 +129,10 @@ pub fn edges_out_of_view(s: &Scenario) -> (f64, Vec<(usize, usize)>) {
 /// One line on edges out of view, for `check`; the same as a warning for `run`, `sweep`
 /// and `scale`, which print nothing when every edge is in view.
 pub fn edges_in_view_line(s: &Scenario) -> String {
-    let (radius, hidden) = edges_out_of_view(s);
+    in_view_line(s, edges_out_of_view(s))
+}
+
+fn in_view_line(s: &Scenario, (radius, hidden): (f64, Vec<(usize, usize)>)) -> String {
     let edges = s.formation.edges().len();
     match hidden.first() {
         None => format!("edges in view: all {edges} (no third hull across an edge in the shape)"),
@@ -150,7 +153,12 @@ pub fn edges_in_view_line(s: &Scenario) -> String {
 
 /// Warn on stderr, once, when some edge of the formation is out of view.
 pub fn warn_edges_out_of_view(s: &Scenario) {
-    if !edges_out_of_view(s).1.is_empty() {
-        eprintln!("warning: {}: {}", s.formation.name(), edges_in_view_line(s));
+    let out_of_view = edges_out_of_view(s);
+    if !out_of_view.1.is_empty() {
+        eprintln!(
+            "warning: {}: {}",
+            s.formation.name(),
+            in_view_line(s, out_of_view)
+        );
     }
 }

@@ -812,7 +812,7 @@ mod scenarios {
             String::from_utf8(out.stderr).unwrap()
         };
         assert!(run("ring").contains("warning: 64-ring: edges in view: 64 of 128"));
-        assert!(!run("annulus").contains("warning"));
+        assert!(!run("annulus").contains("edges in view"));
     }
 }
 

@@ -5,17 +5,17 @@
 //! | family | shape at spacing S | graph |
 //! |---|---|---|
 //! | [`Formation::ring`] | regular n-gon of side S | each robot to its first and second neighbours (2n edges) |
-//! | [`Formation::annulus`] | a ring in two staggered ranks: the inner a regular polygon of side S, the outer at S from its two inner neighbours | a closed triangle strip (2n edges) |
+//! | [`Formation::annulus`] | a ring in two staggered ranks: the inner a regular polygon of side S, the outer at S from its two inner neighbours | a closed triangle strip (2n edges from n = 5) |
 //! | [`Formation::grid`] | phalanx: ⌈√n⌉ columns, rows at S, the last row partial | lattice edges plus one diagonal per cell |
 //! | [`Formation::wedge`] | filled arrowhead: row r of a triangular lattice holds r + 1 robots, apex (robot 0) in front | the lattice triangles |
 //! | [`Formation::line`] | line abreast in two staggered ranks | a triangle strip (2n − 3 edges, minimally rigid) |
 //!
 //! A large ring is a single file locally: from each robot its second neighbour lies
-//! π/n off its first neighbour's bearing, at twice the range, so beyond a few tens of
-//! robots it hides behind the first (in the 64-ring at 8 m it shows 0.13° beyond the
+//! π/n off its first neighbour's bearing, at twice the range, so from about 18 robots at
+//! 8 m it hides behind the first (in the 64-ring at 8 m it shows 0.13° beyond the
 //! first's hull, under the lidar's 1° beam spacing) and a robot sees its first
-//! neighbours only. `annulus` keeps every edge in view at any n, as the two-rank `line`
-//! does.
+//! neighbours only. `annulus` keeps every edge in view at any n from about 18, as the
+//! two-rank `line` does.
 //!
 //! A single-file line is never rigid (its rigidity matrix has rank n − 1 < 2n − 3), which
 //! is why `line` uses two ranks. Every family is infinitesimally rigid for every n ≥ 3
@@ -62,11 +62,14 @@ impl Formation {
     /// rank, a regular polygon of side `scale` (one robot more than the outer rank when
     /// `n` is odd), and robot 2k + 1 stands outside the middle of the inner side from 2k
     /// to 2k + 2, `scale` from both. Edges: the closed triangle strip (i, i + 1), (i, i + 2)
-    /// around the ring. The outer rank's sides are longer than `scale` (at most twice it,
-    /// for n of 6 or 7), so nearest neighbours stand `scale` apart; with `n` odd one side
-    /// of the inner rank, from its last robot to robot 0, has no robot outside it.
-    /// With a tank's hull (half diagonal 1.39 m) at 8 m no third hull covers the line of
-    /// sight of an edge for any n from 18, nor for even n from 8.
+    /// around the ring. The outer rank's sides, 2 sin(π/m + π/6) `scale` for an inner rank
+    /// of m, are longer than `scale` (twice it for n of 5 or 6), so nearest neighbours
+    /// stand `scale` apart. With `n` odd one side of the inner rank, from its last robot
+    /// to robot 0, has no robot outside it, and the two edges across it, (n − 2, 0) and
+    /// (n − 1, 1), pass |sin(π/6 − π/m)| `scale` from the robot at its end (1.93–2 `scale`
+    /// long; at n = 11 they pass through it). With a tank's hull (half diagonal 1.39 m) at
+    /// 8 m no third hull covers the line of sight of an edge for n = 7 and every even n
+    /// from 8, nor for any n from about 18; it does for n = 5, 6 and odd n from 9 to 17.
     pub fn annulus(n: usize, scale: f64) -> Result<Self, FormationError> {
         too_few(n)?;
         let inner = n.div_ceil(2);
@@ -261,25 +264,30 @@ mod tests {
 
     #[test]
     fn every_edge_of_an_annulus_is_in_view_but_a_large_rings_second_neighbours_are_not() {
-        // A tank's half diagonal, 1.39 m: a hull centred nearer the line of sight than
-        // this can cover it.
-        const HULL: f64 = 1.39;
-        // As its doc says: every n from 18, and even n from 8 (n = 6 and small odd n are
-        // not: the outer sides of a triangle pass over its corners, and an odd annulus's
-        // two edges across its empty side pass by the robot at that side's end).
-        for n in (8..=64)
-            .filter(|n| n % 2 == 0 || *n >= 18)
+        // A tank's half diagonal (2.4 m × 1.4 m): a hull centred nearer the line of
+        // sight than this can cover it.
+        let hull = 0.5 * 2.4_f64.hypot(1.4);
+        // As its doc says: n = 7, 8, every even n and every n from 18 in view; n = 5, 6
+        // and odd n from 9 to 17 not (the outer sides of a triangle pass over its
+        // corners; an odd annulus's two edges across its empty side pass by the robot
+        // at that side's end).
+        for n in (7..=64)
+            .filter(|n| n % 2 == 0 || *n == 7 || *n >= 18)
             .chain([101, 256, 300])
         {
             let f = Formation::annulus(n, 8.0).unwrap();
-            assert_eq!(f.edges_out_of_view(HULL), vec![], "annulus n={n}");
+            assert_eq!(f.edges_out_of_view(hull), vec![], "annulus n={n}");
+        }
+        for n in [5, 6, 9, 11, 13, 15, 17] {
+            let f = Formation::annulus(n, 8.0).unwrap();
+            assert!(!f.edges_out_of_view(hull).is_empty(), "annulus n={n}");
         }
         assert_eq!(
-            Formation::ring(16, 8.0).unwrap().edges_out_of_view(HULL),
+            Formation::ring(16, 8.0).unwrap().edges_out_of_view(hull),
             vec![]
         );
         let ring64 = Formation::ring(64, 8.0).unwrap();
-        let hidden = ring64.edges_out_of_view(HULL);
+        let hidden = ring64.edges_out_of_view(hull);
         // Every second-neighbour edge, no first-neighbour one.
         assert_eq!(hidden.len(), 64);
         assert!(hidden.iter().all(|&(i, j)| j - i == 2 || i + 62 == j));

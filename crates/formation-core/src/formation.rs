@@ -301,8 +301,11 @@ impl Formation {
         let p = self.target_positions();
         let blocked = |i: RobotId, j: RobotId| {
             let (a, ab) = (p[i], p[j] - p[i]);
+            // Vertices are distinct (`from_vertices` refuses coincident ones); the floor
+            // only keeps a degenerate edge from dividing by zero.
+            let length_squared = ab.norm_squared().max(f64::MIN_POSITIVE);
             (0..p.len()).filter(|&k| k != i && k != j).any(|k| {
-                let t = ((p[k] - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+                let t = ((p[k] - a).dot(&ab) / length_squared).clamp(0.0, 1.0);
                 (a + t * ab - p[k]).norm() < radius
             })
         };

@@ -7,11 +7,6 @@
 //! a part of 61 and a part of 3, some 40 m apart, for good). No robot can know where the
 //! rest stands, but one can notice that it is missing and remember where it last saw it.
 //!
-//! A robot that sees no hull at all for [`REJOIN_AFTER_TICKS`] goes back the same way:
-//! it lost the whole team (measured: in the 64-annulus of seed 6 robot 5 drifted beyond
-//! the lidar's range of everyone at 40 s, drove on to its last slot and stood there,
-//! 55–60 m from the nearest robot, to the end of the run).
-//!
 //! A robot at its slot notices it from the formation it holds: a neighbour of its vertex
 //! (an edge of that formation's graph) that it does not name should stand where its fit
 //! puts that vertex. When that place is within the lidar's range, no seen hull lies
@@ -24,6 +19,13 @@
 //! law joins them. It gives up when it gets there, when it names every neighbour of its
 //! vertex, or after [`REJOIN_MAX_TICKS`], and forgets the memories it went to. Only a
 //! robot holding still looks: under an order to move, memories of the world lag behind.
+//!
+//! A robot that sees no hull at all (wrecks count as hulls; obstacles do not) for
+//! [`REJOIN_AFTER_TICKS`] walks back the same way, whether or not it fits a slot: it
+//! lost the whole team (measured: in the 64-annulus of seed 6 robot 5 reached the edge
+//! of everyone's lidar range by 40 s, saw no hull from about 80 s, and stood 55–60 m from
+//! the nearest robot to the end of the run). When the walk ends with no one in view, its
+//! memories are spent and it stays where it is.
 
 use std::collections::BTreeMap;
 
@@ -84,7 +86,7 @@ pub struct Rejoin {
     /// The neighbours of its vertex in the formation it holds (computed once per
     /// formation: `Formation::neighbours` walks every edge).
     neighbours: Option<Vec<RobotId>>,
-    /// Consecutive ticks at its slot with a vertex vacant.
+    /// Consecutive ticks at its slot with a vertex vacant, or with no hull in view.
     vacant_ticks: u32,
     /// Where it is driving (body frame), and for how many ticks it has.
     goal: Option<(Vector2<f64>, u32)>,
@@ -247,6 +249,10 @@ mod tests {
         EgoMotion::default()
     }
 
+    /// A hull far from every vertex, memory and line of sight of the tests: seen, the
+    /// robot is not alone, so only a vacant vertex can start its search.
+    const ELSEWHERE: Vector2<f64> = Vector2::new(-20.0, 10.0);
+
     /// Robot 2 seen 30 m off, then gone, and vertex 1 vacant: the robot drives to where
     /// it saw robot 2 on the REJOIN_AFTER_TICKS-th tick of the vacancy, not before.
     #[test]
@@ -258,11 +264,11 @@ mod tests {
         assert_eq!(first, None);
         for _ in 2..REJOIN_AFTER_TICKS {
             assert_eq!(
-                r.update(still(), view(&[], &[]), &f, 0, &[], Some(&pose)),
+                r.update(still(), view(&[], &[ELSEWHERE]), &f, 0, &[], Some(&pose)),
                 None
             );
         }
-        let goal = r.update(still(), view(&[], &[]), &f, 0, &[], Some(&pose));
+        let goal = r.update(still(), view(&[], &[ELSEWHERE]), &f, 0, &[], Some(&pose));
         assert_eq!(goal, Some(far));
     }
 
@@ -337,12 +343,15 @@ mod tests {
         r.update(still(), view(&[(2, far)], &[far]), &f, 0, &[2], Some(&pose));
         let mut goal = None;
         for _ in 1..REJOIN_AFTER_TICKS {
-            goal = r.update(still(), view(&[], &[]), &f, 0, &[], Some(&pose));
+            goal = r.update(still(), view(&[], &[ELSEWHERE]), &f, 0, &[], Some(&pose));
         }
         assert!(goal.is_some());
-        assert_eq!(r.update(still(), view(&[], &[]), &f, 0, &[1], None), None);
+        assert_eq!(
+            r.update(still(), view(&[], &[ELSEWHERE]), &f, 0, &[1], None),
+            None
+        );
         for _ in 0..2 * REJOIN_AFTER_TICKS {
-            let goal = r.update(still(), view(&[], &[]), &f, 0, &[], Some(&pose));
+            let goal = r.update(still(), view(&[], &[ELSEWHERE]), &f, 0, &[], Some(&pose));
             assert_eq!(goal, None);
         }
     }
@@ -362,7 +371,7 @@ mod tests {
         let mut goal = None;
         for _ in 1..REJOIN_AFTER_TICKS {
             far = ego.apply(far);
-            goal = r.update(ego, view(&[], &[]), &f, 0, &[], Some(&pose));
+            goal = r.update(ego, view(&[], &[ELSEWHERE]), &f, 0, &[], Some(&pose));
         }
         let goal = goal.expect("a goal");
         assert!((goal - far).norm() < 1e-9, "{goal} against {far}");
