@@ -467,7 +467,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             println!("rigidity eigenvalue: {:.4}", r.rigidity_eigenvalue);
             println!("laplacian lambda2: {:.4}", r.laplacian_lambda2);
             println!("globally rigid: {:?}", r.global);
-            println!("{}", scenarios::edges_in_view_line(&s));
+            println!("{}", scenarios::edges_in_view(&s).1);
             if !r.infinitesimally_rigid {
                 return Err(Failure::BadInput(anyhow::anyhow!(
                     "formation {} is not infinitesimally rigid (rank {} < {}): distances alone cannot hold its shape",

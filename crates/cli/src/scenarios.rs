@@ -118,23 +118,15 @@ pub fn short_name(args: &ScenarioArgs) -> String {
         .map_or_else(|| "run".to_owned(), |s| s.to_string_lossy().into_owned())
 }
 
-/// The edges of a scenario's formation that a third robot's hull covers where the shape
-/// stands (see [`formation_core::Formation::edges_out_of_view`]), with the radius used:
-/// half a hull's diagonal.
-pub fn edges_out_of_view(s: &Scenario) -> (f64, Vec<(usize, usize)>) {
-    let half_diagonal = 0.5 * s.hull.length.hypot(s.hull.width);
-    (half_diagonal, s.formation.edges_out_of_view(half_diagonal))
-}
-
-/// One line on edges out of view, for `check`; the same as a warning for `run`, `sweep`
-/// and `scale`, which print nothing when every edge is in view.
-pub fn edges_in_view_line(s: &Scenario) -> String {
-    in_view_line(s, edges_out_of_view(s))
-}
-
-fn in_view_line(s: &Scenario, (radius, hidden): (f64, Vec<(usize, usize)>)) -> String {
+/// How many edges of a scenario's formation a third robot's hull covers where the shape
+/// stands ([`formation_core::Formation::edges_out_of_view`] at half a hull's diagonal),
+/// and one line saying so: `check` prints it, `run`, `sweep` and `scale` warn with it
+/// when the count is not 0.
+pub fn edges_in_view(s: &Scenario) -> (usize, String) {
+    let radius = 0.5 * s.hull.length.hypot(s.hull.width);
+    let hidden = s.formation.edges_out_of_view(radius);
     let edges = s.formation.edges().len();
-    match hidden.first() {
+    let line = match hidden.first() {
         None => format!("edges in view: all {edges} (no third hull across an edge in the shape)"),
         Some(&(i, j)) => {
             let hint = if s.formation.name().ends_with("-ring") {
@@ -148,17 +140,14 @@ fn in_view_line(s: &Scenario, (radius, hidden): (f64, Vec<(usize, usize)>)) -> S
                 hidden.len()
             )
         }
-    }
+    };
+    (hidden.len(), line)
 }
 
 /// Warn on stderr, once, when some edge of the formation is out of view.
 pub fn warn_edges_out_of_view(s: &Scenario) {
-    let out_of_view = edges_out_of_view(s);
-    if !out_of_view.1.is_empty() {
-        eprintln!(
-            "warning: {}: {}",
-            s.formation.name(),
-            in_view_line(s, out_of_view)
-        );
+    let (hidden, line) = edges_in_view(s);
+    if hidden > 0 {
+        eprintln!("warning: {}: {line}", s.formation.name());
     }
 }

@@ -279,13 +279,12 @@ mod tests {
         let (f, pose) = line();
         let far = Vector2::new(30.0, 5.0);
         let blocker = Vector2::new(3.0, 0.5);
-        let elsewhere = Vector2::new(-20.0, 10.0);
         // (names in the formation, hulls seen, the fit at the slot)
         type Case<'a> = (&'a [RobotId], &'a [Vector2<f64>], Option<&'a FormationPose>);
         let cases: [Case; 3] = [
-            (&[1], &[elsewhere], Some(&pose)),
+            (&[1], &[ELSEWHERE], Some(&pose)),
             (&[], &[blocker], Some(&pose)),
-            (&[], &[elsewhere], None),
+            (&[], &[ELSEWHERE], None),
         ];
         for (named_in_f, seen, pose) in cases {
             let mut r = Rejoin::default();
