@@ -684,7 +684,7 @@ impl Robot {
                 frame.agrees_with(&heard),
             );
             self.last_named = named_now;
-            frame.update(my_turn, &heard);
+            frame.update(my_turn, &heard, params.reject_outliers);
             frame.heard(!heard.is_empty());
             if seen {
                 frame.pull_to_what_i_see(f, law_me, &law_neighbours);
@@ -756,8 +756,16 @@ impl Robot {
                 .2
             });
             let slot_neighbours = goal_view.as_deref().unwrap_or(&law_neighbours);
-            let seen_slot = rotation
-                .and_then(|r| crate::law::frame::slot(f, law_me, slot_neighbours, r, own_goal));
+            let seen_slot = rotation.and_then(|r| {
+                crate::law::frame::slot(
+                    f,
+                    law_me,
+                    slot_neighbours,
+                    r,
+                    own_goal,
+                    params.reject_outliers,
+                )
+            });
             self.goal = seen_slot.filter(|_| holding);
             let pose = rotation
                 .zip(seen_slot)

@@ -173,6 +173,8 @@ pub struct GainsSpec {
     /// Distance from a hull's centre to an obstacle's surface kept, m.
     #[serde(deserialize_with = "crate::units::positive")]
     pub obstacle_distance: f64,
+    /// Whether the `aligned` law leaves out frames and offsets that disagree with the rest.
+    pub reject_outliers: bool,
 }
 
 impl Default for GainsSpec {
@@ -188,6 +190,7 @@ impl Default for GainsSpec {
             safe_distance: d.safe_distance,
             barrier_decel: d.barrier_decel,
             obstacle_distance: d.obstacle_distance,
+            reject_outliers: d.reject_outliers,
         }
     }
 }
@@ -204,6 +207,7 @@ impl From<GainsSpec> for LawParams {
             safe_distance: g.safe_distance,
             barrier_decel: g.barrier_decel,
             obstacle_distance: g.obstacle_distance,
+            reject_outliers: g.reject_outliers,
         }
     }
 }

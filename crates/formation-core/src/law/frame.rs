@@ -98,8 +98,9 @@ pub const SILENT_FRAME_TICKS: u32 = 20;
 impl CommonFrame {
     /// One tick: rotate by my own turn `rotation` relative to the formation (rad: from
     /// odometry, less the formation's turn; see [`constellation_turn`]), then move
-    /// [`FRAME_MIXING`] of the way to the mean of mine and my neighbours' frames.
-    pub fn update(&mut self, rotation: f64, neighbours: &[NeighbourFrame]) {
+    /// [`FRAME_MIXING`] of the way to the mean of mine and my neighbours' frames (with
+    /// `reject_outliers`, those [`agreeing`] with the group; otherwise all of them).
+    pub fn update(&mut self, rotation: f64, neighbours: &[NeighbourFrame], reject_outliers: bool) {
         let mine = Rotation2::new(-rotation) * self.x_axis_in_body;
         let theirs: Vec<Vector2<f64>> = neighbours
             .iter()
@@ -109,7 +110,11 @@ impl CommonFrame {
             })
             .map(NeighbourFrame::in_my_body)
             .collect();
-        let kept = agreeing(mine, &theirs);
+        let kept = if reject_outliers {
+            agreeing(mine, &theirs)
+        } else {
+            theirs
+        };
         let sum = kept.iter().fold(mine, |s, w| s + w);
         let mean = sum / (kept.len() + 1) as f64;
         self.x_axis_in_body = mine + FRAME_MIXING * (mean - mine);
@@ -252,13 +257,15 @@ pub const COHERENT: f64 = 0.8;
 /// the formation translated by the weighted mean offset of itself and its named
 /// neighbours. `own` is where it stands for itself: its body origin (zero) for a law on
 /// positions, its last goal for a consensus on goals (then `neighbours` are their
-/// goals too).
+/// goals too). With `reject_outliers`, offsets far from the median are left out (below);
+/// without, every offset counts.
 pub fn slot(
     formation: &Formation,
     me: RobotId,
     neighbours: &[NeighbourView],
     (c, s): (f64, f64),
     own: Vector2<f64>,
+    reject_outliers: bool,
 ) -> Option<Vector2<f64>> {
     // Per neighbour, not per robot of the team: a robot's work must not grow with
     // robots it does not see.
@@ -301,7 +308,8 @@ pub fn slot(
         .map(|(o, _)| (o - centre).norm() > limit)
         .collect();
     let kept = |k: usize| {
-        !outlying[k]
+        !reject_outliers
+            || !outlying[k]
             || offsets
                 .iter()
                 .zip(&outlying)
@@ -497,7 +505,7 @@ mod tests {
                         frame_in_their_body: before[j].x_axis_in_body,
                     })
                     .collect();
-                frames[i].update(0.0, &others);
+                frames[i].update(0.0, &others, true);
             }
         }
         (0..n)
@@ -506,6 +514,57 @@ mod tests {
                 w.y.atan2(w.x)
             })
             .collect()
+    }
+
+    /// Two parts of three robots, each part hearing itself whole, the parts joined by
+    /// the one edge 2 – 3; part A's frames at 0° in the world, part B's at 40°. Robot 2
+    /// reads two frames at 0° and one at 40°: a coherent group with an outlier, which
+    /// rejection leaves out (and robot 3 likewise), so the parts keep their frames for
+    /// good; without rejection they agree.
+    #[test]
+    fn two_parts_whose_frames_differ_join_only_without_rejection() {
+        let theta = [0.0, 1.0, 2.0, -1.0, -2.0, 0.5];
+        let part = |i: usize| i / 3;
+        let hears =
+            |i: usize, j: usize| i != j && (part(i) == part(j) || i + j == 5 && i.abs_diff(j) == 1);
+        let world_after = |reject: bool| {
+            let mut frames: Vec<CommonFrame> = (0..6)
+                .map(|i| CommonFrame {
+                    silent_ticks: 0,
+                    x_axis_in_body: Rotation2::new(0.7 * part(i) as f64 - theta[i])
+                        * Vector2::new(1.0, 0.0),
+                })
+                .collect();
+            for _ in 0..2000 {
+                let before = frames.clone();
+                for i in 0..6 {
+                    let others: Vec<NeighbourFrame> = (0..6)
+                        .filter(|&j| hears(i, j))
+                        .map(|j| NeighbourFrame {
+                            relative_heading: theta[j] - theta[i],
+                            frame_in_their_body: before[j].x_axis_in_body,
+                        })
+                        .collect();
+                    frames[i].update(0.0, &others, reject);
+                }
+            }
+            (0..6)
+                .map(|i| {
+                    let w = Rotation2::new(theta[i]) * frames[i].x_axis_in_body;
+                    w.y.atan2(w.x)
+                })
+                .collect::<Vec<f64>>()
+        };
+        let kept_apart = world_after(true);
+        assert!(
+            (kept_apart[5] - kept_apart[0] - 0.7).abs() < 1e-6,
+            "{kept_apart:?}"
+        );
+        let joined = world_after(false);
+        assert!(
+            joined.iter().all(|a| (a - joined[0]).abs() < 1e-6),
+            "{joined:?}"
+        );
     }
 
     #[test]
@@ -570,7 +629,7 @@ mod tests {
             };
             for _ in 0..600 {
                 // The robot stands still; its gyro says it turned by the bias.
-                frame.update(0.003 * 0.05, &[]);
+                frame.update(0.003 * 0.05, &[], true);
                 frame.heard(heard);
                 if hold {
                     frame.hold_to_what_i_see(&f, 3, &seen);
@@ -602,7 +661,7 @@ mod tests {
                 position_in_body: rot(q[j] - q[3]),
             })
             .collect();
-        let goal = slot(&f, 3, &seen, (c, s), Vector2::zeros()).unwrap();
+        let goal = slot(&f, 3, &seen, (c, s), Vector2::zeros(), true).unwrap();
         assert!(goal.norm() < 1e-9, "{goal:?}");
     }
 
@@ -624,7 +683,7 @@ mod tests {
                 position_in_body: q[j] - q[3] + by,
             })
             .collect();
-        slot(&f, 3, &seen, (1.0, 0.0), Vector2::zeros()).unwrap()
+        slot(&f, 3, &seen, (1.0, 0.0), Vector2::zeros(), true).unwrap()
     }
 
     #[test]
@@ -644,6 +703,30 @@ mod tests {
         // Two that agree are still strays (SECOND_PART is 3).
         let goal = goal_with_shifted(&[1, 2, 4, 5], &[8, 9], shift);
         assert!(goal.norm() < 1e-9, "{goal:?}");
+    }
+
+    #[test]
+    fn without_rejection_a_single_stray_offset_counts() {
+        // As in `slot_leaves_out_a_single_stray_offset`, but every offset counts: the
+        // goal moves toward robot 6's, by its weight's share.
+        let f = Formation::ring(12, 8.0).unwrap();
+        let q = f.target_positions();
+        let shift = Vector2::new(8.0, 0.0);
+        let seen: Vec<NeighbourView> = [1, 2, 4, 5, 6]
+            .iter()
+            .map(|&j| NeighbourView {
+                id: j,
+                position_in_body: q[j] - q[3] + if j == 6 { shift } else { Vector2::zeros() },
+            })
+            .collect();
+        let weight = |j: usize| 1.0 / ((q[j] - q[3]).norm() / 8.0).max(1.0).powi(2);
+        let total: f64 = 1.0 + [1, 2, 4, 5, 6].iter().map(|&j| weight(j)).sum::<f64>();
+        let expected = shift * weight(6) / total;
+        let goal = slot(&f, 3, &seen, (1.0, 0.0), Vector2::zeros(), false).unwrap();
+        assert!(
+            (goal - expected).norm() < 1e-9 && goal.x > 0.1,
+            "{goal:?} against {expected:?}"
+        );
     }
 
     /// The 64-line's strip of 32 robots a rank, standing compressed to half its length
@@ -673,14 +756,14 @@ mod tests {
                 .fold(0.0, f64::max)
         };
         // On positions: the middle robots' slots are where they stand.
-        let middle = slot(&f, 31, &seen_by(31, &p), (1.0, 0.0), Vector2::zeros()).unwrap();
+        let middle = slot(&f, 31, &seen_by(31, &p), (1.0, 0.0), Vector2::zeros(), true).unwrap();
         assert!(middle.norm() < 0.05 * 8.0, "{middle:?}");
         let mut goals = p.clone();
         for _ in 0..200 {
             goals = (0..64)
                 .map(|k| {
                     let own = goals[k] - p[k];
-                    p[k] + slot(&f, k, &seen_by(k, &goals), (1.0, 0.0), own).unwrap()
+                    p[k] + slot(&f, k, &seen_by(k, &goals), (1.0, 0.0), own, true).unwrap()
                 })
                 .collect();
         }
@@ -729,7 +812,7 @@ mod tests {
                                 }
                             })
                             .collect();
-                        q[k] + slot(&f, k, &seen, frame(k), goals[k] - q[k]).unwrap()
+                        q[k] + slot(&f, k, &seen, frame(k), goals[k] - q[k], true).unwrap()
                     })
                     .collect();
             }

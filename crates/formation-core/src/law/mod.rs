@@ -58,6 +58,13 @@ pub struct LawParams {
     /// Distance from a hull's centre to an obstacle's surface that the safety layers keep,
     /// m (half the hull diagonal, 1.39 m, plus a margin; see [`obstacles`]).
     pub obstacle_distance: f64,
+    /// On sparse graphs, whether the `aligned` law leaves out what disagrees with the
+    /// rest: a neighbour's frame far from the group's mean, an offset far from the
+    /// median (see [`frame::slot`]). On (the default), a wrong name or a half-hidden hull
+    /// moves nothing; but two parts of a large team whose consensus differ stay apart
+    /// for good, each leaving out the few offsets it reads of the other (measured: the
+    /// 256-robot grid of seed 0). Off, every named neighbour counts.
+    pub reject_outliers: bool,
 }
 
 impl Default for LawParams {
@@ -72,6 +79,7 @@ impl Default for LawParams {
             safe_distance: 3.2,
             barrier_decel: 1.0,
             obstacle_distance: 1.8,
+            reject_outliers: true,
         }
     }
 }
