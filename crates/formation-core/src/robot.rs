@@ -684,7 +684,7 @@ impl Robot {
                 frame.agrees_with(&heard),
             );
             self.last_named = named_now;
-            frame.update(my_turn, &heard, params.reject_outliers);
+            frame.update(my_turn, &heard, params.frame_outlier_angle);
             frame.heard(!heard.is_empty());
             if seen {
                 frame.pull_to_what_i_see(f, law_me, &law_neighbours);
@@ -763,7 +763,7 @@ impl Robot {
                     slot_neighbours,
                     r,
                     own_goal,
-                    params.reject_outliers,
+                    params.offset_stray_max_rel,
                 )
             });
             self.goal = seen_slot.filter(|_| holding);

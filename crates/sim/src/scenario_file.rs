@@ -173,8 +173,12 @@ pub struct GainsSpec {
     /// Distance from a hull's centre to an obstacle's surface kept, m.
     #[serde(deserialize_with = "crate::units::positive")]
     pub obstacle_distance: f64,
-    /// Whether the `aligned` law leaves out frames and offsets that disagree with the rest.
-    pub reject_outliers: bool,
+    /// Frames farther than this from the group's mean are left out, rad.
+    #[serde(deserialize_with = "crate::units::positive")]
+    pub frame_outlier_angle: f64,
+    /// Offsets are left out as strays only within this many S of the median.
+    #[serde(deserialize_with = "crate::units::some_non_negative")]
+    pub offset_stray_max_rel: Option<f64>,
 }
 
 impl Default for GainsSpec {
@@ -190,7 +194,8 @@ impl Default for GainsSpec {
             safe_distance: d.safe_distance,
             barrier_decel: d.barrier_decel,
             obstacle_distance: d.obstacle_distance,
-            reject_outliers: d.reject_outliers,
+            frame_outlier_angle: d.frame_outlier_angle,
+            offset_stray_max_rel: d.offset_stray_max_rel,
         }
     }
 }
@@ -207,7 +212,8 @@ impl From<GainsSpec> for LawParams {
             safe_distance: g.safe_distance,
             barrier_decel: g.barrier_decel,
             obstacle_distance: g.obstacle_distance,
-            reject_outliers: g.reject_outliers,
+            frame_outlier_angle: g.frame_outlier_angle,
+            offset_stray_max_rel: g.offset_stray_max_rel,
         }
     }
 }

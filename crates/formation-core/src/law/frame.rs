@@ -98,9 +98,9 @@ pub const SILENT_FRAME_TICKS: u32 = 20;
 impl CommonFrame {
     /// One tick: rotate by my own turn `rotation` relative to the formation (rad: from
     /// odometry, less the formation's turn; see [`constellation_turn`]), then move
-    /// [`FRAME_MIXING`] of the way to the mean of mine and my neighbours' frames (with
-    /// `reject_outliers`, those [`agreeing`] with the group; otherwise all of them).
-    pub fn update(&mut self, rotation: f64, neighbours: &[NeighbourFrame], reject_outliers: bool) {
+    /// [`FRAME_MIXING`] of the way to the mean of mine and my neighbours' frames: those
+    /// [`agreeing`] with the group within `outlier_angle` (rad).
+    pub fn update(&mut self, rotation: f64, neighbours: &[NeighbourFrame], outlier_angle: f64) {
         let mine = Rotation2::new(-rotation) * self.x_axis_in_body;
         let theirs: Vec<Vector2<f64>> = neighbours
             .iter()
@@ -110,11 +110,7 @@ impl CommonFrame {
             })
             .map(NeighbourFrame::in_my_body)
             .collect();
-        let kept = if reject_outliers {
-            agreeing(mine, &theirs)
-        } else {
-            theirs
-        };
+        let kept = agreeing(mine, &theirs, outlier_angle);
         let sum = kept.iter().fold(mine, |s, w| s + w);
         let mean = sum / (kept.len() + 1) as f64;
         self.x_axis_in_body = mine + FRAME_MIXING * (mean - mine);
@@ -214,12 +210,12 @@ impl CommonFrame {
     }
 }
 
-/// Directions within [`OUTLIER_ANGLE`] of the group's mean direction, once the group (mine
+/// Directions within `outlier_angle` of the group's mean direction, once the group (mine
 /// and theirs) mostly agrees (mean resultant length of the unit directions above
 /// [`COHERENT`]) and at least one of theirs is that close; all of them otherwise. A frame read through a wrong name (a
 /// misnamed neighbour gives a wrong relative heading) is then left out instead of
 /// turning an agreed team.
-fn agreeing(mine: Vector2<f64>, theirs: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+fn agreeing(mine: Vector2<f64>, theirs: &[Vector2<f64>], outlier_angle: f64) -> Vec<Vector2<f64>> {
     let unit = |w: &Vector2<f64>| w / w.norm().max(1e-12);
     let resultant = theirs.iter().map(unit).fold(unit(&mine), |s, u| s + u);
     let coherence = resultant.norm() / (theirs.len() + 1) as f64;
@@ -227,7 +223,7 @@ fn agreeing(mine: Vector2<f64>, theirs: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
         return theirs.to_vec();
     }
     let mean = unit(&resultant);
-    let cos_limit = OUTLIER_ANGLE.cos();
+    let cos_limit = outlier_angle.cos();
     let kept: Vec<Vector2<f64>> = theirs
         .iter()
         .copied()
@@ -244,7 +240,8 @@ fn agreeing(mine: Vector2<f64>, theirs: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
     kept
 }
 
-/// See [`agreeing`], rad.
+/// The default of [`crate::law::LawParams::frame_outlier_angle`] (see [`agreeing`]), and the
+/// angle within which [`CommonFrame::hold_to_what_i_see`] counts a neighbour, rad.
 pub const OUTLIER_ANGLE: f64 = 0.35;
 
 /// See [`CommonFrame::agrees_with`], rad (10°).
@@ -257,15 +254,15 @@ pub const COHERENT: f64 = 0.8;
 /// the formation translated by the weighted mean offset of itself and its named
 /// neighbours. `own` is where it stands for itself: its body origin (zero) for a law on
 /// positions, its last goal for a consensus on goals (then `neighbours` are their
-/// goals too). With `reject_outliers`, offsets far from the median are left out (below);
-/// without, every offset counts.
+/// goals too). Offsets far from the median are left out as strays while they lie within
+/// `stray_max_rel` · S of it (None: at any distance; below).
 pub fn slot(
     formation: &Formation,
     me: RobotId,
     neighbours: &[NeighbourView],
     (c, s): (f64, f64),
     own: Vector2<f64>,
-    reject_outliers: bool,
+    stray_max_rel: Option<f64>,
 ) -> Option<Vector2<f64>> {
     // Per neighbour, not per robot of the team: a robot's work must not grow with
     // robots it does not see.
@@ -303,13 +300,18 @@ pub fn slot(
     // are a part of the team that gathered apart from the rest (the 64-grid of seed 4
     // settled in two parts 2.5 S apart, each side leaving out the other's offsets as
     // strays): they are kept, so that the two parts' consensus joins.
+    // And an offset farther than `stray_max_rel` · S is a part of the team by its distance
+    // alone (in the 256-grid of seed 0 parts 16 S apart met through one or two robots).
+    let stray_max = stray_max_rel.map_or(f64::INFINITY, |r| r * scale);
     let outlying: Vec<bool> = offsets
         .iter()
-        .map(|(o, _)| (o - centre).norm() > limit)
+        .map(|(o, _)| {
+            let off = (o - centre).norm();
+            off > limit && off <= stray_max
+        })
         .collect();
     let kept = |k: usize| {
-        !reject_outliers
-            || !outlying[k]
+        !outlying[k]
             || offsets
                 .iter()
                 .zip(&outlying)
@@ -505,7 +507,7 @@ mod tests {
                         frame_in_their_body: before[j].x_axis_in_body,
                     })
                     .collect();
-                frames[i].update(0.0, &others, true);
+                frames[i].update(0.0, &others, OUTLIER_ANGLE);
             }
         }
         (0..n)
@@ -518,16 +520,16 @@ mod tests {
 
     /// Two parts of three robots, each part hearing itself whole, the parts joined by
     /// the one edge 2 – 3; part A's frames at 0° in the world, part B's at 40°. Robot 2
-    /// reads two frames at 0° and one at 40°: a coherent group with an outlier, which
-    /// rejection leaves out (and robot 3 likewise), so the parts keep their frames for
-    /// good; without rejection they agree.
+    /// reads two frames at 0° and one at 40°: a coherent group with one 30° off its
+    /// mean, which the default outlier angle (20°) leaves out (and robot 3 likewise), so
+    /// the parts keep their frames for good; at 60° they agree.
     #[test]
-    fn two_parts_whose_frames_differ_join_only_without_rejection() {
+    fn two_parts_whose_frames_differ_join_only_within_the_outlier_angle() {
         let theta = [0.0, 1.0, 2.0, -1.0, -2.0, 0.5];
         let part = |i: usize| i / 3;
         let hears =
             |i: usize, j: usize| i != j && (part(i) == part(j) || i + j == 5 && i.abs_diff(j) == 1);
-        let world_after = |reject: bool| {
+        let world_after = |outlier_angle: f64| {
             let mut frames: Vec<CommonFrame> = (0..6)
                 .map(|i| CommonFrame {
                     silent_ticks: 0,
@@ -545,7 +547,7 @@ mod tests {
                             frame_in_their_body: before[j].x_axis_in_body,
                         })
                         .collect();
-                    frames[i].update(0.0, &others, reject);
+                    frames[i].update(0.0, &others, outlier_angle);
                 }
             }
             (0..6)
@@ -555,12 +557,12 @@ mod tests {
                 })
                 .collect::<Vec<f64>>()
         };
-        let kept_apart = world_after(true);
+        let kept_apart = world_after(OUTLIER_ANGLE);
         assert!(
             (kept_apart[5] - kept_apart[0] - 0.7).abs() < 1e-6,
             "{kept_apart:?}"
         );
-        let joined = world_after(false);
+        let joined = world_after(1.05);
         assert!(
             joined.iter().all(|a| (a - joined[0]).abs() < 1e-6),
             "{joined:?}"
@@ -629,7 +631,7 @@ mod tests {
             };
             for _ in 0..600 {
                 // The robot stands still; its gyro says it turned by the bias.
-                frame.update(0.003 * 0.05, &[], true);
+                frame.update(0.003 * 0.05, &[], OUTLIER_ANGLE);
                 frame.heard(heard);
                 if hold {
                     frame.hold_to_what_i_see(&f, 3, &seen);
@@ -661,7 +663,7 @@ mod tests {
                 position_in_body: rot(q[j] - q[3]),
             })
             .collect();
-        let goal = slot(&f, 3, &seen, (c, s), Vector2::zeros(), true).unwrap();
+        let goal = slot(&f, 3, &seen, (c, s), Vector2::zeros(), None).unwrap();
         assert!(goal.norm() < 1e-9, "{goal:?}");
     }
 
@@ -683,7 +685,7 @@ mod tests {
                 position_in_body: q[j] - q[3] + by,
             })
             .collect();
-        slot(&f, 3, &seen, (1.0, 0.0), Vector2::zeros(), true).unwrap()
+        slot(&f, 3, &seen, (1.0, 0.0), Vector2::zeros(), None).unwrap()
     }
 
     #[test]
@@ -706,7 +708,30 @@ mod tests {
     }
 
     #[test]
-    fn without_rejection_a_single_stray_offset_counts() {
+    fn an_offset_beyond_the_stray_bound_counts_as_a_part_of_the_team() {
+        // Robot 10 alone, 3 S off: a stray with no bound, a part of the team beyond 2 S;
+        // robot 6, 1 S off, is a stray either way.
+        let f = Formation::ring(12, 8.0).unwrap();
+        let q = f.target_positions();
+        let goal = |shifted: usize, by: f64, bound: Option<f64>| {
+            let seen: Vec<NeighbourView> = [1, 2, 4, 5, shifted]
+                .iter()
+                .map(|&j| NeighbourView {
+                    id: j,
+                    position_in_body: q[j] - q[3]
+                        + Vector2::new(if j == shifted { by } else { 0.0 }, 0.0),
+                })
+                .collect();
+            slot(&f, 3, &seen, (1.0, 0.0), Vector2::zeros(), bound).unwrap()
+        };
+        assert!(goal(10, 24.0, None).norm() < 1e-9);
+        let joined = goal(10, 24.0, Some(2.0));
+        assert!(joined.x > 0.1 && joined.y.abs() < 1e-9, "{joined:?}");
+        assert!(goal(6, 8.0, Some(2.0)).norm() < 1e-9);
+    }
+
+    #[test]
+    fn with_a_stray_bound_of_zero_a_single_stray_offset_counts() {
         // As in `slot_leaves_out_a_single_stray_offset`, but every offset counts: the
         // goal moves toward robot 6's, by its weight's share.
         let f = Formation::ring(12, 8.0).unwrap();
@@ -722,7 +747,7 @@ mod tests {
         let weight = |j: usize| 1.0 / ((q[j] - q[3]).norm() / 8.0).max(1.0).powi(2);
         let total: f64 = 1.0 + [1, 2, 4, 5, 6].iter().map(|&j| weight(j)).sum::<f64>();
         let expected = shift * weight(6) / total;
-        let goal = slot(&f, 3, &seen, (1.0, 0.0), Vector2::zeros(), false).unwrap();
+        let goal = slot(&f, 3, &seen, (1.0, 0.0), Vector2::zeros(), Some(0.0)).unwrap();
         assert!(
             (goal - expected).norm() < 1e-9 && goal.x > 0.1,
             "{goal:?} against {expected:?}"
@@ -756,14 +781,14 @@ mod tests {
                 .fold(0.0, f64::max)
         };
         // On positions: the middle robots' slots are where they stand.
-        let middle = slot(&f, 31, &seen_by(31, &p), (1.0, 0.0), Vector2::zeros(), true).unwrap();
+        let middle = slot(&f, 31, &seen_by(31, &p), (1.0, 0.0), Vector2::zeros(), None).unwrap();
         assert!(middle.norm() < 0.05 * 8.0, "{middle:?}");
         let mut goals = p.clone();
         for _ in 0..200 {
             goals = (0..64)
                 .map(|k| {
                     let own = goals[k] - p[k];
-                    p[k] + slot(&f, k, &seen_by(k, &goals), (1.0, 0.0), own, true).unwrap()
+                    p[k] + slot(&f, k, &seen_by(k, &goals), (1.0, 0.0), own, None).unwrap()
                 })
                 .collect();
         }
@@ -812,7 +837,7 @@ mod tests {
                                 }
                             })
                             .collect();
-                        q[k] + slot(&f, k, &seen, frame(k), goals[k] - q[k], true).unwrap()
+                        q[k] + slot(&f, k, &seen, frame(k), goals[k] - q[k], None).unwrap()
                     })
                     .collect();
             }

@@ -58,13 +58,18 @@ pub struct LawParams {
     /// Distance from a hull's centre to an obstacle's surface that the safety layers keep,
     /// m (half the hull diagonal, 1.39 m, plus a margin; see [`obstacles`]).
     pub obstacle_distance: f64,
-    /// On sparse graphs, whether the `aligned` law leaves out what disagrees with the
-    /// rest: a neighbour's frame far from the group's mean, an offset far from the
-    /// median (see [`frame::slot`]). On (the default), a wrong name or a half-hidden hull
-    /// moves nothing; but two parts of a large team whose consensus differ stay apart
-    /// for good, each leaving out the few offsets it reads of the other (measured: the
-    /// 256-robot grid of seed 0). Off, every named neighbour counts.
-    pub reject_outliers: bool,
+    /// On sparse graphs the `aligned` law leaves out a neighbour's frame farther than
+    /// this from the group's mean, once the group agrees (see [`frame::CommonFrame::update`]),
+    /// rad; π leaves out none. A frame read through a wrong name is far off; but two parts
+    /// of a large team whose frames differ by less stay apart for good, each leaving out
+    /// the few frames it reads of the other (measured: the 256-robot grid of seed 0).
+    pub frame_outlier_angle: f64,
+    /// The `aligned` law leaves out an offset far from the median as a stray (see
+    /// [`frame::slot`]) only while it lies within this many S of the median; farther, it
+    /// is a part of the team, and counts. None: no bound (the default); 0: no offset is
+    /// left out. A wrong name's offset lies a vertex or two off, a half-hidden hull's a
+    /// fraction of S; two parts of a large team can lie tens of S apart.
+    pub offset_stray_max_rel: Option<f64>,
 }
 
 impl Default for LawParams {
@@ -79,7 +84,8 @@ impl Default for LawParams {
             safe_distance: 3.2,
             barrier_decel: 1.0,
             obstacle_distance: 1.8,
-            reject_outliers: true,
+            frame_outlier_angle: frame::OUTLIER_ANGLE,
+            offset_stray_max_rel: None,
         }
     }
 }
@@ -96,6 +102,10 @@ impl LawParams {
         non_negative("law.safe_distance", self.safe_distance)?;
         positive("law.barrier_decel", self.barrier_decel)?;
         positive("law.obstacle_distance", self.obstacle_distance)?;
+        positive("law.frame_outlier_angle", self.frame_outlier_angle)?;
+        if let Some(v) = self.offset_stray_max_rel {
+            non_negative("law.offset_stray_max_rel", v)?;
+        }
         if self.safe_distance >= self.repulsion_distance && self.repulsion_distance > 0.0 {
             return Err(FormationError::BadParameter {
                 field: "law.safe_distance",
