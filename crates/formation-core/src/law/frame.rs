@@ -231,7 +231,8 @@ fn agreeing(mine: Vector2<f64>, theirs: &[Vector2<f64>], outlier_angle: f64) -> 
         .collect();
     // Leaving out every one of them is no longer leaving out an outlier: the group is
     // split into camps on either side of its mean (two pairs 40°–74° apart are
-    // "coherent" and each camp is farther than OUTLIER_ANGLE from the mean), and a robot
+    // "coherent" and each camp is farther than the default outlier angle from the
+    // mean), and a robot
     // that listened to no one would hold its camp's frame for ever. It listens to all of
     // them instead.
     if kept.is_empty() {
@@ -241,7 +242,8 @@ fn agreeing(mine: Vector2<f64>, theirs: &[Vector2<f64>], outlier_angle: f64) -> 
 }
 
 /// The default of [`crate::law::LawParams::frame_outlier_angle`] (see [`agreeing`]), and the
-/// angle within which [`CommonFrame::hold_to_what_i_see`] counts a neighbour, rad.
+/// angle within which [`CommonFrame::hold_to_what_i_see`] and
+/// [`CommonFrame::pull_to_what_i_see`] count a neighbour (not set by that field), rad.
 pub const OUTLIER_ANGLE: f64 = 0.35;
 
 /// See [`CommonFrame::agrees_with`], rad (10°).

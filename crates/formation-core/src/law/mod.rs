@@ -60,7 +60,7 @@ pub struct LawParams {
     pub obstacle_distance: f64,
     /// On sparse graphs the `aligned` law leaves out a neighbour's frame farther than
     /// this from the group's mean, once the group agrees (see [`frame::CommonFrame::update`]),
-    /// rad; π leaves out none. A frame read through a wrong name is far off; but two parts
+    /// rad; at π none is left out but one pointing exactly away from the mean. A frame read through a wrong name is far off; but two parts
     /// of a large team whose frames differ by less stay apart for good, each leaving out
     /// the few frames it reads of the other (measured: the 256-robot grid of seed 0).
     pub frame_outlier_angle: f64,
