@@ -59,10 +59,12 @@ pub struct LawParams {
     /// m (half the hull diagonal, 1.39 m, plus a margin; see [`obstacles`]).
     pub obstacle_distance: f64,
     /// On sparse graphs the `aligned` law leaves out a neighbour's frame farther than
-    /// this from the group's mean, once the group agrees (see [`frame::CommonFrame::update`]),
-    /// rad; at π none is left out but one pointing exactly away from the mean. A frame read through a wrong name is far off; but two parts
-    /// of a large team whose frames differ by less stay apart for good, each leaving out
-    /// the few frames it reads of the other (measured: the 256-robot grid of seed 0).
+    /// this from the group's mean, once the group agrees (see
+    /// [`frame::CommonFrame::update`]), rad; at π none is left out but one pointing
+    /// exactly away from the mean. A frame read through a wrong name is far off; but two
+    /// parts of a large team whose frames differ by less stay apart for good, each
+    /// leaving out the few frames it reads of the other (measured: the 256-robot grid of
+    /// seed 0).
     pub frame_outlier_angle: f64,
     /// The `aligned` law leaves out an offset far from the median as a stray (see
     /// [`frame::slot`]) only while it lies within this many S of the median; farther, it
