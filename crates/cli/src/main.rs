@@ -38,6 +38,8 @@ struct Cli {
     /// Let the OS spread a run's robot threads over all cores. By default each run's
     /// threads share one core (sweeps: one core per job), which makes the lockstep
     /// exchange a context switch instead of a cross-core wake-up, 2-3x faster on a VM.
+    /// Cores are counted from those the process may use: two runs started side by side
+    /// both take the first, unless one is started with `taskset -c 1`.
     #[arg(long, global = true)]
     no_pin: bool,
 }

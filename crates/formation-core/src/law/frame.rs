@@ -241,10 +241,17 @@ fn agreeing(mine: Vector2<f64>, theirs: &[Vector2<f64>], outlier_angle: f64) -> 
     kept
 }
 
-/// The default of [`crate::law::LawParams::frame_outlier_angle`] (see [`agreeing`]), and the
-/// angle within which [`CommonFrame::hold_to_what_i_see`] and
-/// [`CommonFrame::pull_to_what_i_see`] count a neighbour (not set by that field), rad.
+/// The angle within which [`CommonFrame::hold_to_what_i_see`] and
+/// [`CommonFrame::pull_to_what_i_see`] count a neighbour, rad (20°; also the old default
+/// of [`crate::law::LawParams::frame_outlier_angle`]).
 pub const OUTLIER_ANGLE: f64 = 0.35;
+
+/// The default of [`crate::law::LawParams::frame_outlier_angle`] (see [`agreeing`]), rad
+/// (60°).
+pub const FRAME_OUTLIER_ANGLE: f64 = 1.05;
+
+/// The default of [`crate::law::LawParams::offset_stray_max_rel`] (see [`slot`]), S.
+pub const OFFSET_STRAY_MAX_REL: f64 = 8.0;
 
 /// See [`CommonFrame::agrees_with`], rad (10°).
 pub const AGREED_ANGLE: f64 = 0.175;
@@ -523,8 +530,8 @@ mod tests {
     /// Two parts of three robots, each part hearing itself whole, the parts joined by
     /// the one edge 2 – 3; part A's frames at 0° in the world, part B's at 40°. Robot 2
     /// reads two frames at 0° and one at 40°: a coherent group with one 30° off its
-    /// mean, which the default outlier angle (20°) leaves out (and robot 3 likewise), so
-    /// the parts keep their frames for good; at 60° they agree.
+    /// mean, which an outlier angle of 20° (the old default) leaves out (and robot 3
+    /// likewise), so the parts keep their frames for good; at 60° (the default) they agree.
     #[test]
     fn two_parts_whose_frames_differ_join_only_within_the_outlier_angle() {
         let theta = [0.0, 1.0, 2.0, -1.0, -2.0, 0.5];
@@ -564,7 +571,7 @@ mod tests {
             (kept_apart[5] - kept_apart[0] - 0.7).abs() < 1e-6,
             "{kept_apart:?}"
         );
-        let joined = world_after(1.05);
+        let joined = world_after(FRAME_OUTLIER_ANGLE);
         assert!(
             joined.iter().all(|a| (a - joined[0]).abs() < 1e-6),
             "{joined:?}"

@@ -64,13 +64,15 @@ pub struct LawParams {
     /// exactly away from the mean. A frame read through a wrong name is far off; but two
     /// parts of a large team whose frames differ by less stay apart for good, each
     /// leaving out the few frames it reads of the other (measured: the 256-robot grid of
-    /// seed 0).
+    /// seed 0 with 20°, the old default; hence 60°).
     pub frame_outlier_angle: f64,
     /// The `aligned` law leaves out an offset far from the median as a stray (see
     /// [`frame::slot`]) only while it lies within this many S of the median; farther, it
-    /// is a part of the team, and counts. None: no bound (the default); 0: no offset is
-    /// left out. A wrong name's offset lies a vertex or two off, a half-hidden hull's a
-    /// fraction of S; two parts of a large team can lie tens of S apart.
+    /// is a part of the team, and counts. None: no bound; 0: no offset is left out. A
+    /// wrong name's offset lies a vertex or two off, a half-hidden hull's a fraction of S;
+    /// two parts of a large team lay 16–17 S apart (the 256-robot grid of seed 0), so the
+    /// default is 8 S (2 S converged that grid too, but held a 16-robot wedge and line on a
+    /// wrong name more often).
     pub offset_stray_max_rel: Option<f64>,
 }
 
@@ -86,8 +88,8 @@ impl Default for LawParams {
             safe_distance: 3.2,
             barrier_decel: 1.0,
             obstacle_distance: 1.8,
-            frame_outlier_angle: frame::OUTLIER_ANGLE,
-            offset_stray_max_rel: None,
+            frame_outlier_angle: frame::FRAME_OUTLIER_ANGLE,
+            offset_stray_max_rel: Some(frame::OFFSET_STRAY_MAX_REL),
         }
     }
 }
