@@ -231,10 +231,9 @@ fn agreeing(mine: Vector2<f64>, theirs: &[Vector2<f64>], outlier_angle: f64) -> 
         .collect();
     // Leaving out every one of them is no longer leaving out an outlier: the group is
     // split into camps on either side of its mean (two pairs 40°–74° apart are
-    // "coherent" and each camp is farther than the default outlier angle from the
-    // mean), and a robot
-    // that listened to no one would hold its camp's frame for ever. It listens to all of
-    // them instead.
+    // "coherent" and each camp was farther than the old default outlier angle, 20°,
+    // from the mean), and a robot that listened to no one would hold its camp's frame
+    // for ever. It listens to all of them instead.
     if kept.is_empty() {
         return theirs.to_vec();
     }
