@@ -1014,6 +1014,22 @@ mod large_teams {
         assert_converged_contact_free(&s, "64-robot line");
     }
 
+    /// A robot that starts where it sees no one (a 16-grid formed, all facing +x, so
+    /// their frames agree; robot 15, a corner, 64 m beyond its slot: 70–76 m from the
+    /// five robots it hears, beyond the others' 80 m radio) has no memory to walk to.
+    /// It follows the radio toward the team, and the team converges. Without the radio
+    /// search it stood still for the whole run.
+    #[test]
+    fn a_robot_that_never_saw_the_team_finds_it_by_the_radio() {
+        let mut s = realistic(Formation::grid(16, 8.0).expect("valid"), 3, 3000);
+        let mut poses: Vec<[f64; 3]> = (0..16)
+            .map(|k| [8.0 * (k % 4) as f64, -8.0 * (k / 4) as f64, 0.0])
+            .collect();
+        poses[15] = [24.0 + 45.0, -24.0 - 45.0, 0.0];
+        s.spawn = SpawnSpec::Poses(poses);
+        assert_converged_contact_free(&s, "16-grid with a robot out of sight");
+    }
+
     #[test]
     fn no_report_travels_beyond_the_radio_range() {
         let spec = RadioSpec {

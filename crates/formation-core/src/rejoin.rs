@@ -25,7 +25,19 @@
 //! lost the whole team (measured: in the 64-annulus of seed 6 robot 5 reached the edge
 //! of everyone's lidar range by 40 s, saw no hull from about 80 s, and stood 55–60 m from
 //! the nearest robot to the end of the run). When the walk ends with no one in view, its
-//! memories are spent and it stays where it is.
+//! memories are spent.
+//!
+//! A robot alone with no memory left to walk to follows the radio (measured: in the
+//! 256-grid of seed 2 robot 0, a corner, stood 70 m from the nearest robot at 300 s, saw
+//! no hull and commanded nothing to the end of the run). Its peers' reports still reach
+//! it from farther than its lidar sees (80 m against 40 m in the large-team scenarios),
+//! and it knows the shape: the robots it hears are the side of the team nearest it, those
+//! it does not hear lie beyond. So it drives toward a point a lidar range ahead, from the
+//! centroid of the vertices it hears toward the centroid of those it does not, read in its
+//! own estimate of the common frame (a frame off by θ sends it θ off its way). When it
+//! hears every robot of its shape (a small team is all within radio range long before it
+//! is in view) or no one, it keeps to the last such point until it gets there. It stops
+//! as soon as it sees a hull; one that never had a way stays where it is.
 
 use std::collections::BTreeMap;
 
@@ -71,6 +83,11 @@ pub struct View<'a> {
     pub range_max: f64,
     /// A hull within this of a line of sight hides what lies behind it, m.
     pub occlusion_radius: f64,
+    /// The peers heard lately (their reports not yet expired).
+    pub heard: &'a [RobotId],
+    /// The rotation from the formation frame to the body frame, as (cos, sin): the
+    /// robot's estimate of the common frame, None when it keeps none.
+    pub frame: Option<(f64, f64)>,
 }
 
 /// One robot's memory of the team and its search for the missing part.
@@ -90,6 +107,10 @@ pub struct Rejoin {
     vacant_ticks: u32,
     /// Where it is driving (body frame), and for how many ticks it has.
     goal: Option<(Vector2<f64>, u32)>,
+    /// Alone with its memories spent, it follows the radio until it sees a hull: the
+    /// point it drives to (body frame), once the radio gave it one.
+    following_radio: bool,
+    radio_goal: Option<Vector2<f64>>,
 }
 
 impl Rejoin {
@@ -99,6 +120,8 @@ impl Rejoin {
         self.neighbours = None;
         self.vacant_ticks = 0;
         self.goal = None;
+        self.following_radio = false;
+        self.radio_goal = None;
     }
 
     /// One tick of a robot holding formation `f` as vertex `me`. `named_in_f`: the ids
@@ -131,6 +154,14 @@ impl Rejoin {
         // A robot that sees no hull at all has lost the whole team (it drove on to its
         // last slot, and stops there): the same wait, then the same walk back.
         let alone = view.seen.is_empty();
+        self.following_radio &= alone;
+        self.radio_goal = self
+            .radio_goal
+            .map(|g| ego.apply(g))
+            .filter(|_| self.following_radio);
+        if self.following_radio {
+            return self.toward_the_radio(&view, f, me);
+        }
         let vacant = alone
             || pose.is_some_and(|pose| {
                 missing.any(|&j| {
@@ -150,7 +181,13 @@ impl Rejoin {
         self.vacant_ticks = 0;
         let unexplained = self.unexplained(&view);
         if unexplained.is_empty() {
-            return None;
+            // No memory left to walk to.
+            self.following_radio = alone;
+            return if alone {
+                self.toward_the_radio(&view, f, me)
+            } else {
+                None
+            };
         }
         let goal = unexplained.iter().sum::<Vector2<f64>>() / unexplained.len() as f64;
         if goal.norm() < REACHED_M {
@@ -158,6 +195,23 @@ impl Rejoin {
         }
         self.goal = Some((goal, 0));
         Some(goal)
+    }
+
+    /// Where the radio says the team is, body frame: a lidar range ahead along
+    /// [`radio_way`]. When that gives no way (it hears no one of its shape or every one,
+    /// or keeps no frame), the last such point until it gets there; None before the radio
+    /// gave one.
+    fn toward_the_radio(
+        &mut self,
+        view: &View<'_>,
+        f: &Formation,
+        me: RobotId,
+    ) -> Option<Vector2<f64>> {
+        if let Some(way) = radio_way(view, f, me) {
+            self.radio_goal = Some(way * view.range_max);
+        }
+        self.radio_goal = self.radio_goal.filter(|g| g.norm() >= REACHED_M);
+        self.radio_goal
     }
 
     /// Move its body in the memory frame by `ego`, and set where it sees those named now.
@@ -192,6 +246,33 @@ impl Rejoin {
         self.memories
             .retain(|_, m| explained(in_body(origin, heading, m), view));
     }
+}
+
+/// The way to the team the radio gives, a unit vector in the body frame: from the centroid
+/// of the vertices of the robots it hears toward the centroid of those it does not. None
+/// when it keeps no frame, or hears no one of its shape or every one.
+fn radio_way(view: &View<'_>, f: &Formation, me: RobotId) -> Option<Vector2<f64>> {
+    let (c, s) = view.frame?;
+    let heard: Vec<_> = view
+        .heard
+        .iter()
+        .filter(|&&j| j != me)
+        .filter_map(|&j| f.target_position(j))
+        .collect();
+    if heard.is_empty() || heard.len() + 1 >= f.len() {
+        return None;
+    }
+    // The shape's centroid is the formation frame's origin, so the vertices not heard
+    // sum to minus mine and those heard.
+    let me_at = f.target_position(me).unwrap_or_default();
+    let heard_sum = heard.iter().sum::<Vector2<f64>>();
+    let unheard = -(me_at + heard_sum) / (f.len() - 1 - heard.len()) as f64;
+    let way = unheard - heard_sum / heard.len() as f64;
+    if way.norm() < 1e-9 * f.scale() {
+        return None;
+    }
+    let way = way / way.norm();
+    Some(Vector2::new(c * way.x - s * way.y, s * way.x + c * way.y))
 }
 
 /// A memory in the body frame of a body at `origin`, `heading` in the memory frame.
@@ -242,7 +323,18 @@ mod tests {
             seen,
             range_max: 40.0,
             occlusion_radius: 1.5,
+            heard: &[],
+            frame: Some((1.0, 0.0)),
         }
+    }
+
+    /// A 3 × 3 grid 8 m apart (vertex k at column k % 3, row k / 3, rows going down), the
+    /// robot its corner 0.
+    fn grid() -> Formation {
+        let v: Vec<_> = (0..9)
+            .map(|k| Vector2::new((k % 3) as f64, -((k / 3) as f64)))
+            .collect();
+        Formation::from_vertices("grid", &v, 8.0).expect("valid")
     }
 
     fn still() -> EgoMotion {
@@ -374,5 +466,75 @@ mod tests {
         }
         let goal = goal.expect("a goal");
         assert!((goal - far).norm() < 1e-9, "{goal} against {far}");
+    }
+
+    /// Alone with no memory, hearing robots 1 and 3 (the corner's side of the grid): after
+    /// REJOIN_AFTER_TICKS it drives from their vertices' centroid toward the centroid of
+    /// the six it does not hear, read in its frame (here turned a quarter right of the body), not before.
+    #[test]
+    fn a_robot_alone_with_no_memory_follows_the_radio() {
+        let f = grid();
+        let heard = [1, 3];
+        let view = View {
+            heard: &heard,
+            frame: Some((0.0, -1.0)),
+            ..view(&[], &[])
+        };
+        let mut r = Rejoin::default();
+        for _ in 1..REJOIN_AFTER_TICKS {
+            assert_eq!(r.update(still(), view, &f, 0, &[], None), None);
+        }
+        // Vertices 1 and 3 average to (0.5, -0.5) · 8 m from the corner, the other six to
+        // (4/3, -4/3) · 8 m: the way is along (1, -1) in the formation frame, (-1, -1) in
+        // the body.
+        let goal = r.update(still(), view, &f, 0, &[], None).expect("a goal");
+        let want = Vector2::new(-1.0, -1.0).normalize() * 40.0;
+        assert!((goal - want).norm() < 1e-9, "{goal} against {want}");
+        // It keeps following while it sees no one, to the last point the radio gave when
+        // it hears everyone, and stops at the first hull.
+        assert!(r.update(still(), view, &f, 0, &[], None).is_some());
+        let all: Vec<RobotId> = (1..9).collect();
+        let everyone = View {
+            heard: &all,
+            ..view
+        };
+        let ahead = EgoMotion {
+            translation: Vector2::new(0.0, -1.0),
+            rotation: 0.0,
+        };
+        let kept = r.update(ahead, everyone, &f, 0, &[], None).expect("a goal");
+        assert!((kept - ahead.apply(want)).norm() < 1e-9, "{kept}");
+        let seen = [ELSEWHERE];
+        let in_view = View {
+            seen: &seen,
+            ..view
+        };
+        assert_eq!(r.update(still(), in_view, &f, 0, &[], None), None);
+        assert_eq!(r.update(still(), view, &f, 0, &[], None), None);
+    }
+
+    /// Hearing no one, hearing every robot of the shape, or keeping no frame: no way to
+    /// go.
+    #[test]
+    fn a_robot_alone_that_hears_no_side_stays() {
+        let f = grid();
+        let all: Vec<RobotId> = (1..9).collect();
+        let one = [1];
+        let cases: [(&[RobotId], Option<(f64, f64)>); 3] = [
+            (&[], Some((1.0, 0.0))),
+            (&all, Some((1.0, 0.0))),
+            (&one, None),
+        ];
+        for (heard, frame) in cases {
+            let view = View {
+                heard,
+                frame,
+                ..view(&[], &[])
+            };
+            let mut r = Rejoin::default();
+            for _ in 0..2 * REJOIN_AFTER_TICKS {
+                assert_eq!(r.update(still(), view, &f, 0, &[], None), None, "{heard:?}");
+            }
+        }
     }
 }

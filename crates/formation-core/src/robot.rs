@@ -919,11 +919,19 @@ impl Robot {
                 .collect();
             let named_in_f: Vec<_> = law_neighbours.iter().map(|n| n.id).collect();
             let at_slot = slot.is_some_and(|s| s.norm() < crate::rejoin::AT_SLOT_REL * f.scale());
+            // Who it hears matters only to a robot that sees no one.
+            let heard: Vec<RobotId> = if seen.is_empty() {
+                self.latest.keys().copied().collect()
+            } else {
+                Vec::new()
+            };
             let view = crate::rejoin::View {
                 named: &named,
                 seen: &seen,
                 range_max: input.scan.range_max,
                 occlusion_radius: self.config.association.occlusion_radius,
+                heard: &heard,
+                frame: self.frame.and_then(|fr| fr.rotation()),
             };
             let pose = pose.as_ref().filter(|_| at_slot);
             self.rejoin
