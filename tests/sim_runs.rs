@@ -1014,19 +1014,22 @@ mod large_teams {
         assert_converged_contact_free(&s, "64-robot line");
     }
 
-    /// A robot that starts where it sees no one (a 16-grid formed, all facing +x, so
-    /// their frames agree; robot 15, a corner, 64 m beyond its slot: 70–76 m from the
-    /// five robots it hears, beyond the others' 80 m radio) has no memory to walk to.
-    /// It follows the radio toward the team, and the team converges. Without the radio
-    /// search it stood still for the whole run.
+    /// A robot that starts where it sees no one (`scenarios/variants/lost_robot_grid16.toml`:
+    /// a 16-grid formed, all facing +x, so their frames agree; robot 15, a corner, 64 m
+    /// beyond its slot, 70–76 m from the five robots it hears, beyond the others' 80 m
+    /// radio) has no memory to walk to. It follows the radio toward the team, and the
+    /// team converges (at 62 s). Without the radio search it stood still for the whole
+    /// run.
     #[test]
     fn a_robot_that_never_saw_the_team_finds_it_by_the_radio() {
-        let mut s = realistic(Formation::grid(16, 8.0).expect("valid"), 3, 3000);
-        let mut poses: Vec<[f64; 3]> = (0..16)
-            .map(|k| [8.0 * (k % 4) as f64, -8.0 * (k / 4) as f64, 0.0])
-            .collect();
-        poses[15] = [24.0 + 45.0, -24.0 - 45.0, 0.0];
-        s.spawn = SpawnSpec::Poses(poses);
+        let path = format!(
+            "{}/../scenarios/variants/lost_robot_grid16.toml",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let text = std::fs::read_to_string(&path).expect("the variant file");
+        let s = formation_sim::scenario_file::ScenarioFile::parse(&text, &path)
+            .and_then(|f| f.into_scenario(&path))
+            .expect("a valid scenario");
         assert_converged_contact_free(&s, "16-grid with a robot out of sight");
     }
 
