@@ -1022,15 +1022,36 @@ mod large_teams {
     /// run.
     #[test]
     fn a_robot_that_never_saw_the_team_finds_it_by_the_radio() {
+        let s = variant("lost_robot_grid16.toml");
+        assert_converged_contact_free(&s, "16-grid with a robot out of sight");
+    }
+
+    /// In a lattice a wrong name can fit the geometry: in `damaged_grid16.toml`, seed
+    /// 14, robot 11 named robot 4, seen across the grid, as robot 8 (hidden behind two
+    /// robots in its own row) from about 40 s to the end, one wrong detection a tick
+    /// (400 in the 20 s after the destruction at 150 s). The robots that robot 8 and I
+    /// both name place it far from that hull, and the name is dropped.
+    #[test]
+    fn a_wrong_name_the_lattice_geometry_fits_is_dropped() {
+        let mut s = variant("damaged_grid16.toml");
+        s.seed = 14;
+        s.steps = 3400;
+        let r = run(&s, &mut NoObserver).expect("a valid scenario runs");
+        assert!(r.converged, "{r:?}");
+        assert_eq!(r.survivors_agree, Some(true));
+        assert_eq!(r.wrong_names_since_damage, 0, "{r:?}");
+    }
+
+    /// A scenario file of `scenarios/variants/`.
+    fn variant(name: &str) -> Scenario {
         let path = format!(
-            "{}/../scenarios/variants/lost_robot_grid16.toml",
+            "{}/../scenarios/variants/{name}",
             env!("CARGO_MANIFEST_DIR")
         );
         let text = std::fs::read_to_string(&path).expect("the variant file");
-        let s = formation_sim::scenario_file::ScenarioFile::parse(&text, &path)
+        formation_sim::scenario_file::ScenarioFile::parse(&text, &path)
             .and_then(|f| f.into_scenario(&path))
-            .expect("a valid scenario");
-        assert_converged_contact_free(&s, "16-grid with a robot out of sight");
+            .expect("a valid scenario")
     }
 
     #[test]

@@ -258,8 +258,17 @@ impl Associator {
         // the tolerance, see `Signature::contradicted_by`) for `max_coast_ticks` ticks
         // running, the track has the wrong name (two neighbours crossed close by, or a
         // merged segment), and tracking alone would keep it forever. The detection is
-        // then free for the radio match below.
+        // then free for the radio match below. In a lattice the geometry can fit a wrong
+        // name (the 16-grid of `damaged_grid16.toml`, seed 14: robot 11 named robot 4,
+        // seen across the grid, as robot 8, hidden behind two robots in its row, for the
+        // whole run), so the names contradict it too: when the robots peer j names and I
+        // name place j (see `PeerView::located_by_names`) beyond the gate from "j".
         let tolerance = self.params.range_tolerance;
+        let tracked: Vec<(RobotId, Vector2<f64>)> = matched
+            .iter()
+            .zip(detections)
+            .filter_map(|(m, d)| m.map(|t| (self.tracks[t].id, d.centre_in_body)))
+            .collect();
         for (k, m) in matched.iter().enumerate() {
             let Some(t) = *m else { continue };
             let track = &mut self.tracks[t];
@@ -267,7 +276,11 @@ impl Associator {
                 continue;
             };
             let signature = Signature::of(detections, k, self.params.occlusion_radius);
-            let contradicted = signature.contradicted_by(view, tolerance);
+            let p_k = detections[k].centre_in_body;
+            let contradicted = signature.contradicted_by(view, tolerance)
+                || view
+                    .located_by_names(self.me, &tracked, 2.0 * tolerance)
+                    .is_some_and(|at| (at - p_k).norm() > self.params.gate);
             track.conflicts = if contradicted { track.conflicts + 1 } else { 0 };
             if track.conflicts > self.params.max_coast_ticks {
                 identities[k] = None;
