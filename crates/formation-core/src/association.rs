@@ -279,7 +279,7 @@ impl Associator {
             let p_k = detections[k].centre_in_body;
             let contradicted = signature.contradicted_by(view, tolerance)
                 || view
-                    .located_by_names(self.me, &tracked, 2.0 * tolerance)
+                    .located_by_names(self.me, &tracked, NAMES_TO_CONTRADICT, 2.0 * tolerance)
                     .is_some_and(|at| (at - p_k).norm() > self.params.gate);
             track.conflicts = if contradicted { track.conflicts + 1 } else { 0 };
             if track.conflicts > self.params.max_coast_ticks {
@@ -315,7 +315,7 @@ impl Associator {
         let located: Vec<(RobotId, usize)> = free_peers
             .iter()
             .filter_map(|(id, view)| {
-                let at = view.located_by_names(self.me, &mine, 2.0 * tolerance)?;
+                let at = view.located_by_names(self.me, &mine, NAMES_TO_LOCATE, 2.0 * tolerance)?;
                 let k = free_detections
                     .iter()
                     .copied()
@@ -475,13 +475,14 @@ impl<'r> PeerView<'r> {
 
     /// Where this peer stands in my body frame, from the robots we have both named:
     /// the rigid motion that carries its named points onto mine (me at the origin)
-    /// gives its own origin. None with fewer than [`NAMES_TO_LOCATE`] shared names, or
+    /// gives its own origin. None with fewer than `needed` shared names (me included), or
     /// when the shared names do not fit one rigid motion within `tolerance` (a wrong
     /// name on either side).
     fn located_by_names(
         &self,
         me: RobotId,
         mine: &[(RobotId, Vector2<f64>)],
+        needed: usize,
         tolerance: f64,
     ) -> Option<Vector2<f64>> {
         // Its names alone bound the number of pairs: most peers fall short of
@@ -493,7 +494,7 @@ impl<'r> PeerView<'r> {
             .flatten()
             .filter(|id| **id == me || mine.iter().any(|(m, _)| m == *id))
             .count();
-        if shared < NAMES_TO_LOCATE {
+        if shared < needed {
             return None;
         }
         // Pairs (its frame, my frame).
@@ -510,7 +511,7 @@ impl<'r> PeerView<'r> {
                     .map(|(_, ours)| (*theirs, *ours))
             })
             .collect();
-        if pairs.len() < NAMES_TO_LOCATE {
+        if pairs.len() < needed {
             return None;
         }
         let Kabsch {
@@ -560,6 +561,13 @@ impl<'r> PeerView<'r> {
 /// Shared names needed to place a peer by names alone (two points fix a rigid motion;
 /// a third checks it).
 const NAMES_TO_LOCATE: usize = 3;
+
+/// Shared names needed for names to contradict a track: one more than a team of four can
+/// share, so the 4-tank runs never use the check. With three it changed 436 of the 1000
+/// `jammed` runs and raised their wrong names from 75 536 to 82 197 (seed 933: robot 2
+/// ended naming robots 0 and 3 each by the other's name); three points of a square can
+/// fit it under more than one of its symmetries, which a wrong name may pass for.
+const NAMES_TO_CONTRADICT: usize = 4;
 
 /// What peer j should have measured if my detection k is j: the shared edge |p_k|, me
 /// at −p_k from it, and my nearest other detections at p_m − p_k that j can see (not

@@ -21,23 +21,26 @@
 //! robot holding still looks: under an order to move, memories of the world lag behind.
 //!
 //! A robot that sees no hull at all (wrecks count as hulls; obstacles do not) for
-//! [`REJOIN_AFTER_TICKS`] walks back the same way, whether or not it fits a slot: it
-//! lost the whole team (measured: in the 64-annulus of seed 6 robot 5 reached the edge
-//! of everyone's lidar range by 40 s, saw no hull from about 80 s, and stood 55–60 m from
-//! the nearest robot to the end of the run). When the walk ends with no one in view, its
-//! memories are spent.
-//!
-//! A robot alone with no memory left to walk to follows the radio (measured: in the
-//! 256-grid of seed 2 robot 0, a corner, stood 70 m from the nearest robot at 300 s, saw
-//! no hull and commanded nothing to the end of the run). Its peers' reports still reach
-//! it from farther than its lidar sees (80 m against 40 m in the large-team scenarios),
-//! and it knows the shape: the robots it hears are the side of the team nearest it, those
-//! it does not hear lie beyond. So it drives toward a point a lidar range ahead, from the
-//! centroid of the vertices it hears toward the centroid of those it does not, read in its
-//! own estimate of the common frame (a frame off by θ sends it θ off its way). When it
-//! hears every robot of its shape (a small team is all within radio range long before it
-//! is in view) or no one, it keeps to the last such point until it gets there. It stops
-//! as soon as it sees a hull; one that never had a way stays where it is.
+//! [`REJOIN_AFTER_TICKS`] has lost the whole team, whether or not it fits a slot, and
+//! follows the radio (measured: in the 256-grid of seed 2 robot 0, a corner, stood 70 m
+//! from the nearest robot at 300 s, saw no hull and commanded nothing to the end of the
+//! run). Its peers' reports still reach it from farther than its lidar sees (80 m against
+//! 40 m in the large-team scenarios), and it knows the shape: the robots it hears are the
+//! side of the team nearest it, those it does not hear lie beyond. So it drives toward a
+//! point a lidar range ahead, from the centroid of the vertices it hears toward the
+//! centroid of those it does not, read in its own estimate of the common frame (a frame
+//! off by θ sends it θ off its way), and stops as soon as it sees a hull. Where the radio
+//! gives no way, because it hears every robot of its shape (a small team is all within
+//! radio range long before it is in view) or no one, it keeps to the last point the
+//! radio gave until it gets there; before the radio gave one, it walks back to its
+//! memories as above (measured: in the 64-annulus of seed 6 robot 5 reached the edge of
+//! everyone's lidar range by 40 s, saw no hull from about 80 s, and stood 55–60 m from
+//! the nearest robot to the end of the run), and when that walk ends with no one in
+//! view it waits for the radio to give a way. The radio comes first because memories
+//! are of a team that kept moving: in the 256-grid of seed 4 robot 240, a corner, lost
+//! sight of the team at 55 s while the team gathered inward (its spawn box is twice the
+//! grid's width), and its walk to its memories (73–100 s) brought it no nearer (68, 64,
+//! then 68 m from the nearest robot, 75 m at 110 s).
 
 use std::collections::BTreeMap;
 
@@ -179,15 +182,20 @@ impl Rejoin {
             return None;
         }
         self.vacant_ticks = 0;
+        // Alone, the radio first: where the robots it hears stand now says more than
+        // where it saw robots up to MEMORY_TICKS ago (in the 256-grid of seed 4 robot 240's
+        // walk to its memories led it farther from the team, 53 m to 75 m).
+        if alone {
+            if let Some(goal) = self.toward_the_radio(&view, f, me) {
+                self.following_radio = true;
+                return Some(goal);
+            }
+        }
         let unexplained = self.unexplained(&view);
         if unexplained.is_empty() {
-            // No memory left to walk to.
+            // No memory left to walk to: alone, it waits for the radio to give a way.
             self.following_radio = alone;
-            return if alone {
-                self.toward_the_radio(&view, f, me)
-            } else {
-                None
-            };
+            return None;
         }
         let goal = unexplained.iter().sum::<Vector2<f64>>() / unexplained.len() as f64;
         if goal.norm() < REACHED_M {
@@ -242,6 +250,8 @@ impl Rejoin {
     fn give_up(&mut self, view: &View<'_>) {
         self.goal = None;
         self.vacant_ticks = 0;
+        // Alone at the end of the walk: the radio is all that is left, at once.
+        self.following_radio = view.seen.is_empty();
         let (origin, heading) = (self.origin, self.heading);
         self.memories
             .retain(|_, m| explained(in_body(origin, heading, m), view));
