@@ -110,8 +110,8 @@ pub struct Rejoin {
     vacant_ticks: u32,
     /// Where it is driving (body frame), and for how many ticks it has.
     goal: Option<(Vector2<f64>, u32)>,
-    /// Alone with its memories spent, it follows the radio until it sees a hull: the
-    /// point it drives to (body frame), once the radio gave it one.
+    /// Alone, it follows the radio until it sees a hull: the point it drives to (body
+    /// frame), once the radio gave it one.
     following_radio: bool,
     radio_goal: Option<Vector2<f64>>,
 }
@@ -155,7 +155,7 @@ impl Rejoin {
             return Some(goal);
         }
         // A robot that sees no hull at all has lost the whole team (it drove on to its
-        // last slot, and stops there): the same wait, then the same walk back.
+        // last slot, and stops there): the same wait, then the radio or the walk back.
         let alone = view.seen.is_empty();
         self.following_radio &= alone;
         self.radio_goal = self
@@ -183,8 +183,7 @@ impl Rejoin {
         }
         self.vacant_ticks = 0;
         // Alone, the radio first: where the robots it hears stand now says more than
-        // where it saw robots up to MEMORY_TICKS ago (in the 256-grid of seed 4 robot 240's
-        // walk to its memories led it farther from the team, 53 m to 75 m).
+        // where it saw robots up to MEMORY_TICKS ago (see the module's docs).
         if alone {
             if let Some(goal) = self.toward_the_radio(&view, f, me) {
                 self.following_radio = true;
@@ -480,7 +479,8 @@ mod tests {
 
     /// Alone with no memory, hearing robots 1 and 3 (the corner's side of the grid): after
     /// REJOIN_AFTER_TICKS it drives from their vertices' centroid toward the centroid of
-    /// the six it does not hear, read in its frame (here turned a quarter right of the body), not before.
+    /// the six it does not hear, read in its frame (here turned a quarter right of the
+    /// body), not before.
     #[test]
     fn a_robot_alone_with_no_memory_follows_the_radio() {
         let f = grid();
@@ -546,5 +546,47 @@ mod tests {
                 assert_eq!(r.update(still(), view, &f, 0, &[], None), None, "{heard:?}");
             }
         }
+    }
+
+    /// Alone with memories and hearing one side of the team, it follows the radio, not
+    /// its memories; hearing no one, its memories, and when that walk ends with no one
+    /// in view, the radio at once (no second wait).
+    #[test]
+    fn alone_the_radio_comes_before_memories() {
+        let f = grid();
+        let far = Vector2::new(30.0, 5.0);
+        let heard = [1, 3];
+        let hearing = View {
+            heard: &heard,
+            frame: Some((0.0, -1.0)),
+            ..view(&[], &[])
+        };
+        let radio = Vector2::new(-1.0, -1.0).normalize() * 40.0;
+        let mut r = Rejoin::default();
+        r.update(still(), view(&[(2, far)], &[far]), &f, 0, &[2], None);
+        let mut goal = None;
+        for _ in 0..REJOIN_AFTER_TICKS {
+            goal = r.update(still(), hearing, &f, 0, &[], None);
+        }
+        let goal = goal.expect("a goal");
+        assert!((goal - radio).norm() < 1e-9, "{goal}");
+
+        let mut r = Rejoin::default();
+        r.update(still(), view(&[(2, far)], &[far]), &f, 0, &[2], None);
+        let mut goal = None;
+        for _ in 0..REJOIN_AFTER_TICKS {
+            goal = r.update(still(), view(&[], &[]), &f, 0, &[], None);
+        }
+        assert_eq!(goal, Some(far), "no one heard: the memory");
+        // Arrived (the goal carried by a jump onto it), alone: the radio on the next tick.
+        let onto = EgoMotion {
+            translation: far,
+            rotation: 0.0,
+        };
+        assert_eq!(r.update(onto, view(&[], &[]), &f, 0, &[], None), None);
+        let goal = r
+            .update(still(), hearing, &f, 0, &[], None)
+            .expect("the radio");
+        assert!((goal - radio).norm() < 1e-9, "{goal}");
     }
 }
