@@ -530,7 +530,9 @@ mod tests {
         let f = grid();
         let all: Vec<RobotId> = (1..9).collect();
         let one = [1];
-        let cases: [(&[RobotId], Option<(f64, f64)>); 3] = [
+        // (the peers heard, the frame)
+        type Case<'a> = (&'a [RobotId], Option<(f64, f64)>);
+        let cases: [Case; 3] = [
             (&[], Some((1.0, 0.0))),
             (&all, Some((1.0, 0.0))),
             (&one, None),
