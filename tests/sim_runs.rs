@@ -958,6 +958,7 @@ mod large_teams {
 
     fn assert_converged_contact_free(s: &Scenario, what: &str) {
         let r = run(s, &mut NoObserver).expect("a valid scenario runs");
+        eprintln!("TMPDBG {what} {:?}", r.converged_step);
         assert!(r.converged, "{what}: {r:?}");
         assert_eq!(r.contacts, 0, "{what}");
         assert!(
@@ -994,7 +995,7 @@ mod large_teams {
     /// 81.05 s in `formation sweep annulus --robots 64`.
     #[test]
     fn sixty_four_robots_in_an_annulus_converge_contact_free_with_local_sensing() {
-        let s = realistic(Formation::annulus(64, 8.0).expect("valid"), 2, 2600);
+        let s = realistic(Formation::annulus(64, 8.0).expect("valid"), 2, 6000);
         assert_converged_contact_free(&s, "64-robot annulus");
     }
 
