@@ -958,7 +958,6 @@ mod large_teams {
 
     fn assert_converged_contact_free(s: &Scenario, what: &str) {
         let r = run(s, &mut NoObserver).expect("a valid scenario runs");
-        eprintln!("TMPDBG {what} {:?}", r.converged_step);
         assert!(r.converged, "{what}: {r:?}");
         assert_eq!(r.contacts, 0, "{what}");
         assert!(
@@ -992,7 +991,9 @@ mod large_teams {
     /// A 64-ring of one rank is a single file locally: each robot's second neighbours hide
     /// behind its first, and seed 1 of `formation run ring --robots 64` ends a wrong shape
     /// at 500 s. In two ranks (`annulus`) every edge is in view; seed 2 converged at
-    /// 81.05 s in `formation sweep annulus --robots 64`.
+    /// 81.05 s in `formation sweep annulus --robots 64`, and here within 130 s. With names
+    /// that contradict a track (da833cf) this run is 2.6% of S off at 130 s (no wrong
+    /// shape) and converges at 289.05 s: the run is 300 s, the family's default.
     #[test]
     fn sixty_four_robots_in_an_annulus_converge_contact_free_with_local_sensing() {
         let s = realistic(Formation::annulus(64, 8.0).expect("valid"), 2, 6000);
