@@ -262,21 +262,20 @@ impl Rejoin {
 /// when it keeps no frame, or hears no one of its shape or every one.
 fn radio_way(view: &View<'_>, f: &Formation, me: RobotId) -> Option<Vector2<f64>> {
     let (c, s) = view.frame?;
-    let heard: Vec<_> = view
+    let (heard_sum, heard) = view
         .heard
         .iter()
         .filter(|&&j| j != me)
         .filter_map(|&j| f.target_position(j))
-        .collect();
-    if heard.is_empty() || heard.len() + 1 >= f.len() {
+        .fold((Vector2::zeros(), 0usize), |(sum, n), q| (sum + q, n + 1));
+    if heard == 0 || heard + 1 >= f.len() {
         return None;
     }
     // The shape's centroid is the formation frame's origin, so the vertices not heard
     // sum to minus mine and those heard.
     let me_at = f.target_position(me).unwrap_or_default();
-    let heard_sum = heard.iter().sum::<Vector2<f64>>();
-    let unheard = -(me_at + heard_sum) / (f.len() - 1 - heard.len()) as f64;
-    let way = unheard - heard_sum / heard.len() as f64;
+    let unheard = -(me_at + heard_sum) / (f.len() - 1 - heard) as f64;
+    let way = unheard - heard_sum / heard as f64;
     if way.norm() < 1e-9 * f.scale() {
         return None;
     }
