@@ -32,8 +32,8 @@
 //! off by θ sends it θ off its way), and stops as soon as it sees a hull. Where the radio
 //! gives no way, because it hears every robot of its shape (a small team is all within
 //! radio range long before it is in view) or no one, it keeps to the last point the
-//! radio gave until it gets there; before the radio gave one, it walks back to its
-//! memories as above (measured: in the 64-annulus of seed 6 robot 5 reached the edge of
+//! radio gave since it lost sight of the team, until it gets there; when the radio gives
+//! no way at the end of the 20 s, it walks back to its memories as above (measured: in the 64-annulus of seed 6 robot 5 reached the edge of
 //! everyone's lidar range by 40 s, saw no hull from about 80 s, and stood 55–60 m from
 //! the nearest robot to the end of the run), and when that walk ends with no one in
 //! view it waits for the radio to give a way. The radio comes first because memories
@@ -86,7 +86,8 @@ pub struct View<'a> {
     pub range_max: f64,
     /// A hull within this of a line of sight hides what lies behind it, m.
     pub occlusion_radius: f64,
-    /// The peers heard lately (their reports not yet expired).
+    /// The peers heard lately (their reports not yet expired). Read only while no hull
+    /// is seen; `Robot` fills it only then.
     pub heard: &'a [RobotId],
     /// The rotation from the formation frame to the body frame, as (cos, sin): the
     /// robot's estimate of the common frame, None when it keeps none.
