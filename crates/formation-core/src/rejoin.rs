@@ -33,8 +33,8 @@
 //! gives no way, because it hears every robot of its shape (a small team is all within
 //! radio range long before it is in view) or no one, it keeps to the last point the
 //! radio gave since it lost sight of the team, until it gets there; when the radio gives
-//! no way at the end of the 20 s, it walks back to its memories as above (measured: in the 64-annulus of seed 6 robot 5 reached the edge of
-//! everyone's lidar range by 40 s, saw no hull from about 80 s, and stood 55–60 m from
+//! no way at the end of the 20 s, it walks back to its memories as above (measured: in
+//! the 64-annulus of seed 6 robot 5 reached the edge of everyone's lidar range by 40 s, saw no hull from about 80 s, and stood 55–60 m from
 //! the nearest robot to the end of the run), and when that walk ends with no one in
 //! view it waits for the radio to give a way. The radio comes first because memories
 //! are of a team that kept moving: in the 256-grid of seed 4 robot 240, a corner, lost
