@@ -34,9 +34,10 @@
 //! radio range long before it is in view) or no one, it keeps to the last point the
 //! radio gave since it lost sight of the team, until it gets there; when the radio gives
 //! no way at the end of the 20 s, it walks back to its memories as above (measured: in
-//! the 64-annulus of seed 6 robot 5 reached the edge of everyone's lidar range by 40 s, saw no hull from about 80 s, and stood 55–60 m from
-//! the nearest robot to the end of the run), and when that walk ends with no one in
-//! view it waits for the radio to give a way. The radio comes first because memories
+//! the 64-annulus of seed 6 robot 5 reached the edge of everyone's lidar range by 40 s,
+//! saw no hull from about 80 s, and stood 55–60 m from the nearest robot to the end of
+//! the run), and when that walk ends with no one in view it waits for the radio to give
+//! a way. The radio comes first because memories
 //! are of a team that kept moving: in the 256-grid of seed 4 robot 240, a corner, lost
 //! sight of the team at 55 s while the team gathered inward (its spawn box is twice the
 //! grid's width), and its walk to its memories (73–100 s) brought it no nearer (68, 64,
