@@ -262,8 +262,7 @@ impl Associator {
         // name (the 16-grid of `damaged_grid16.toml`, seed 14: robot 11 named robot 4,
         // seen across the grid, as robot 8, hidden behind two robots in its row, for the
         // whole run), so the names contradict it too: when the robots peer j names and I
-        // name place j (see `PeerView::located_by_names`) beyond the gate from "j", where
-        // I could not see it (see `out_of_my_sight`).
+        // name place j (see `PeerView::located_by_names`) beyond the gate from "j".
         let tolerance = self.params.range_tolerance;
         let tracked: Vec<(RobotId, Vector2<f64>)> = matched
             .iter()
@@ -281,10 +280,7 @@ impl Associator {
             let contradicted = signature.contradicted_by(view, tolerance)
                 || view
                     .located_by_names(self.me, &tracked, NAMES_TO_CONTRADICT, 2.0 * tolerance)
-                    .is_some_and(|at| {
-                        (at - p_k).norm() > self.params.gate
-                            && out_of_my_sight(at, k, detections, &self.params)
-                    });
+                    .is_some_and(|at| (at - p_k).norm() > self.params.gate);
             track.conflicts = if contradicted { track.conflicts + 1 } else { 0 };
             if track.conflicts > self.params.max_coast_ticks {
                 identities[k] = None;
@@ -386,33 +382,6 @@ impl Associator {
         }
         identities
     }
-}
-
-/// Whether a robot at `at` (body frame) would be hidden from me: no detection stands
-/// there, and a detection nearer than it, other than `k`, lies across the line of sight.
-/// The names check drops a track only then. Names shifted by one lattice step (a seam
-/// between two regions of a grid that each name consistently, one of them wrongly)
-/// place the peer on another hull I see, or behind the hull I track as it, and a right
-/// name may be the one dropped: checked everywhere, the names held the 256-grid of
-/// seeds 0 and 5 in wrong shapes (names flipping between robots a row apart near a
-/// seam to the end of the 400 s run); checked only here, both converge.
-fn out_of_my_sight(
-    at: Vector2<f64>,
-    k: usize,
-    detections: &[Detection],
-    params: &AssociationParams,
-) -> bool {
-    let on_a_hull = detections
-        .iter()
-        .any(|d| (d.centre_in_body - at).norm() <= params.gate);
-    let (len, dir) = (at.norm(), at / at.norm().max(1e-12));
-    let radius = params.occlusion_radius;
-    let behind_another = detections.iter().enumerate().any(|(m, d)| {
-        let w = d.centre_in_body;
-        let along = w.dot(&dir);
-        m != k && along > 0.0 && along < len - radius && (w - along * dir).norm() < radius
-    });
-    !on_a_hull && behind_another
 }
 
 /// Give detection `k` the name `id` and start tracking it.
