@@ -991,13 +991,13 @@ mod large_teams {
     /// A 64-ring of one rank is a single file locally: each robot's second neighbours hide
     /// behind its first, and seed 1 of `formation run ring --robots 64` ends a wrong shape
     /// at 500 s. In two ranks (`annulus`) every edge is in view; seed 2 converged at
-    /// 81.05 s in `formation sweep annulus --robots 64`, and here within 130 s before the names check. With names
-    /// that contradict a track (da833cf) this run (the same as `formation run annulus
-    /// --robots 64 --seed 2`) is formed by 90 s, every edge within 1% of S, but edges
-    /// leave the 2% band for a while (2.6–2.8% at 130–150 s, traced every 10 s with
-    /// `large_team_trace scenarios/annulus.toml 64 2 6000`) and briefly later, each time
-    /// restarting the 5 s hold, which holds from 289.05 s: the run is 300 s, the
-    /// family's default.
+    /// 81.05 s in `formation sweep annulus --robots 64`, and here within 130 s before the
+    /// names check. With names that contradict a track (da833cf) this run (the same as
+    /// `formation run annulus --robots 64 --seed 2`) is formed by 90 s, every edge within
+    /// 1% of S, but edges leave the 2% band for a while (2.6–2.8% at 130–150 s, traced
+    /// every 10 s with `large_team_trace scenarios/annulus.toml 64 2 6000`) and briefly
+    /// later, each time restarting the 5 s hold, which holds from 289.05 s: the run is
+    /// 300 s, the family's default.
     #[test]
     fn sixty_four_robots_in_an_annulus_converge_contact_free_with_local_sensing() {
         let s = realistic(Formation::annulus(64, 8.0).expect("valid"), 2, 6000);

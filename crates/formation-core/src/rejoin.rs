@@ -37,11 +37,11 @@
 //! the 64-annulus of seed 6 robot 5 reached the edge of everyone's lidar range by 40 s,
 //! saw no hull from about 80 s, and stood 55–60 m from the nearest robot to the end of
 //! the run), and when that walk ends with no one in view it waits for the radio to give
-//! a way. The radio comes first because memories
-//! are of a team that kept moving: in the 256-grid of seed 4 robot 240, a corner, lost
-//! sight of the team at 55 s while the team gathered inward (its spawn box is twice the
-//! grid's width), and its walk to its memories (73–100 s) brought it no nearer (68, 64,
-//! then 68 m from the nearest robot, 75 m at 110 s).
+//! a way. The radio comes first because memories are of a team that kept moving: in the
+//! 256-grid of seed 4 robot 240, a corner, lost sight of the team at 55 s while the team
+//! gathered inward (its spawn box is twice the grid's width), and its walk to its
+//! memories (73–100 s) brought it no nearer (68, 64, then 68 m from the nearest robot,
+//! 75 m at 110 s).
 
 use std::collections::BTreeMap;
 
