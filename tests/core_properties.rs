@@ -687,6 +687,114 @@ mod association {
         }
     }
 
+    /// In a grid, names shifted by one lattice step fit the geometry as well as the
+    /// right ones: a peer that names every robot it sees by the name of the robot one
+    /// row further down is placed by those names (which agree with mine up to that
+    /// shift) on the hull one row below it, which I see and name myself. That is a seam
+    /// between two consistent namings (the 256-grid, seed 0), not a wrong track of mine,
+    /// and the name I track is kept. (Before the check asked where the names put the
+    /// peer, the name was dropped after `max_coast_ticks` ticks.) Robot 12, the centre
+    /// of a 5 × 5 grid at 8 m, lidar 20 m; robot 11, its left-hand neighbour, radios the
+    /// shifted names.
+    #[test]
+    fn a_name_is_kept_when_a_peers_names_are_shifted_by_a_lattice_step() {
+        let (cols, n, me, shifted_peer) = (5usize, 25usize, 12usize, 11usize);
+        let grid: Vec<Vector2<f64>> = (0..n)
+            .map(|k| 8.0 * Vector2::new((k % cols) as f64, -((k / cols) as f64)))
+            .collect();
+        let offsets: Vec<Vector2<f64>> = {
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+            (0..n)
+                .map(|_| Vector2::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0)))
+                .collect()
+        };
+        let yaw: Vec<f64> = (0..n).map(|k| 0.4 * k as f64).collect();
+        let scan = |p: &[Vector2<f64>], observer: usize| {
+            let body_from_world = Rotation2::new(-yaw[observer]);
+            let hulls: Vec<Hull> = (0..p.len())
+                .filter(|&j| j != observer)
+                .map(|j| Hull {
+                    centre: body_from_world * (p[j] - p[observer]),
+                    yaw: yaw[j] - yaw[observer],
+                    length: 2.4,
+                    width: 1.4,
+                })
+                .collect();
+            detect(
+                &synthetic_scan(&hulls, 360, 20.0, |_| 0.0),
+                &PerceptionParams::default(),
+            )
+        };
+        // Every robot names what it sees rightly, but `shifted` radios for each robot
+        // it sees the name of the robot one row below it (none in the last row).
+        let reports = |p: &[Vector2<f64>], shifted: Option<usize>| -> Vec<PeerReport> {
+            (0..n)
+                .filter(|&j| j != me)
+                .map(|j| {
+                    let d = scan(p, j);
+                    let name = |x: &formation_core::perception::Detection| {
+                        let truth = truth(p, &yaw, j, x.centre_in_body);
+                        if shifted == Some(j) {
+                            Some(truth + cols).filter(|&id| id < n)
+                        } else {
+                            Some(truth)
+                        }
+                    };
+                    PeerReport {
+                        from: j,
+                        ranges: d.iter().map(|x| x.range()).collect(),
+                        bearings: d.iter().map(|x| x.bearing()).collect(),
+                        identities: d.iter().map(name).collect(),
+                        ..PeerReport::default()
+                    }
+                })
+                .collect()
+        };
+        let params = AssociationParams::default();
+        let mut assoc = Associator::new(me, n, params.clone());
+        // Five ticks at an asymmetric start, where the geometry names the neighbours,
+        // then a walk onto the exact grid in ten ticks. No name given is wrong.
+        let mut ids = Vec::new();
+        let mut d = Vec::new();
+        for tick in 0..15 {
+            let s = (tick.max(5) - 5) as f64 / 10.0;
+            let p: Vec<Vector2<f64>> = (0..n).map(|k| grid[k] + offsets[k] * (1.0 - s)).collect();
+            d = scan(&p, me);
+            ids = assoc.update(&d, EgoMotion::default(), &reports(&p, None));
+            for (x, id) in d.iter().zip(&ids) {
+                let truth = truth(&p, &yaw, me, x.centre_in_body);
+                assert!(
+                    id.is_none_or(|id| id == truth),
+                    "tick {tick}: {truth} named {id:?}"
+                );
+            }
+        }
+        let named = |d: &[formation_core::perception::Detection], ids: &[Option<usize>]| {
+            d.iter()
+                .zip(ids)
+                .find(|(x, _)| truth(&grid, &yaw, me, x.centre_in_body) == shifted_peer)
+                .map(|(_, id)| *id)
+        };
+        assert_eq!(
+            named(&d, &ids),
+            Some(Some(shifted_peer)),
+            "named before the shift"
+        );
+        for _ in 0..params.max_coast_ticks + 5 {
+            ids = assoc.update(
+                &d,
+                EgoMotion::default(),
+                &reports(&grid, Some(shifted_peer)),
+            );
+        }
+        assert_eq!(
+            named(&d, &ids),
+            Some(Some(shifted_peer)),
+            "robot {shifted_peer}'s shifted names took its name away: {ids:?}"
+        );
+    }
+
     /// In a regular 12-gon every robot's view is the same up to rotation, so a
     /// neighbour that reappears after being hidden fits several peers' reports equally
     /// well and the geometry alone cannot name it. The names peers radio can: a peer

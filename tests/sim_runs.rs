@@ -1048,6 +1048,17 @@ mod large_teams {
         assert_eq!(r.wrong_names_since_damage, 0, "{r:?}");
     }
 
+    /// In a line a far peer's view fits a hull at the edge of my sight shifted by whole
+    /// places, and the names tell them apart only if the radio match also asks what the
+    /// peer names where I see and name others: `line64_seed7.toml` (the 64-line of
+    /// `formation run line --robots 64 --seed 7`) ended a wrong shape without that
+    /// check, robot 35 naming robot 26 as 52 (68 m off) and 52 naming 61 as 35.
+    #[test]
+    fn sixty_four_robots_in_a_line_converge_where_far_peers_views_fit_a_translation() {
+        let s = variant("line64_seed7.toml");
+        assert_converged_contact_free(&s, "line64_seed7");
+    }
+
     /// A scenario file of `scenarios/variants/`.
     fn variant(name: &str) -> Scenario {
         let path = format!(

@@ -205,10 +205,23 @@ impl Associator {
     }
 
     /// Identity of every detection (same order), using tracks first and the radio for
-    /// the rest. `reports` are the latest report of each peer that has spoken.
+    /// the rest, for a lidar that sees any distance. `reports` are the latest report of
+    /// each peer that has spoken.
     pub fn update<R: std::borrow::Borrow<PeerReport>>(
         &mut self,
         detections: &[Detection],
+        ego: EgoMotion,
+        reports: &[R],
+    ) -> Vec<Option<RobotId>> {
+        self.update_in_range(detections, f64::INFINITY, ego, reports)
+    }
+
+    /// [`Self::update`] for detections of a lidar that sees `range_max` m: a peer the
+    /// names place beyond it is one I could not see.
+    pub fn update_in_range<R: std::borrow::Borrow<PeerReport>>(
+        &mut self,
+        detections: &[Detection],
+        range_max: f64,
         ego: EgoMotion,
         reports: &[R],
     ) -> Vec<Option<RobotId>> {
@@ -262,7 +275,8 @@ impl Associator {
         // name (the 16-grid of `damaged_grid16.toml`, seed 14: robot 11 named robot 4,
         // seen across the grid, as robot 8, hidden behind two robots in its row, for the
         // whole run), so the names contradict it too: when the robots peer j names and I
-        // name place j (see `PeerView::located_by_names`) beyond the gate from "j".
+        // name place j (see `PeerView::located_by_names`) beyond the gate from "j", where
+        // I could not see it (see `out_of_my_sight`).
         let tolerance = self.params.range_tolerance;
         let tracked: Vec<(RobotId, Vector2<f64>)> = matched
             .iter()
@@ -280,7 +294,10 @@ impl Associator {
             let contradicted = signature.contradicted_by(view, tolerance)
                 || view
                     .located_by_names(self.me, &tracked, NAMES_TO_CONTRADICT, 2.0 * tolerance)
-                    .is_some_and(|at| (at - p_k).norm() > self.params.gate);
+                    .is_some_and(|at| {
+                        (at - p_k).norm() > self.params.gate
+                            && out_of_my_sight(at, k, detections, range_max, &self.params)
+                    });
             track.conflicts = if contradicted { track.conflicts + 1 } else { 0 };
             if track.conflicts > self.params.max_coast_ticks {
                 identities[k] = None;
@@ -382,6 +399,37 @@ impl Associator {
         }
         identities
     }
+}
+
+/// Whether a robot at `at` (body frame) would be out of my sight: no detection stands
+/// there, and it is beyond my lidar's range (within a gate of it) or a detection nearer
+/// than it, other than `k`, lies across the line of sight. The names check drops a
+/// track only then. Names shifted by one lattice step (a seam between two regions of a
+/// grid that each name consistently, one of them wrongly) place the peer on another
+/// hull I see, or behind the hull I track as it, and a right name may be the one
+/// dropped: checked everywhere, the names held the 256-grid of seeds 0 and 5 in wrong
+/// shapes (names flipping between robots a row apart near a seam to the end of the
+/// 400 s run). Beyond the range: in the 64-line of seed 7 robot 22 named robot 13 as
+/// 44, whose names placed it about 90 m off, and only the range condition drops that.
+fn out_of_my_sight(
+    at: Vector2<f64>,
+    k: usize,
+    detections: &[Detection],
+    range_max: f64,
+    params: &AssociationParams,
+) -> bool {
+    let on_a_hull = detections
+        .iter()
+        .any(|d| (d.centre_in_body - at).norm() <= params.gate);
+    let (len, dir) = (at.norm(), at / at.norm().max(1e-12));
+    let beyond_range = len > range_max - params.gate;
+    let radius = params.occlusion_radius;
+    let behind_another = detections.iter().enumerate().any(|(m, d)| {
+        let w = d.centre_in_body;
+        let along = w.dot(&dir);
+        m != k && along > 0.0 && along < len - radius && (w - along * dir).norm() < radius
+    });
+    !on_a_hull && (beyond_range || behind_another)
 }
 
 /// Give detection `k` the name `id` and start tracking it.
@@ -530,7 +578,7 @@ impl<'r> PeerView<'r> {
     /// Whether the names this peer gives contradict mine when its frame is placed on
     /// mine by `placement` (its point `r` is at `placement(r)` in my frame): a robot we
     /// both named that is not where I see it (within `tolerance`), or its name for
-    /// what stands where I am is not mine.
+    /// what stands where I am, or where a robot I name stands, is not mine.
     fn names_contradict(
         &self,
         me: RobotId,
@@ -549,8 +597,15 @@ impl<'r> PeerView<'r> {
             match ours {
                 Some(p) if (p - at).norm() <= tolerance => agree += 1,
                 Some(_) => disagree += 1,
-                // Named by it, not by me: if it stands where I stand, it is wrong.
+                // Named by it, not by me: if it stands where I stand, or where a robot
+                // I name otherwise stands, one of us is wrong. In a line or a lattice,
+                // peers whose sights barely overlap share few names while their views
+                // fit under a translation by whole steps: the 64-line of seed 7 held
+                // robot 35 naming robot 26 as 52 (68 m off) for the last 40 s of a
+                // run, while 52 named 61 as 35, each pair agreeing on me and sharing
+                // no other name; the robots each named where the other's stand tell.
                 None if at.norm() <= tolerance => disagree += 1,
+                None if mine.iter().any(|(_, p)| (p - at).norm() <= tolerance) => disagree += 1,
                 None => {}
             }
         }

@@ -650,7 +650,7 @@ impl Robot {
             obstacle_returns,
         } = self.look(&input.scan);
         probe(Stage::Perception);
-        let (identities, wrecks) = self.name(&detections, input.odometry);
+        let (identities, wrecks) = self.name(&detections, input.scan.range_max, input.odometry);
         probe(Stage::Association);
         let neighbours = self.named_neighbours(&detections, &identities);
         let reports: Vec<&PeerReport> = self.latest.values().map(|h| &*h.report).collect();
@@ -1084,15 +1084,18 @@ impl Robot {
         }
     }
 
-    /// Identities of the detections, and which detections are wrecks (hulls named as
+    /// Identities of the detections (seen by a lidar of `range_max` m), and which detections are wrecks (hulls named as
     /// dead robots, which the label-free fit must not count; their names are dropped).
     fn name(
         &mut self,
         detections: &[Detection],
+        range_max: f64,
         odometry: EgoMotion,
     ) -> (Vec<Option<RobotId>>, Vec<usize>) {
         let reports: Vec<&PeerReport> = self.latest.values().map(|h| &*h.report).collect();
-        let mut identities = self.associator.update(detections, odometry, &reports);
+        let mut identities = self
+            .associator
+            .update_in_range(detections, range_max, odometry, &reports);
         let wrecks = self
             .survivors
             .as_ref()
