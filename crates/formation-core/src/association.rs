@@ -598,12 +598,13 @@ impl<'r> PeerView<'r> {
                 Some(p) if (p - at).norm() <= tolerance => agree += 1,
                 Some(_) => disagree += 1,
                 // Named by it, not by me: if it stands where I stand, or where a robot
-                // I name otherwise stands, one of us is wrong. In a line or a lattice,
-                // peers whose sights barely overlap share few names while their views
-                // fit under a translation by whole steps: the 64-line of seed 7 held
-                // robot 35 naming robot 26 as 52 (68 m off) for the last 40 s of a
-                // run, while 52 named 61 as 35, each pair agreeing on me and sharing
-                // no other name; the robots each named where the other's stand tell.
+                // I name otherwise stands, one of us is wrong. In a line, peers whose
+                // sights barely overlap share few names while their views fit under a
+                // translation by whole places: in `line64_seed7.toml` (scenarios/
+                // variants) robot 35 named robot 26 as 52 (68 m off) again and again
+                // from 352 s, while 52 named 61 as 35; the two wrong names agree on me
+                // and the pair shares no other name. What each names where the other
+                // sees and names robots tells them apart.
                 None if at.norm() <= tolerance => disagree += 1,
                 None if mine.iter().any(|(_, p)| (p - at).norm() <= tolerance) => disagree += 1,
                 None => {}
