@@ -421,7 +421,8 @@ fn out_of_my_sight(
     let on_a_hull = detections
         .iter()
         .any(|d| (d.centre_in_body - at).norm() <= params.gate);
-    let (len, dir) = (at.norm(), at / at.norm().max(1e-12));
+    let len = at.norm();
+    let dir = at / len.max(1e-12);
     let beyond_range = len > range_max - params.gate;
     let radius = params.occlusion_radius;
     let behind_another = detections.iter().enumerate().any(|(m, d)| {

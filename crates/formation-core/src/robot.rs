@@ -1084,8 +1084,9 @@ impl Robot {
         }
     }
 
-    /// Identities of the detections (seen by a lidar of `range_max` m), and which detections are wrecks (hulls named as
-    /// dead robots, which the label-free fit must not count; their names are dropped).
+    /// Identities of the detections (seen by a lidar of `range_max` m), and which
+    /// detections are wrecks (hulls named as dead robots, which the label-free fit must
+    /// not count; their names are dropped).
     fn name(
         &mut self,
         detections: &[Detection],
