@@ -10,7 +10,9 @@
 //! parts shows there. `TRACE_WORST=k` lists the k edges farthest from their length and
 //! the wrong names at their ends; `TRACE_POSES=path` writes, at each line, `path.<tick>`
 //! with `id x y heading qx qy cx cy` per robot (its pose, its vertex, and the formation
-//! centre it fitted, in the world; NaN when it fitted none).
+//! centre it fitted, in the world; NaN when it fitted none). `TRACE_ROBOT=i` prints, every
+//! tick, what robot i sees (hulls, the nearest one's range), names, keeps (a common frame,
+//! a fitted formation) and commands, and how far the nearest robot truly stands.
 
 use formation_core::nalgebra::{Rotation2, Vector2};
 use formation_sim::{
@@ -43,6 +45,8 @@ struct Trace {
     /// Write `id x y heading qx qy cx cy` per robot to `path.<tick>` at each line
     /// (`TRACE_POSES=path`).
     poses_to: Option<std::path::PathBuf>,
+    /// Print this robot's view every tick (`TRACE_ROBOT`).
+    robot: Option<usize>,
 }
 
 /// How many robots each group (see [`part_labels`]) holds, by label.
@@ -194,6 +198,9 @@ impl Observer for Trace {
         if self.names {
             self.name_changes(r);
         }
+        if let Some(i) = self.robot {
+            one_robot(r, i);
+        }
         if r.tick % self.every_ticks != 0 {
             return;
         }
@@ -326,6 +333,31 @@ fn worst_edges(r: &TickRecord<'_>, k: usize) {
     }
 }
 
+/// Robot i's view this tick, on one line.
+fn one_robot(r: &TickRecord<'_>, i: usize) {
+    let Some(Some(out)) = r.outputs.get(i) else {
+        return;
+    };
+    let nearest_seen = out
+        .detections
+        .iter()
+        .map(|d| d.centre_in_body.norm())
+        .fold(f64::INFINITY, f64::min);
+    let nearest = (0..r.poses.len())
+        .filter(|&j| j != i)
+        .map(|j| (r.poses[j].position() - r.poses[i].position()).norm())
+        .fold(f64::INFINITY, f64::min);
+    println!(
+        "  robot {i} tick {}: sees {} (nearest {nearest_seen:.1} m), names {}, frame {}, fitted {}, commands {:.3} m/s; nearest robot {nearest:.1} m",
+        r.tick,
+        out.detections.len(),
+        out.identities.iter().flatten().count(),
+        out.broadcast.frame_in_body.is_some(),
+        out.formation_pose.is_some(),
+        out.velocity_in_body[0].hypot(out.velocity_in_body[1]),
+    );
+}
+
 /// Each robot alone in its part: how far the nearest robot is, what it sees and names,
 /// and the speed it commands (a loner that commands nothing stays alone).
 fn loners(r: &TickRecord<'_>, labels: &[usize], sizes: &std::collections::BTreeMap<usize, usize>) {
@@ -379,6 +411,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .unwrap_or(100),
             last: Default::default(),
             poses_to: std::env::var_os("TRACE_POSES").map(Into::into),
+            robot: std::env::var("TRACE_ROBOT")
+                .ok()
+                .and_then(|v| v.parse().ok()),
             worst: std::env::var("TRACE_WORST")
                 .ok()
                 .and_then(|v| v.parse().ok())

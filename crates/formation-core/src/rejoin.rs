@@ -20,16 +20,16 @@
 //! vertex, or after [`REJOIN_MAX_TICKS`], and forgets the memories it went to. Only a
 //! robot holding still looks: under an order to move, memories of the world lag behind.
 //!
-//! A robot that sees no hull at all (wrecks count as hulls; obstacles do not) for
-//! [`REJOIN_AFTER_TICKS`] has lost the whole team, whether or not it fits a slot, and
-//! follows the radio (measured: in the 256-grid of seed 2 robot 0, a corner, stood 70 m
+//! A robot that sees no hull (wrecks count as hulls; obstacles do not) nearer than
+//! [`EDGE_OF_SIGHT_M`] inside its lidar's range for [`REJOIN_AFTER_TICKS`] has lost the
+//! whole team, whether or not it fits a slot, and follows the radio (measured: in the 256-grid of seed 2 robot 0, a corner, stood 70 m
 //! from the nearest robot at 300 s, saw no hull and commanded nothing to the end of the
 //! run). Its peers' reports still reach it from farther than its lidar sees (80 m against
 //! 40 m in the large-team scenarios), and it knows the shape: the robots it hears are the
 //! side of the team nearest it, those it does not hear lie beyond. So it drives toward a
 //! point a lidar range ahead, from the centroid of the vertices it hears toward the
 //! centroid of those it does not, read in its own estimate of the common frame (a frame
-//! off by θ sends it θ off its way), and stops as soon as it sees a hull. Where the radio
+//! off by θ sends it θ off its way), and stops as soon as it is no longer alone. Where the radio
 //! gives no way, because it hears every robot of its shape (a small team is all within
 //! radio range long before it is in view) or no one, it keeps to the last point the
 //! radio gave since it lost sight of the team, until it gets there; when the radio gives
@@ -67,6 +67,20 @@ pub const VACANT_REL: f64 = 0.5;
 pub const EXPLAINED_M: f64 = 3.0;
 /// Within this of its goal, m, a robot has got there.
 pub const REACHED_M: f64 = 2.0;
+/// A hull seen no nearer than this inside the lidar's range, m, does not end a robot's
+/// being alone: there it comes and goes as either robot moves, and each sighting would
+/// restart the wait. Measured: in the 256-grid of seed 5 robot 244 drove out of sight of
+/// the team by 62 s and stood 40–43 m from the nearest robot (lidar 40 m) to the end of
+/// the 400 s run, seeing it for 5–100 ticks at a time every 340 ticks or so, so its
+/// 400-tick wait never ended and it never followed the radio.
+pub const EDGE_OF_SIGHT_M: f64 = 4.0;
+
+/// Whether a robot that sees hulls at `seen` (body frame) with a lidar of `range_max` m
+/// is alone: none nearer than [`EDGE_OF_SIGHT_M`] inside the range (at most half of it).
+pub fn alone(seen: &[Vector2<f64>], range_max: f64) -> bool {
+    let edge = range_max - EDGE_OF_SIGHT_M.min(0.5 * range_max);
+    seen.iter().all(|s| s.norm() > edge)
+}
 
 /// Where a robot last saw a robot it named (in the memory frame), and on which of its
 /// ticks.
@@ -87,8 +101,8 @@ pub struct View<'a> {
     pub range_max: f64,
     /// A hull within this of a line of sight hides what lies behind it, m.
     pub occlusion_radius: f64,
-    /// The peers heard lately (their reports not yet expired). Read only while no hull
-    /// is seen; `Robot` fills it only then.
+    /// The peers heard lately (their reports not yet expired). Read only while the robot
+    /// is [`alone`]; `Robot` fills it only then.
     pub heard: &'a [RobotId],
     /// The rotation from the formation frame to the body frame, as (cos, sin): the
     /// robot's estimate of the common frame, None when it keeps none.
@@ -108,7 +122,7 @@ pub struct Rejoin {
     /// The neighbours of its vertex in the formation it holds (computed once per
     /// formation: `Formation::neighbours` walks every edge).
     neighbours: Option<Vec<RobotId>>,
-    /// Consecutive ticks at its slot with a vertex vacant, or with no hull in view.
+    /// Consecutive ticks at its slot with a vertex vacant, or [`alone`].
     vacant_ticks: u32,
     /// Where it is driving (body frame), and for how many ticks it has.
     goal: Option<(Vector2<f64>, u32)>,
@@ -156,9 +170,10 @@ impl Rejoin {
             self.goal = Some((goal, ticks));
             return Some(goal);
         }
-        // A robot that sees no hull at all has lost the whole team (it drove on to its
-        // last slot, and stops there): the same wait, then the radio or the walk back.
-        let alone = view.seen.is_empty();
+        // A robot that sees no hull (but at the edge of its sight) has lost the whole
+        // team (it drove on to its last slot, and stops there): the same wait, then the
+        // radio or the walk back.
+        let alone = alone(view.seen, view.range_max);
         self.following_radio &= alone;
         self.radio_goal = self
             .radio_goal
@@ -252,7 +267,7 @@ impl Rejoin {
         self.goal = None;
         self.vacant_ticks = 0;
         // Alone at the end of the walk: the radio is all that is left, at once.
-        self.following_radio = view.seen.is_empty();
+        self.following_radio = alone(view.seen, view.range_max);
         let (origin, heading) = (self.origin, self.heading);
         self.memories
             .retain(|_, m| explained(in_body(origin, heading, m), view));
@@ -522,6 +537,42 @@ mod tests {
         };
         assert_eq!(r.update(still(), in_view, &f, 0, &[], None), None);
         assert_eq!(r.update(still(), view, &f, 0, &[], None), None);
+    }
+
+    /// A hull at the edge of the lidar's range, seen now and then, does not restart the
+    /// wait or end the following; one well inside the range ends it.
+    #[test]
+    fn a_hull_at_the_edge_of_sight_leaves_a_robot_alone() {
+        let f = grid();
+        let heard = [1, 3];
+        let lonely = View {
+            heard: &heard,
+            frame: Some((0.0, -1.0)),
+            ..view(&[], &[])
+        };
+        // 37 m off in a 40 m lidar: within EDGE_OF_SIGHT_M of its range.
+        let edge = [Vector2::new(0.0, 37.0)];
+        let glimpse = View {
+            seen: &edge,
+            ..lonely
+        };
+        let mut r = Rejoin::default();
+        for tick in 1..REJOIN_AFTER_TICKS {
+            let view = if tick % 50 < 10 { glimpse } else { lonely };
+            assert_eq!(
+                r.update(still(), view, &f, 0, &[], None),
+                None,
+                "tick {tick}"
+            );
+        }
+        assert!(r.update(still(), lonely, &f, 0, &[], None).is_some());
+        assert!(r.update(still(), glimpse, &f, 0, &[], None).is_some());
+        let near = [Vector2::new(0.0, 30.0)];
+        let company = View {
+            seen: &near,
+            ..lonely
+        };
+        assert_eq!(r.update(still(), company, &f, 0, &[], None), None);
     }
 
     /// Hearing no one, hearing every robot of the shape, or keeping no frame: no way to
