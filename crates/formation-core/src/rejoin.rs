@@ -21,27 +21,26 @@
 //! robot holding still looks: under an order to move, memories of the world lag behind.
 //!
 //! A robot that sees no hull (wrecks count as hulls; obstacles do not) nearer than
-//! [`EDGE_OF_SIGHT_M`] inside its lidar's range for [`REJOIN_AFTER_TICKS`] has lost the
-//! whole team, whether or not it fits a slot, and follows the radio (measured: in the 256-grid of seed 2 robot 0, a corner, stood 70 m
-//! from the nearest robot at 300 s, saw no hull and commanded nothing to the end of the
-//! run). Its peers' reports still reach it from farther than its lidar sees (80 m against
-//! 40 m in the large-team scenarios), and it knows the shape: the robots it hears are the
-//! side of the team nearest it, those it does not hear lie beyond. So it drives toward a
-//! point a lidar range ahead, from the centroid of the vertices it hears toward the
-//! centroid of those it does not, read in its own estimate of the common frame (a frame
-//! off by θ sends it θ off its way), and stops as soon as it is no longer alone. Where the radio
-//! gives no way, because it hears every robot of its shape (a small team is all within
-//! radio range long before it is in view) or no one, it keeps to the last point the
-//! radio gave since it lost sight of the team, until it gets there; when the radio gives
-//! no way at the end of the 20 s, it walks back to its memories as above (measured: in
-//! the 64-annulus of seed 6 robot 5 reached the edge of everyone's lidar range by 40 s,
-//! saw no hull from about 80 s, and stood 55–60 m from the nearest robot to the end of
-//! the run), and when that walk ends with no one in view it waits for the radio to give
+//! [`EDGE_OF_SIGHT_M`] inside its lidar's range, see [`alone`], for [`REJOIN_AFTER_TICKS`] has
+//! lost the whole team, whether or not it fits a slot, and follows the radio (measured: in
+//! the 256-grid of seed 2 robot 0, a corner, stood 70 m from the nearest robot at 300 s, saw
+//! no hull and commanded nothing to the end of the run). Its peers' reports still reach it
+//! from farther than its lidar sees (80 m against 40 m in the large-team scenarios), and it
+//! knows the shape: the robots it hears are the side of the team nearest it, those it does
+//! not hear lie beyond. So it drives toward a point a lidar range ahead, from the centroid
+//! of the vertices it hears toward the centroid of those it does not, read in its own
+//! estimate of the common frame (a frame off by θ sends it θ off its way), and stops as soon
+//! as it is no longer alone. Where the radio gives no way, because it hears every robot of
+//! its shape (a small team is all within radio range long before it is in view) or no one,
+//! it keeps to the last point the radio gave since it became alone, until it gets there;
+//! when the radio gives no way at the end of the 20 s, it walks back to its memories as
+//! above (measured: in the 64-annulus of seed 6 robot 5 reached the edge of everyone's lidar
+//! range by 40 s, saw no hull from about 80 s, and stood 55–60 m from the nearest robot to
+//! the end of the run), and when that walk ends with it alone it waits for the radio to give
 //! a way. The radio comes first because memories are of a team that kept moving: in the
 //! 256-grid of seed 4 robot 240, a corner, lost sight of the team at 55 s while the team
-//! gathered inward (its spawn box is twice the grid's width), and its walk to its
-//! memories (73–100 s) brought it no nearer (68, 64, then 68 m from the nearest robot,
-//! 75 m at 110 s).
+//! gathered inward (its spawn box is twice the grid's width), and its walk to its memories
+//! (73–100 s) brought it no nearer (68, 64, then 68 m from the nearest robot, 75 m at 110 s).
 
 use std::collections::BTreeMap;
 
@@ -76,10 +75,11 @@ pub const REACHED_M: f64 = 2.0;
 pub const EDGE_OF_SIGHT_M: f64 = 4.0;
 
 /// Whether a robot that sees hulls at `seen` (body frame) with a lidar of `range_max` m
-/// is alone: none nearer than [`EDGE_OF_SIGHT_M`] inside the range (at most half of it).
+/// is alone: none nearer than [`EDGE_OF_SIGHT_M`] inside the range (or than half the
+/// range, for a lidar of less than twice that).
 pub fn alone(seen: &[Vector2<f64>], range_max: f64) -> bool {
     let edge = range_max - EDGE_OF_SIGHT_M.min(0.5 * range_max);
-    seen.iter().all(|s| s.norm() > edge)
+    seen.iter().all(|s| s.norm() >= edge)
 }
 
 /// Where a robot last saw a robot it named (in the memory frame), and on which of its
@@ -126,8 +126,8 @@ pub struct Rejoin {
     vacant_ticks: u32,
     /// Where it is driving (body frame), and for how many ticks it has.
     goal: Option<(Vector2<f64>, u32)>,
-    /// Alone, it follows the radio until it sees a hull: the point it drives to (body
-    /// frame), once the radio gave it one.
+    /// Alone, it follows the radio until it is no longer alone: the point it drives to
+    /// (body frame), once the radio gave it one.
     following_radio: bool,
     radio_goal: Option<Vector2<f64>>,
 }
@@ -516,8 +516,8 @@ mod tests {
         let goal = r.update(still(), view, &f, 0, &[], None).expect("a goal");
         let want = Vector2::new(-1.0, -1.0).normalize() * 40.0;
         assert!((goal - want).norm() < 1e-9, "{goal} against {want}");
-        // It keeps following while it sees no one, to the last point the radio gave when
-        // it hears everyone, and stops at the first hull.
+        // It keeps following while it is alone, to the last point the radio gave when it
+        // hears everyone, and stops at the first hull in plain view.
         assert!(r.update(still(), view, &f, 0, &[], None).is_some());
         let all: Vec<RobotId> = (1..9).collect();
         let everyone = View {

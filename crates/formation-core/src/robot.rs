@@ -919,7 +919,7 @@ impl Robot {
                 .collect();
             let named_in_f: Vec<_> = law_neighbours.iter().map(|n| n.id).collect();
             let at_slot = slot.is_some_and(|s| s.norm() < crate::rejoin::AT_SLOT_REL * f.scale());
-            // Who it hears matters only to a robot that sees no one.
+            // Who it hears matters only to a robot alone (see `rejoin::alone`).
             let heard: Vec<RobotId> = if crate::rejoin::alone(&seen, input.scan.range_max) {
                 self.latest.keys().copied().collect()
             } else {
