@@ -764,6 +764,7 @@ impl Robot {
                     r,
                     own_goal,
                     params.offset_stray_max_rel,
+                    params.part_weight_by_distance,
                 )
             });
             self.goal = seen_slot.filter(|_| holding);

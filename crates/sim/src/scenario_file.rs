@@ -179,6 +179,8 @@ pub struct GainsSpec {
     /// Offsets are left out as strays only within this many S of the median.
     #[serde(deserialize_with = "crate::units::some_non_negative")]
     pub offset_stray_max_rel: Option<f64>,
+    /// A part of the team's offsets weigh by distance, not by the shape.
+    pub part_weight_by_distance: bool,
 }
 
 impl Default for GainsSpec {
@@ -196,6 +198,7 @@ impl Default for GainsSpec {
             obstacle_distance: d.obstacle_distance,
             frame_outlier_angle: d.frame_outlier_angle,
             offset_stray_max_rel: d.offset_stray_max_rel,
+            part_weight_by_distance: d.part_weight_by_distance,
         }
     }
 }
@@ -214,6 +217,7 @@ impl From<GainsSpec> for LawParams {
             obstacle_distance: g.obstacle_distance,
             frame_outlier_angle: g.frame_outlier_angle,
             offset_stray_max_rel: g.offset_stray_max_rel,
+            part_weight_by_distance: g.part_weight_by_distance,
         }
     }
 }

@@ -263,7 +263,10 @@ pub const COHERENT: f64 = 0.8;
 /// neighbours. `own` is where it stands for itself: its body origin (zero) for a law on
 /// positions, its last goal for a consensus on goals (then `neighbours` are their
 /// goals too). Offsets far from the median are left out as strays while they lie within
-/// `stray_max_rel` · S of it (None: at any distance; below).
+/// `stray_max_rel` · S of it (None: at any distance; below). With `part_by_distance`, an
+/// offset counted as a part of the team weighs by how far from `own` it stands, not by
+/// how far apart the two vertices lie in the shape (see
+/// [`crate::law::LawParams::part_weight_by_distance`]).
 pub fn slot(
     formation: &Formation,
     me: RobotId,
@@ -271,6 +274,7 @@ pub fn slot(
     (c, s): (f64, f64),
     own: Vector2<f64>,
     stray_max_rel: Option<f64>,
+    part_by_distance: bool,
 ) -> Option<Vector2<f64>> {
     // Per neighbour, not per robot of the team: a robot's work must not grow with
     // robots it does not see.
@@ -283,6 +287,8 @@ pub fn slot(
     // (weighted) connected graph. A robot named twice counts once (its first view).
     let scale = formation.scale();
     let mut offsets: Vec<(Vector2<f64>, f64)> = vec![(own - q_me, 1.0)];
+    // The weight by how far apart the two stand (mine: 1), for a part of the team.
+    let mut by_distance: Vec<f64> = vec![1.0];
     for (k, n) in neighbours.iter().enumerate() {
         let repeated = n.id == me || neighbours[..k].iter().any(|m| m.id == n.id);
         let Some(q_j) = formation.target_position(n.id).filter(|_| !repeated) else {
@@ -290,6 +296,8 @@ pub fn slot(
         };
         let apart = ((q_j - q_i).norm() / scale).max(1.0);
         offsets.push((n.position_in_body - rotate(q_j), 1.0 / (apart * apart)));
+        let standing_apart = ((n.position_in_body - own).norm() / scale).max(1.0);
+        by_distance.push(1.0 / (standing_apart * standing_apart));
     }
     if offsets.len() < 2 {
         // Nobody named: no offset to agree with.
@@ -327,9 +335,25 @@ pub fn slot(
                 .count()
                 >= SECOND_PART
     };
+    // A part of the team (beyond the bound, or outlying and kept) is seen by its border,
+    // where the two parts' vertices lie far apart in the shape although the robots stand
+    // near: weighed by the shape, it moves the consensus by 1/(gap in S)² of what a
+    // neighbour does (measured: the 256-grid of seed 2 stood in parts whose consensus lay
+    // 16 S apart, named right across their border, and neither moved in 40 s).
+    let part =
+        |k: usize| part_by_distance && (outlying[k] || (offsets[k].0 - centre).norm() > stray_max);
     let (sum, total) = (0..offsets.len())
         .filter(|&k| kept(k))
-        .map(|k| offsets[k])
+        .map(|k| {
+            (
+                offsets[k].0,
+                if part(k) {
+                    by_distance[k]
+                } else {
+                    offsets[k].1
+                },
+            )
+        })
         .fold((Vector2::zeros(), 0.0), |(s, t), (o, w)| (s + o * w, t + w));
     (total > 0.0).then(|| q_me + sum / total)
 }
@@ -671,7 +695,7 @@ mod tests {
                 position_in_body: rot(q[j] - q[3]),
             })
             .collect();
-        let goal = slot(&f, 3, &seen, (c, s), Vector2::zeros(), None).unwrap();
+        let goal = slot(&f, 3, &seen, (c, s), Vector2::zeros(), None, false).unwrap();
         assert!(goal.norm() < 1e-9, "{goal:?}");
     }
 
@@ -693,7 +717,7 @@ mod tests {
                 position_in_body: q[j] - q[3] + by,
             })
             .collect();
-        slot(&f, 3, &seen, (1.0, 0.0), Vector2::zeros(), None).unwrap()
+        slot(&f, 3, &seen, (1.0, 0.0), Vector2::zeros(), None, false).unwrap()
     }
 
     #[test]
@@ -716,6 +740,67 @@ mod tests {
     }
 
     #[test]
+    fn a_part_of_the_team_weighs_by_distance_when_asked() {
+        // Robots 8, 9 and 10 of a 12-ring stand around me (9 where I stand) with their
+        // goals a ring's diameter (3.9 S) off mine: a part of the team, three that agree.
+        // By the shape their vertices lie 3.7–3.9 S from mine and each weighs about 1/14;
+        // by distance (0 and 1 S from me) each weighs 1.
+        let f = Formation::ring(12, 8.0).unwrap();
+        let q = f.target_positions();
+        let shift = q[3] - q[9];
+        let seen: Vec<NeighbourView> = [1, 2, 4, 5, 8, 9, 10]
+            .iter()
+            .map(|&j| NeighbourView {
+                id: j,
+                position_in_body: q[j] - q[3] + if j >= 8 { shift } else { Vector2::zeros() },
+            })
+            .collect();
+        let goal = |by_distance| {
+            slot(
+                &f,
+                3,
+                &seen,
+                (1.0, 0.0),
+                Vector2::zeros(),
+                None,
+                by_distance,
+            )
+            .unwrap()
+        };
+        let by_shape = |j: usize| 1.0 / ((q[j] - q[3]).norm() / 8.0).max(1.0).powi(2);
+        let by_sight = |j: usize| {
+            1.0 / (seen
+                .iter()
+                .find(|n| n.id == j)
+                .unwrap()
+                .position_in_body
+                .norm()
+                / 8.0)
+                .max(1.0)
+                .powi(2)
+        };
+        let mine: f64 = 1.0 + [1, 2, 4, 5].iter().map(|&j| by_shape(j)).sum::<f64>();
+        let expected = |w: &dyn Fn(usize) -> f64| {
+            let part: f64 = [8, 9, 10].iter().map(|&j| w(j)).sum();
+            shift * part / (mine + part)
+        };
+        assert!(
+            (goal(false) - expected(&by_shape)).norm() < 1e-9,
+            "{:?}",
+            goal(false)
+        );
+        assert!(
+            (goal(true) - expected(&by_sight)).norm() < 1e-9,
+            "{:?}",
+            goal(true)
+        );
+        // Weighed by distance the part moves my goal 46% of the way (weights 3 of 6.5);
+        // by the shape, 6%.
+        assert!(goal(true).norm() > 0.4 * shift.norm());
+        assert!(goal(false).norm() < 0.1 * shift.norm());
+    }
+
+    #[test]
     fn an_offset_beyond_the_stray_bound_counts_as_a_part_of_the_team() {
         // Robot 10 alone, 3 S off: a stray with no bound, a part of the team beyond 2 S;
         // robot 6, 1 S off, is a stray either way.
@@ -730,7 +815,7 @@ mod tests {
                         + Vector2::new(if j == shifted { by } else { 0.0 }, 0.0),
                 })
                 .collect();
-            slot(&f, 3, &seen, (1.0, 0.0), Vector2::zeros(), bound).unwrap()
+            slot(&f, 3, &seen, (1.0, 0.0), Vector2::zeros(), bound, false).unwrap()
         };
         assert!(goal(10, 24.0, None).norm() < 1e-9);
         let joined = goal(10, 24.0, Some(2.0));
@@ -755,7 +840,7 @@ mod tests {
         let weight = |j: usize| 1.0 / ((q[j] - q[3]).norm() / 8.0).max(1.0).powi(2);
         let total: f64 = 1.0 + [1, 2, 4, 5, 6].iter().map(|&j| weight(j)).sum::<f64>();
         let expected = shift * weight(6) / total;
-        let goal = slot(&f, 3, &seen, (1.0, 0.0), Vector2::zeros(), Some(0.0)).unwrap();
+        let goal = slot(&f, 3, &seen, (1.0, 0.0), Vector2::zeros(), Some(0.0), false).unwrap();
         assert!(
             (goal - expected).norm() < 1e-9 && goal.x > 0.1,
             "{goal:?} against {expected:?}"
@@ -789,14 +874,23 @@ mod tests {
                 .fold(0.0, f64::max)
         };
         // On positions: the middle robots' slots are where they stand.
-        let middle = slot(&f, 31, &seen_by(31, &p), (1.0, 0.0), Vector2::zeros(), None).unwrap();
+        let middle = slot(
+            &f,
+            31,
+            &seen_by(31, &p),
+            (1.0, 0.0),
+            Vector2::zeros(),
+            None,
+            false,
+        )
+        .unwrap();
         assert!(middle.norm() < 0.05 * 8.0, "{middle:?}");
         let mut goals = p.clone();
         for _ in 0..200 {
             goals = (0..64)
                 .map(|k| {
                     let own = goals[k] - p[k];
-                    p[k] + slot(&f, k, &seen_by(k, &goals), (1.0, 0.0), own, None).unwrap()
+                    p[k] + slot(&f, k, &seen_by(k, &goals), (1.0, 0.0), own, None, false).unwrap()
                 })
                 .collect();
         }
@@ -845,7 +939,7 @@ mod tests {
                                 }
                             })
                             .collect();
-                        q[k] + slot(&f, k, &seen, frame(k), goals[k] - q[k], None).unwrap()
+                        q[k] + slot(&f, k, &seen, frame(k), goals[k] - q[k], None, false).unwrap()
                     })
                     .collect();
             }

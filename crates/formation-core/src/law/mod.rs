@@ -74,6 +74,13 @@ pub struct LawParams {
     /// default is 8 S (2 S converged that grid too, but held a 16-robot wedge and line on a
     /// wrong name more often).
     pub offset_stray_max_rel: Option<f64>,
+    /// The `aligned` law weighs an offset it counts as a part of the team (beyond
+    /// `offset_stray_max_rel` · S of the median, or one of [`frame::SECOND_PART`] outlying
+    /// offsets that agree) by how far apart the two robots (or their goals) stand,
+    /// 1 / max(1, d / S)², instead of how far apart their vertices lie in the shape (see
+    /// [`frame::slot`]). Off by default: measured on 256-robot grids only (README,
+    /// *Large teams*).
+    pub part_weight_by_distance: bool,
 }
 
 impl Default for LawParams {
@@ -90,6 +97,7 @@ impl Default for LawParams {
             obstacle_distance: 1.8,
             frame_outlier_angle: frame::FRAME_OUTLIER_ANGLE,
             offset_stray_max_rel: Some(frame::OFFSET_STRAY_MAX_REL),
+            part_weight_by_distance: false,
         }
     }
 }
