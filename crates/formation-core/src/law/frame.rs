@@ -337,9 +337,10 @@ pub fn slot(
     };
     // A part of the team (beyond the bound, or outlying and kept) is seen by its border,
     // where the two parts' vertices lie far apart in the shape although the robots stand
-    // near: weighed by the shape, it moves the consensus by 1/(gap in S)² of what a
+    // near: weighed by the shape, it moves the consensus by about 1/(gap in S)² of what a
     // neighbour does (measured: the 256-grid of seed 2 stood in parts whose consensus lay
-    // 16 S apart, named right across their border, and neither moved in 40 s).
+    // 13–17.5 S apart, named right across their border, and neither moved more than a few
+    // metres in 40 s). A lone wrong name beyond the bound weighs so too.
     let part =
         |k: usize| part_by_distance && (outlying[k] || (offsets[k].0 - centre).norm() > stray_max);
     let (sum, total) = (0..offsets.len())
@@ -741,63 +742,60 @@ mod tests {
 
     #[test]
     fn a_part_of_the_team_weighs_by_distance_when_asked() {
-        // Robots 8, 9 and 10 of a 12-ring stand around me (9 where I stand) with their
-        // goals a ring's diameter (3.9 S) off mine: a part of the team, three that agree.
-        // By the shape their vertices lie 3.7–3.9 S from mine and each weighs about 1/14;
-        // by distance (0 and 1 S from me) each weighs 1.
+        // Robots 8, 9 and 10 of a 12-ring stand around me (9 where I stand, then 2 S
+        // beyond) with their goals a ring's diameter (3.9 S) off mine, or that and 2 S: a
+        // part of the team, three that agree. By the shape their vertices lie 3.7–3.9 S
+        // from mine and each weighs about 1/14; by distance, 1 / max(1, d / S)².
         let f = Formation::ring(12, 8.0).unwrap();
         let q = f.target_positions();
-        let shift = q[3] - q[9];
-        let seen: Vec<NeighbourView> = [1, 2, 4, 5, 8, 9, 10]
-            .iter()
-            .map(|&j| NeighbourView {
-                id: j,
-                position_in_body: q[j] - q[3] + if j >= 8 { shift } else { Vector2::zeros() },
-            })
-            .collect();
-        let goal = |by_distance| {
-            slot(
-                &f,
-                3,
-                &seen,
-                (1.0, 0.0),
-                Vector2::zeros(),
-                None,
-                by_distance,
-            )
-            .unwrap()
-        };
         let by_shape = |j: usize| 1.0 / ((q[j] - q[3]).norm() / 8.0).max(1.0).powi(2);
-        let by_sight = |j: usize| {
-            1.0 / (seen
-                .iter()
-                .find(|n| n.id == j)
-                .unwrap()
-                .position_in_body
-                .norm()
-                / 8.0)
-                .max(1.0)
-                .powi(2)
-        };
         let mine: f64 = 1.0 + [1, 2, 4, 5].iter().map(|&j| by_shape(j)).sum::<f64>();
-        let expected = |w: &dyn Fn(usize) -> f64| {
-            let part: f64 = [8, 9, 10].iter().map(|&j| w(j)).sum();
-            shift * part / (mine + part)
-        };
-        assert!(
-            (goal(false) - expected(&by_shape)).norm() < 1e-9,
-            "{:?}",
-            goal(false)
-        );
-        assert!(
-            (goal(true) - expected(&by_sight)).norm() < 1e-9,
-            "{:?}",
-            goal(true)
-        );
-        // Weighed by distance the part moves my goal 46% of the way (weights 3 of 6.5);
-        // by the shape, 6%.
-        assert!(goal(true).norm() > 0.4 * shift.norm());
-        assert!(goal(false).norm() < 0.1 * shift.norm());
+        for beyond in [Vector2::zeros(), Vector2::new(16.0, 0.0)] {
+            let shift = q[3] - q[9] + beyond;
+            let seen: Vec<NeighbourView> = [1, 2, 4, 5, 8, 9, 10]
+                .iter()
+                .map(|&j| NeighbourView {
+                    id: j,
+                    position_in_body: q[j] - q[3] + if j >= 8 { shift } else { Vector2::zeros() },
+                })
+                .collect();
+            let goal = |by_distance| {
+                slot(
+                    &f,
+                    3,
+                    &seen,
+                    (1.0, 0.0),
+                    Vector2::zeros(),
+                    None,
+                    by_distance,
+                )
+                .unwrap()
+            };
+            let by_sight = |j: usize| {
+                let d = seen
+                    .iter()
+                    .find(|n| n.id == j)
+                    .unwrap()
+                    .position_in_body
+                    .norm();
+                1.0 / (d / 8.0).max(1.0).powi(2)
+            };
+            let expected = |w: &dyn Fn(usize) -> f64| {
+                let part: f64 = [8, 9, 10].iter().map(|&j| w(j)).sum();
+                shift * part / (mine + part)
+            };
+            let (shape, sight) = (goal(false), goal(true));
+            assert!((shape - expected(&by_shape)).norm() < 1e-9, "{shape:?}");
+            assert!((sight - expected(&by_sight)).norm() < 1e-9, "{sight:?}");
+            if beyond == Vector2::zeros() {
+                // Standing within 1 S of me, the part moves my goal 46% of the way
+                // (weights 3 of 6.5); by the shape, 6%.
+                assert!(sight.norm() > 0.4 * shift.norm() && shape.norm() < 0.1 * shift.norm());
+            } else {
+                // 2 S farther, each weighs less than 1: the distance counts.
+                assert!((sight - expected(&|_| 1.0)).norm() > 1.0, "{sight:?}");
+            }
+        }
     }
 
     #[test]

@@ -78,8 +78,10 @@ pub struct LawParams {
     /// `offset_stray_max_rel` · S of the median, or one of [`frame::SECOND_PART`] outlying
     /// offsets that agree) by how far apart the two robots (or their goals) stand,
     /// 1 / max(1, d / S)², instead of how far apart their vertices lie in the shape (see
-    /// [`frame::slot`]). Off by default: measured on 256-robot grids only (README,
-    /// *Large teams*).
+    /// [`frame::slot`]). With `offset_stray_max_rel` 0 every offset off the median weighs
+    /// so, and a lone wrong name beyond the bound weighs as a near neighbour. Off by
+    /// default: measured on one 256-robot grid (seed 2) and the 16-robot grid and line
+    /// (README, *Large teams*).
     pub part_weight_by_distance: bool,
 }
 
