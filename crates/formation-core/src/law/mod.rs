@@ -80,8 +80,8 @@ pub struct LawParams {
     /// 1 / max(1, d / S)², instead of how far apart their vertices lie in the shape (see
     /// [`frame::slot`]). With `offset_stray_max_rel` 0 every offset off the median weighs
     /// so, and a lone wrong name beyond the bound weighs as a near neighbour. Off by
-    /// default: measured on one 256-robot grid (seed 2) and the 16-robot grid and line
-    /// (README, *Large teams*).
+    /// default: measured on two 256-robot grids (seed 2 converges, 9 does not) and the
+    /// 16-robot grid and line (README, *Large teams*).
     pub part_weight_by_distance: bool,
 }
 
