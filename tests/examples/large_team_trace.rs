@@ -333,6 +333,14 @@ fn worst_edges(r: &TickRecord<'_>, k: usize) {
     }
 }
 
+/// How far the robot nearest robot i truly stands, m.
+fn nearest_other(poses: &[formation_sim::world::Pose2D], i: usize) -> f64 {
+    (0..poses.len())
+        .filter(|&j| j != i)
+        .map(|j| (poses[j].position() - poses[i].position()).norm())
+        .fold(f64::INFINITY, f64::min)
+}
+
 /// Robot i's view this tick, on one line.
 fn one_robot(r: &TickRecord<'_>, i: usize) {
     let Some(Some(out)) = r.outputs.get(i) else {
@@ -343,10 +351,7 @@ fn one_robot(r: &TickRecord<'_>, i: usize) {
         .iter()
         .map(|d| d.centre_in_body.norm())
         .fold(f64::INFINITY, f64::min);
-    let nearest = (0..r.poses.len())
-        .filter(|&j| j != i)
-        .map(|j| (r.poses[j].position() - r.poses[i].position()).norm())
-        .fold(f64::INFINITY, f64::min);
+    let nearest = nearest_other(r.poses, i);
     println!(
         "  robot {i} tick {}: sees {} (nearest {nearest_seen:.1} m), names {}, frame {}, fitted {}, commands {:.3} m/s; nearest robot {nearest:.1} m",
         r.tick,
@@ -366,10 +371,7 @@ fn loners(r: &TickRecord<'_>, labels: &[usize], sizes: &std::collections::BTreeM
             continue;
         }
         let Some(out) = out else { continue };
-        let nearest = (0..r.poses.len())
-            .filter(|&j| j != i)
-            .map(|j| (r.poses[j].position() - r.poses[i].position()).norm())
-            .fold(f64::INFINITY, f64::min);
+        let nearest = nearest_other(r.poses, i);
         let named = out.identities.iter().flatten().count();
         println!(
             "    loner {i}: nearest robot {nearest:.1} m; sees {} hulls, names {named}; commands {:.3} m/s",

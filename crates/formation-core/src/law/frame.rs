@@ -287,8 +287,13 @@ pub fn slot(
     // (weighted) connected graph. A robot named twice counts once (its first view).
     let scale = formation.scale();
     let mut offsets: Vec<(Vector2<f64>, f64)> = vec![(own - q_me, 1.0)];
-    // The weight by how far apart the two stand (mine: 1), for a part of the team.
-    let mut by_distance: Vec<f64> = vec![1.0];
+    // The weight by how far apart the two stand (mine: 1), for a part of the team; kept
+    // only when asked for (none is read otherwise).
+    let mut by_distance: Vec<f64> = if part_by_distance {
+        vec![1.0]
+    } else {
+        Vec::new()
+    };
     for (k, n) in neighbours.iter().enumerate() {
         let repeated = n.id == me || neighbours[..k].iter().any(|m| m.id == n.id);
         let Some(q_j) = formation.target_position(n.id).filter(|_| !repeated) else {
@@ -296,8 +301,10 @@ pub fn slot(
         };
         let apart = ((q_j - q_i).norm() / scale).max(1.0);
         offsets.push((n.position_in_body - rotate(q_j), 1.0 / (apart * apart)));
-        let standing_apart = ((n.position_in_body - own).norm() / scale).max(1.0);
-        by_distance.push(1.0 / (standing_apart * standing_apart));
+        if part_by_distance {
+            let standing_apart = ((n.position_in_body - own).norm() / scale).max(1.0);
+            by_distance.push(1.0 / (standing_apart * standing_apart));
+        }
     }
     if offsets.len() < 2 {
         // Nobody named: no offset to agree with.
