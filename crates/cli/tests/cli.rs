@@ -603,7 +603,7 @@ mod bad_input {
             ),
             (
                 "labels_free_large",
-                "[formation]\nbuiltin = \"ring\"\nrobots = 16\n[convergence]\nlabels = \"free\"\n"
+                "[formation]\nbuiltin = \"ring\"\nrobots = 64\n[convergence]\nlabels = \"free\"\n"
                     .into(),
                 "convergence.labels",
             ),

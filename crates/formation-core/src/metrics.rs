@@ -41,12 +41,21 @@ pub fn distance_errors(formation: &Formation, positions: &[Vector2<f64>]) -> Dis
     }
 }
 
-/// Largest n for which [`label_free_distance_errors`] is offered (720 labellings).
-pub const LABEL_FREE_ERRORS_MAX: usize = 6;
+/// Largest n for which [`label_free_distance_errors`] tries every labelling (720 at 6).
+pub const LABEL_FREE_EXHAUSTIVE_MAX: usize = 6;
+
+/// Largest n for which [`label_free_distance_errors`] is offered: above
+/// [`LABEL_FREE_EXHAUSTIVE_MAX`] it searches, 24 starts of optimal assignments (O(n³)
+/// each), every tick of a run judged label-free.
+pub const LABEL_FREE_ERRORS_MAX: usize = 32;
 
 /// [`distance_errors`] under the labelling of `positions` (any robot at any vertex) with
-/// the smallest max error, for judging teams that cannot name each other. Tries every
-/// labelling; above [`LABEL_FREE_ERRORS_MAX`] robots it keeps robot i at vertex i.
+/// the smallest max error, for judging teams that cannot name each other. Up to
+/// [`LABEL_FREE_EXHAUSTIVE_MAX`] robots it tries every labelling; above, the better of
+/// robot i at vertex i and the labelling of the best least-squares copy of the shape
+/// that [`shape_error`]'s search finds (reflections allowed: distances do not see them),
+/// an upper bound of the smallest max error; above [`LABEL_FREE_ERRORS_MAX`] robots it
+/// keeps robot i at vertex i.
 pub fn label_free_distance_errors(
     formation: &Formation,
     positions: &[Vector2<f64>],
@@ -54,6 +63,21 @@ pub fn label_free_distance_errors(
     let n = formation.len().min(positions.len());
     if n > LABEL_FREE_ERRORS_MAX {
         return distance_errors(formation, positions);
+    }
+    if n > LABEL_FREE_EXHAUSTIVE_MAX {
+        let own = distance_errors(formation, positions);
+        let target = formation.target_positions();
+        let (_, perm) = iterative_labelling(&centred(&positions[..n]), &centred(&target[..n]));
+        let mut relabelled = positions[..n].to_vec();
+        for (k, &v) in perm.iter().enumerate() {
+            relabelled[v] = positions[k];
+        }
+        let searched = distance_errors(formation, &relabelled);
+        return if searched.max_error < own.max_error {
+            searched
+        } else {
+            own
+        };
     }
     let mut perm: Vec<usize> = (0..n).collect();
     let mut best: Option<DistanceErrors> = None;
@@ -91,12 +115,8 @@ pub const EXHAUSTIVE_LABELLING_MAX: usize = 8;
 pub fn shape_error(formation: &Formation, positions: &[Vector2<f64>]) -> f64 {
     let target = formation.target_positions();
     let n = target.len().min(positions.len());
-    let centre = |v: &[Vector2<f64>]| -> Vec<Vector2<f64>> {
-        let c = v.iter().sum::<Vector2<f64>>() / v.len() as f64;
-        v.iter().map(|p| p - c).collect()
-    };
-    let a = centre(&positions[..n]);
-    let b = centre(&target[..n]);
+    let a = centred(&positions[..n]);
+    let b = centred(&target[..n]);
     let best_sq = if n <= EXHAUSTIVE_LABELLING_MAX {
         let mut perm: Vec<usize> = (0..n).collect();
         let mut best = f64::INFINITY;
@@ -109,7 +129,9 @@ pub fn shape_error(formation: &Formation, positions: &[Vector2<f64>]) -> f64 {
         // apart, can all settle on worse labellings of a large grid (a converged 64-grid,
         // 0.45 % of S off with its own labels, scored 48 % of S without this).
         let own: Vec<usize> = (0..n).collect();
-        iterative_labelling(&a, &b).min(procrustes_residual(&a, &b, &own))
+        iterative_labelling(&a, &b)
+            .0
+            .min(procrustes_residual(&a, &b, &own))
     };
     (best_sq.max(0.0) / n as f64).sqrt()
 }
@@ -145,9 +167,17 @@ fn permutations(perm: &mut [usize], k: usize, visit: &mut impl FnMut(&[usize])) 
     }
 }
 
-fn iterative_labelling(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> f64 {
+/// The points less their centroid.
+fn centred(v: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+    let c = v.iter().sum::<Vector2<f64>>() / v.len() as f64;
+    v.iter().map(|p| p - c).collect()
+}
+
+/// The smallest Procrustes residual the labelling search finds from its starts, and its
+/// labelling (point k at vertex perm[k]).
+fn iterative_labelling(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> (f64, Vec<usize>) {
     let n = a.len();
-    let mut best = f64::INFINITY;
+    let mut best = (f64::INFINITY, (0..n).collect::<Vec<usize>>());
     for reflect in [false, true] {
         for start in 0..12 {
             let angle = start as f64 * std::f64::consts::PI / 6.0;
@@ -176,7 +206,10 @@ fn iterative_labelling(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> f64 {
                 if last.as_ref() == Some(&perm) {
                     break;
                 }
-                best = best.min(procrustes_residual(a, b, &perm));
+                let residual = procrustes_residual(a, b, &perm);
+                if residual < best.0 {
+                    best = (residual, perm.clone());
+                }
                 // Re-align with the optimal proper rotation for this labelling.
                 let (mut dot, mut cross) = (0.0, 0.0);
                 for (k, p) in moved.iter().enumerate() {

@@ -257,6 +257,8 @@ pub struct Robot {
     label_free: crate::law::label_free::LabelFree,
     /// My tick when I last heard a peer's report, or my first tick before any.
     last_heard_tick: Option<u64>,
+    /// Whether I have ever heard a peer's report.
+    heard_any: bool,
     /// The goal of the common-frame law, in the body frame: the last tick's slot carried
     /// by odometry, the memory of the consensus on goals ([`crate::law::frame::slot`]).
     goal: Option<nalgebra::Vector2<f64>>,
@@ -336,6 +338,7 @@ impl Robot {
             obstacle_slide: None,
             label_free: crate::law::label_free::LabelFree::default(),
             last_heard_tick: None,
+            heard_any: false,
             goal: None,
             last_named: Vec::new(),
             config,
@@ -459,6 +462,7 @@ impl Robot {
                 continue;
             }
             self.last_heard_tick = Some(now);
+            self.heard_any = true;
             let newer = self
                 .latest
                 .get(&from)
@@ -861,15 +865,25 @@ impl Robot {
         let lost = neighbours.is_empty()
             && !(slot.is_some() && (self.frame.is_some() || predicted.is_some()));
         let seen: Vec<_> = detections.iter().map(|d| d.centre_in_body).collect();
-        // Names none and hears no one: hold the shape without names.
-        let label_free = if lost && aligned && !seen.is_empty() && self.radio_silent(input.tick) {
+        // Names none and hears no one: hold the shape without names. Where the fit is a
+        // search (large teams, sparse graphs), only with no radio from the start: a robot
+        // that lost its names later keeps its memory of the slot and the walk back
+        // (`rejoin`), as before the search existed.
+        let searched_ok = crate::law::label_free::exhaustive(f) || !self.heard_any;
+        let label_free = if lost
+            && aligned
+            && !seen.is_empty()
+            && searched_ok
+            && self.radio_silent(input.tick)
+        {
             let team: Vec<_> = seen
                 .iter()
                 .enumerate()
                 .filter(|(k, _)| !wrecks.contains(k))
                 .map(|(_, p)| *p)
                 .collect();
-            self.label_free.update(f, &team, input.odometry)
+            self.label_free
+                .update(f, &team, input.odometry, input.scan.range_max)
         } else {
             self.label_free.forget();
             None

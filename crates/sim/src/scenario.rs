@@ -792,7 +792,7 @@ impl Scenario {
             return bad(
                 "formation.robots",
                 n as f64,
-                "must be at most 6 with convergence.labels = \"free\" (every labelling is tried each tick)",
+                "must be at most 32 with convergence.labels = \"free\" (a labelling is searched each tick)",
             );
         }
         Ok(())

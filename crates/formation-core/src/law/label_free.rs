@@ -19,17 +19,20 @@
 //! along by its own odometry). Robots that see fewer hulls than the team has (one hides
 //! another) fit what they see, each point to a distinct vertex.
 //!
-//! The fit is exhaustive: n!/(n − m)! assignments for m points and n vertices, so it is
-//! offered only for complete graphs of at most [`MAX_ROBOTS`] robots (the 4-tank
-//! built-ins: 24 fits a tick). A role tied to a vertex (`offensive1`'s leader at vertex 0)
-//! goes to whoever the fit puts there.
+//! On complete graphs of at most [`MAX_ROBOTS`] robots (the 4-tank built-ins) the fit is
+//! exhaustive: n!/(n − m)! assignments for m points and n vertices (24 fits a tick). Larger
+//! teams and sparse graphs get a search of the same problem instead
+//! ([`super::label_free_search`]): it can miss the best copy, and a robot that sees part of
+//! the team fits the shape to that part. A role tied to a vertex (`offensive1`'s leader at
+//! vertex 0) goes to whoever the fit puts there.
 
 use nalgebra::Vector2;
 
 use super::aligned::Placement;
+use super::label_free_search::{Placed, SEARCH_EVERY_TICKS, Search};
 use crate::{Formation, RobotId, association::EgoMotion};
 
-/// Largest team the label-free fit serves (720 assignments at 6).
+/// Largest complete graph the exhaustive fit serves (720 assignments at 6).
 pub const MAX_ROBOTS: usize = 6;
 
 /// Fits whose residual (summed over the m points fitted) is within (this · S)² of the
@@ -37,8 +40,9 @@ pub const MAX_ROBOTS: usize = 6;
 /// difference of 0.1 S / √m per point (0.05 S for a team of four).
 pub const TIE_MARGIN_REL: f64 = 0.1;
 
-/// Whether robots holding `formation` can fall back to the label-free fit.
-pub fn applies(formation: &Formation) -> bool {
+/// Whether the label-free fit of `formation` tries every assignment ([`best_fit`]);
+/// otherwise it searches ([`super::label_free_search`]).
+pub fn exhaustive(formation: &Formation) -> bool {
     formation.is_complete() && (3..=MAX_ROBOTS).contains(&formation.len())
 }
 
@@ -57,43 +61,145 @@ pub struct LabelFreeFit {
 #[derive(Debug, Clone, Default)]
 pub struct LabelFree {
     last_goal_in_body: Option<Vector2<f64>>,
+    /// The copy the search held last tick (searched fits only).
+    held: Option<Placed>,
+    /// Ticks until the search next tries every start.
+    ticks_to_search: u32,
 }
 
 impl LabelFree {
     /// This tick's fit of `formation` to me (at the origin) and the hulls seen at
     /// `seen_in_body`, the last goal moved by `ego` into this body frame; None with fewer
-    /// than two hulls seen or a formation the fit does not serve.
+    /// than two hulls seen.
     pub fn update(
         &mut self,
         formation: &Formation,
         seen_in_body: &[Vector2<f64>],
         ego: EgoMotion,
+        sight: f64,
     ) -> Option<LabelFreeFit> {
         let previous = self.last_goal_in_body.map(|g| ego.apply(g));
-        let fit = best_fit(formation, seen_in_body, previous);
+        let fit = if exhaustive(formation) {
+            best_fit(formation, seen_in_body, previous)
+        } else {
+            self.search(formation, seen_in_body, ego, previous, sight)
+        };
         self.last_goal_in_body = fit.map(|f| f.goal_in_body);
         fit
     }
 
     /// Forget the last goal (names are back, or nothing is seen).
     pub fn forget(&mut self) {
-        self.last_goal_in_body = None;
+        *self = Self::default();
+    }
+
+    /// The searched fit: the copy held last tick refined, and on a full-search tick every
+    /// start too; among fits within the tie margin of the best, the goal nearest the last;
+    /// held back from losing sight of the team (see [`keep_in_view`]). A robot that sees
+    /// one hull only closes on it, to the formation's scale.
+    fn search(
+        &mut self,
+        formation: &Formation,
+        seen_in_body: &[Vector2<f64>],
+        ego: EgoMotion,
+        previous: Option<Vector2<f64>>,
+        sight: f64,
+    ) -> Option<LabelFreeFit> {
+        let points = me_and_nearest(formation.len(), seen_in_body);
+        if points.len() < 3 {
+            self.held = None;
+            let hull = points.get(1)?;
+            let d = hull.norm();
+            return Some(LabelFreeFit {
+                goal_in_body: hull * (1.0 - formation.scale() / d).max(0.0),
+                my_vertex: 0,
+                rotation: (1.0, 0.0),
+            });
+        }
+        let vertices = formation.target_positions();
+        let search = Search::new(&vertices, &points);
+        let held = self.held.map(|c| c.carried(ego));
+        let mut starts: Vec<Placed> = held.into_iter().collect();
+        if self.ticks_to_search == 0 || held.is_none() {
+            starts.extend(search.starts(formation));
+            self.ticks_to_search = SEARCH_EVERY_TICKS - 1;
+        } else {
+            self.ticks_to_search -= 1;
+        }
+        let keep = sight * (1.0 - KEEP_IN_VIEW_MARGIN_REL);
+        let empty_cost = (EMPTY_VERTEX_COST_REL * formation.scale()).powi(2);
+        let found: Vec<_> = starts
+            .into_iter()
+            .map(|s| {
+                let f = search.refine(s);
+                let score = f.residual + empty_cost * search.empty_in_view(&f, keep) as f64;
+                (score, f)
+            })
+            .collect();
+        let best = found.iter().map(|f| f.0).fold(f64::INFINITY, f64::min);
+        let margin = (TIE_MARGIN_REL * formation.scale()).powi(2);
+        let tied = found
+            .iter()
+            .filter(|f| f.0 <= best + margin)
+            .map(|(_, f)| f);
+        let pick = match previous {
+            Some(p) => tied.min_by(|a, b| {
+                (a.fit.goal_in_body - p)
+                    .norm_squared()
+                    .total_cmp(&(b.fit.goal_in_body - p).norm_squared())
+            }),
+            None => tied.min_by(|a, b| a.residual.total_cmp(&b.residual)),
+        }?;
+        self.held = Some(pick.copy);
+        let goal_in_body = keep_in_view(pick, &points, &vertices, sight);
+        Some(LabelFreeFit {
+            goal_in_body,
+            ..pick.fit
+        })
     }
 }
 
-/// The label-free fit (see the module docs): `previous` is the goal to stay near among
-/// tied fits.
-pub fn best_fit(
-    formation: &Formation,
-    seen_in_body: &[Vector2<f64>],
-    previous: Option<Vector2<f64>>,
-) -> Option<LabelFreeFit> {
-    if !applies(formation) {
-        return None;
+/// What a vertex of a searched copy that should be in plain view but is taken by no hull
+/// costs its score, as a distance in S (squared, like the residual): a robot prefers the
+/// copies that put what it sees on vertices near its own, else a team spread over every
+/// other vertex of the ring is a piece of one copy, and holds.
+pub const EMPTY_VERTEX_COST_REL: f64 = 1.0;
+
+/// Part of the lidar's range beyond which a hull is at the edge of sight.
+pub const KEEP_IN_VIEW_MARGIN_REL: f64 = 0.2;
+
+/// The fit's goal, less any part of it that takes me away from a hull at the edge of
+/// sight (beyond (1 − [`KEEP_IN_VIEW_MARGIN_REL`]) of `sight`) that the copy puts
+/// nearer than that to me. Without names nothing draws parts of the team that have lost
+/// sight of each other together again, and each part would settle on its own piece of
+/// the shape; both ends of such a pair hold back, so the lidar's graph stays connected
+/// (hulls hidden behind others aside).
+fn keep_in_view(
+    found: &super::label_free_search::Found,
+    points: &[Vector2<f64>],
+    vertices: &[Vector2<f64>],
+    sight: f64,
+) -> Vector2<f64> {
+    let keep = sight * (1.0 - KEEP_IN_VIEW_MARGIN_REL);
+    let mine = vertices[found.sigma[0]];
+    let mut goal = found.fit.goal_in_body;
+    for (p, &v) in points.iter().zip(&found.sigma).skip(1) {
+        let d = p.norm();
+        if d <= keep || (vertices[v] - mine).norm() >= keep {
+            continue;
+        }
+        let toward = p / d;
+        let closing = goal.dot(&toward);
+        if closing < 0.0 {
+            goal -= closing * toward;
+        }
     }
-    let n = formation.len();
-    // Me first; then the nearest hulls, at most one per other vertex (a hull farther
-    // than the team's size allows is left out). A non-finite centre is no point.
+    goal
+}
+
+/// Me (the origin) first, then the nearest finite hulls seen, at most one per other
+/// vertex of an `n`-robot team (a hull farther than the team's size allows is left out).
+fn me_and_nearest(n: usize, seen_in_body: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
     let mut points: Vec<Vector2<f64>> = Vec::with_capacity(n);
     points.push(Vector2::zeros());
     let mut others: Vec<Vector2<f64>> = seen_in_body
@@ -102,7 +208,22 @@ pub fn best_fit(
         .filter(|p| p.x.is_finite() && p.y.is_finite())
         .collect();
     others.sort_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()));
-    points.extend(others.into_iter().take(n - 1));
+    points.extend(others.into_iter().take(n.saturating_sub(1)));
+    points
+}
+
+/// The exhaustive label-free fit (see the module docs): `previous` is the goal to stay
+/// near among tied fits; None for a formation it does not serve ([`exhaustive`]).
+pub fn best_fit(
+    formation: &Formation,
+    seen_in_body: &[Vector2<f64>],
+    previous: Option<Vector2<f64>>,
+) -> Option<LabelFreeFit> {
+    if !exhaustive(formation) {
+        return None;
+    }
+    let n = formation.len();
+    let points = me_and_nearest(n, seen_in_body);
     if points.len() < 3 {
         return None;
     }
@@ -276,14 +397,15 @@ mod tests {
     }
 
     #[test]
-    fn large_or_sparse_formations_are_not_served() {
-        assert!(!applies(&Formation::regular_polygon(8, 8.0).unwrap()));
+    fn large_or_sparse_formations_are_searched_not_enumerated() {
+        assert!(!exhaustive(&Formation::regular_polygon(8, 8.0).unwrap()));
         let cycle = Formation::defensive(8.0)
             .unwrap()
             .with_edges(&[(0, 1), (1, 2), (2, 3), (3, 0)])
             .unwrap();
-        assert!(!applies(&cycle));
-        assert!(applies(&Formation::defensive(8.0).unwrap()));
+        assert!(!exhaustive(&cycle));
+        assert!(exhaustive(&Formation::defensive(8.0).unwrap()));
+        assert!(best_fit(&cycle, &[Vector2::new(8.0, 0.0), Vector2::new(8.0, 8.0)], None).is_none());
     }
 
     #[test]
@@ -322,8 +444,9 @@ mod tests {
         );
         let mut memory = LabelFree {
             last_goal_in_body: Some(-other),
+            ..LabelFree::default()
         };
-        let kept = memory.update(&square, &moved, ego).unwrap();
+        let kept = memory.update(&square, &moved, ego, f64::INFINITY).unwrap();
         assert!(
             (kept.goal_in_body - other).norm() < 1e-6,
             "{kept:?} vs {other}"

@@ -9,6 +9,7 @@ pub mod aligned;
 pub mod drive;
 pub mod frame;
 pub mod label_free;
+pub mod label_free_search;
 pub mod motion;
 pub mod obstacles;
 pub mod seed;
