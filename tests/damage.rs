@@ -445,6 +445,29 @@ mod radio_off {
             assert_eq!(r.contacts, 0, "{name}");
         }
     }
+
+    /// A 16-tank grid with no radio from the start (lidar 40 m) forms label-free by the
+    /// searched fit, without contact, on one fixed seed (converged at 37.9 s when
+    /// written); the README sweeps every large family and says which do not.
+    #[test]
+    fn a_sixteen_tank_grid_forms_with_the_radio_off() {
+        let file = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../scenarios/variants/radio_off_grid16.toml"
+        );
+        let text = std::fs::read_to_string(file).unwrap();
+        let mut s = formation_sim::scenario_file::ScenarioFile::parse(&text, file)
+            .and_then(|f| f.into_scenario(file))
+            .unwrap();
+        s.seed = 1;
+        s.steps = 1200;
+        assert_eq!(s.convergence.labels, Labels::Free);
+        let r = run(&s, &mut NoObserver).unwrap();
+        assert_eq!(r.radio_lost, r.radio_sent, "a report got through");
+        assert_eq!(r.named_detections, 0, "someone was named");
+        assert!(r.converged, "not formed: {r:?}");
+        assert_eq!(r.contacts, 0);
+    }
 }
 
 mod config {

@@ -234,6 +234,24 @@ mod tests {
     use super::*;
 
     #[test]
+    fn label_free_errors_of_a_large_team_forgive_labels_but_not_shape() {
+        let grid = Formation::grid(16, 8.0).unwrap();
+        let q = grid.target_positions();
+        // Robot k at vertex 7k mod 16, the whole turned by 1 rad and moved.
+        let (c, s) = (1.0_f64.cos(), 1.0_f64.sin());
+        let mut at: Vec<Vector2<f64>> = (0..16)
+            .map(|k| {
+                let v = q[(7 * k) % 16];
+                Vector2::new(c * v.x - s * v.y + 50.0, s * v.x + c * v.y)
+            })
+            .collect();
+        assert!(distance_errors(&grid, &at).max_error > 3.0);
+        assert!(label_free_distance_errors(&grid, &at).max_error < 1e-9);
+        at[3].x += 4.0;
+        assert!(label_free_distance_errors(&grid, &at).max_error > 1.0);
+    }
+
+    #[test]
     fn label_free_errors_forgive_labels_but_not_shape() {
         let sq = Formation::defensive(8.0).unwrap();
         let p = sq.target_positions();

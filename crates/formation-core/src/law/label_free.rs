@@ -405,7 +405,68 @@ mod tests {
             .unwrap();
         assert!(!exhaustive(&cycle));
         assert!(exhaustive(&Formation::defensive(8.0).unwrap()));
-        assert!(best_fit(&cycle, &[Vector2::new(8.0, 0.0), Vector2::new(8.0, 8.0)], None).is_none());
+        assert!(
+            best_fit(
+                &cycle,
+                &[Vector2::new(8.0, 0.0), Vector2::new(8.0, 8.0)],
+                None
+            )
+            .is_none()
+        );
+    }
+
+    #[test]
+    fn a_large_team_robot_that_sees_one_hull_closes_on_it() {
+        let grid = Formation::grid(16, 8.0).unwrap();
+        let fit = LabelFree::default()
+            .update(
+                &grid,
+                &[Vector2::new(20.0, 0.0)],
+                EgoMotion::default(),
+                40.0,
+            )
+            .unwrap();
+        assert!(
+            (fit.goal_in_body - Vector2::new(12.0, 0.0)).norm() < 1e-9,
+            "{fit:?}"
+        );
+    }
+
+    #[test]
+    fn a_hull_at_the_edge_of_sight_holds_back_only_a_goal_away_from_it() {
+        // Me at vertex 0 of a 16-ring, a hull 35 m ahead (beyond 0.8 · 40 m).
+        let ring = Formation::ring(16, 8.0).unwrap();
+        let q = ring.target_positions();
+        let points = [Vector2::zeros(), Vector2::new(35.0, 0.0)];
+        let found =
+            |sigma: Vec<usize>, goal: Vector2<f64>| super::super::label_free_search::Found {
+                residual: 0.0,
+                copy: Placed {
+                    rotation: (1.0, 0.0),
+                    translation: Vector2::zeros(),
+                },
+                fit: LabelFreeFit {
+                    goal_in_body: goal,
+                    my_vertex: sigma[0],
+                    rotation: (1.0, 0.0),
+                },
+                sigma,
+            };
+        let away = Vector2::new(-5.0, 3.0);
+        // The copy puts it at my neighbour (8 m): the part away from it goes.
+        let held = keep_in_view(&found(vec![0, 1], away), &points, &q, 40.0);
+        assert!((held - Vector2::new(0.0, 3.0)).norm() < 1e-9, "{held}");
+        // Toward it, nothing is held back.
+        let toward = Vector2::new(5.0, 3.0);
+        assert_eq!(
+            keep_in_view(&found(vec![0, 1], toward), &points, &q, 40.0),
+            toward
+        );
+        // The copy puts it across the ring (41 m): it is meant to be that far.
+        assert_eq!(
+            keep_in_view(&found(vec![0, 8], away), &points, &q, 40.0),
+            away
+        );
     }
 
     #[test]

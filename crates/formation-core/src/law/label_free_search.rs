@@ -164,7 +164,9 @@ impl<'a> Search<'a> {
             let d = w.norm();
             self.points[1..].iter().any(|p| {
                 let along = p.dot(&w) / d;
-                along > 0.0 && along < d - OCCLUDED_WITHIN_M && (p - w * (along / d)).norm() < OCCLUDED_WITHIN_M
+                along > 0.0
+                    && along < d - OCCLUDED_WITHIN_M
+                    && (p - w * (along / d)).norm() < OCCLUDED_WITHIN_M
             })
         };
         self.vertices
@@ -181,7 +183,8 @@ impl<'a> Search<'a> {
     /// same). Needs no more points than vertices.
     fn assign(&self, copy: &Placed) -> Vec<usize> {
         let placed: Vec<Vector2<f64>> = self.vertices.iter().map(|q| copy.put(*q)).collect();
-        let mut pairs: Vec<(f64, usize, usize)> = Vec::with_capacity(self.points.len() * placed.len());
+        let mut pairs: Vec<(f64, usize, usize)> =
+            Vec::with_capacity(self.points.len() * placed.len());
         for (k, p) in self.points.iter().enumerate() {
             for (v, q) in placed.iter().enumerate() {
                 pairs.push(((p - q).norm_squared(), k, v));
@@ -242,7 +245,12 @@ mod tests {
                 .collect();
             for me in 0..16 {
                 let fit = LabelFree::default()
-                    .update(&f, &seen(&at, me, 0.3 * me as f64), EgoMotion::default(), 40.0)
+                    .update(
+                        &f,
+                        &seen(&at, me, 0.3 * me as f64),
+                        EgoMotion::default(),
+                        40.0,
+                    )
                     .unwrap();
                 assert!(fit.goal_in_body.norm() < 1e-6, "{me}: {fit:?}");
             }
