@@ -33,6 +33,13 @@ pub const SEARCH_EVERY_TICKS: u32 = 20;
 /// hides it.
 pub const OCCLUDED_WITHIN_M: f64 = 1.5;
 
+/// A point whose misfit exceeds this many times the median is left out of the final
+/// placement ([`Search::refine`]).
+pub const TRIM_FACTOR: f64 = 3.0;
+
+/// Misfits up to this are never left out, m.
+pub const TRIM_FLOOR_M: f64 = 0.2;
+
 /// Most assignment–placement rounds from one start.
 pub const ITERATIONS: usize = 6;
 
@@ -128,9 +135,14 @@ impl<'a> Search<'a> {
             if last.as_ref() == Some(&sigma) {
                 break;
             }
+            // Placed on the others only: I go where they put my vertex. With me in the
+            // fit, a robot outside the team beside a hole in it settles for a copy
+            // shifted onto itself that leaves the others misfitted, and none moves (16-tank
+            // wedge: 3 of 16 seeds formed that way, 10 of 16 this way).
             let pairs: Vec<(Vector2<f64>, Vector2<f64>)> = sigma
                 .iter()
                 .zip(self.points)
+                .skip(1)
                 .map(|(&v, p)| (self.vertices[v], *p))
                 .collect();
             let placed = Placement::of(&pairs);
@@ -140,6 +152,7 @@ impl<'a> Search<'a> {
         }
         let (residual, my_vertex) = placement.unwrap_or((f64::INFINITY, 0));
         let sigma = last.unwrap_or_else(|| (0..self.points.len()).collect());
+        let copy = self.trimmed(copy, &sigma);
         Found {
             sigma,
             residual,
@@ -150,6 +163,37 @@ impl<'a> Search<'a> {
                 rotation: copy.rotation,
             },
         }
+    }
+
+    /// `copy` placed again on the others whose misfit is within [`TRIM_FACTOR`] times
+    /// the median misfit (or [`TRIM_FLOOR_M`]): a hull seen in part (behind another) has
+    /// its centre estimated up to a metre off, and held in the fit it moves my goal by
+    /// more than the 2% of S a formed team is judged by (16-tank annulus).
+    fn trimmed(&self, copy: Placed, sigma: &[usize]) -> Placed {
+        let misfit: Vec<f64> = sigma
+            .iter()
+            .zip(self.points)
+            .skip(1)
+            .map(|(&v, p)| (copy.put(self.vertices[v]) - p).norm())
+            .collect();
+        let mut sorted = misfit.clone();
+        sorted.sort_unstable_by(f64::total_cmp);
+        let Some(&median) = sorted.get(sorted.len() / 2) else {
+            return copy;
+        };
+        let bound = (TRIM_FACTOR * median).max(TRIM_FLOOR_M);
+        let kept: Vec<(Vector2<f64>, Vector2<f64>)> = sigma
+            .iter()
+            .zip(self.points)
+            .skip(1)
+            .zip(&misfit)
+            .filter(|(_, e)| **e <= bound)
+            .map(|((&v, p), _)| (self.vertices[v], *p))
+            .collect();
+        if kept.len() < 2 || kept.len() == misfit.len() {
+            return copy;
+        }
+        Placed::of(&Placement::of(&kept))
     }
 
     /// How many vertices of `found`'s copy stand within `keep` of me, in plain view (no
