@@ -447,7 +447,7 @@ mod radio_off {
     }
 
     /// A 16-tank grid with no radio from the start (lidar 40 m) forms label-free by the
-    /// searched fit, without contact, on one fixed seed (converged at 37.9 s when
+    /// searched fit, without contact, on one fixed seed (converged at 38.35 s when
     /// written); the README sweeps every large family and says which do not.
     #[test]
     fn a_sixteen_tank_grid_forms_with_the_radio_off() {

@@ -1,13 +1,15 @@
 //! The label-free fit for teams the exhaustive fit of [`super::label_free`] does not serve
 //! (more than six robots, or a sparse graph): a search instead of every assignment.
 //!
-//! The problem is the same: the copy of the shape best placed on me and the hulls I see,
-//! min over injective σ (points → vertices) and proper rigid motions (R, t) of
-//! Σ‖R q_σ(k) + t − p_k‖². It is solved by alternating the two halves (ICP): for a
-//! placement, give each point a vertex (the closest point–vertex pairs first, each point
-//! and vertex once); for the assignment, the least-squares placement
-//! ([`super::aligned::Placement`]); until the assignment repeats, at most [`ITERATIONS`]
-//! times. That finds a local minimum, so it is started from many placements: every
+//! The problem differs in one way: the copy is placed on the hulls I see, not on me, and
+//! I go where it puts the vertex I am given: over injective σ (points → vertices, me
+//! point 0) and proper rigid motions (R, t), min Σ_{k ≥ 1} ‖R q_σ(k) + t − p_k‖². It is
+//! solved by alternating the two halves (ICP): for a placement, give each point, me
+//! included, a vertex (the closest point–vertex pairs first, each point and vertex once);
+//! for the assignment, the least-squares placement ([`super::aligned::Placement`]) on the
+//! others; until the assignment repeats, at most [`ITERATIONS`] times; then placed once
+//! more without the others whose misfit is far above the median ([`TRIM_FACTOR`]). That
+//! finds a local minimum, so it is started from many placements: every
 //! directed edge (v, u) of the shape's graph laid with v on me and u toward the nearest
 //! hull I see (2·|E| starts, 64 for the 16-ring), and the copy I held last tick, carried
 //! into this body frame by my odometry. The full search runs every
@@ -16,8 +18,10 @@
 //!
 //! A robot that sees part of the team fits the whole shape to what it sees: the vertices
 //! no point takes are left empty, so neighbours whose views overlap place copies that
-//! agree where they overlap, and a configuration is a fixed point of every robot's fit
-//! exactly when every robot's view is a piece of one copy of the shape.
+//! agree where they overlap, and a configuration where every robot's view (itself
+//! included) is a piece of one copy of the shape is a fixed point of every robot's fit.
+//! Not every fixed point is the shape (a ring bent into a larger loop, a wedge whose
+//! lone last-row tank stands at the wrong corner, measured in the README).
 
 use nalgebra::Vector2;
 
