@@ -45,8 +45,8 @@ pub fn distance_errors(formation: &Formation, positions: &[Vector2<f64>]) -> Dis
 pub const LABEL_FREE_EXHAUSTIVE_MAX: usize = 6;
 
 /// Largest n for which [`label_free_distance_errors`] is offered: above
-/// [`LABEL_FREE_EXHAUSTIVE_MAX`] it searches, 24 starts of optimal assignments (O(n³)
-/// each), every tick of a run judged label-free.
+/// [`LABEL_FREE_EXHAUSTIVE_MAX`] it searches, 24 starts of up to 20 optimal assignments
+/// (O(n³) each), every tick of a run judged label-free.
 pub const LABEL_FREE_ERRORS_MAX: usize = 32;
 
 /// [`distance_errors`] under the labelling of `positions` (any robot at any vertex) with

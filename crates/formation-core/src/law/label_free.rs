@@ -21,9 +21,9 @@
 //!
 //! On complete graphs of at most [`MAX_ROBOTS`] robots (the 4-tank built-ins) the fit is
 //! exhaustive: n!/(n − m)! assignments for m points and n vertices (24 fits a tick). Larger
-//! teams and sparse graphs get a search of the same problem instead
-//! ([`super::label_free_search`]): it can miss the best copy, and a robot that sees part of
-//! the team fits the shape to that part. A role tied to a vertex (`offensive1`'s leader at
+//! teams and sparse graphs get a search instead ([`super::label_free_search`]), with the
+//! copy placed on the hulls seen rather than on me: it can miss the best copy, and a robot
+//! that sees part of the team fits the shape to that part. A role tied to a vertex (`offensive1`'s leader at
 //! vertex 0) goes to whoever the fit puts there.
 
 use nalgebra::Vector2;
@@ -70,7 +70,8 @@ pub struct LabelFree {
 impl LabelFree {
     /// This tick's fit of `formation` to me (at the origin) and the hulls seen at
     /// `seen_in_body`, the last goal moved by `ego` into this body frame; None with fewer
-    /// than two hulls seen.
+    /// than two hulls seen (on a searched formation one hull gives the goal that closes on
+    /// it, none gives None).
     pub fn update(
         &mut self,
         formation: &Formation,

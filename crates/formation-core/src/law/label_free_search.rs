@@ -6,7 +6,7 @@
 //! point 0) and proper rigid motions (R, t), min Σ_{k ≥ 1} ‖R q_σ(k) + t − p_k‖². It is
 //! solved by alternating the two halves (ICP): for a placement, give each point, me
 //! included, a vertex (the closest point–vertex pairs first, each point and vertex once);
-//! for the assignment, the least-squares placement ([`super::aligned::Placement`]) on the
+//! for the assignment, the least-squares placement (`aligned::Placement`) on the
 //! others; until the assignment repeats, at most [`ITERATIONS`] times; then placed once
 //! more without the others whose misfit is far above the median ([`TRIM_FACTOR`]). That
 //! finds a local minimum, so it is started from many placements: every
@@ -81,7 +81,7 @@ impl Placed {
     }
 }
 
-/// One robot's search: the fits it found from its starts, each with its residual.
+/// One robot's search: the shape's vertices and the points it sees (me first).
 pub struct Search<'a> {
     vertices: &'a [Vector2<f64>],
     points: &'a [Vector2<f64>],
@@ -90,7 +90,7 @@ pub struct Search<'a> {
 /// A refined start: its residual (m², over the points), the copy, the fit it gives me.
 #[derive(Debug, Clone)]
 pub struct Found {
-    /// m², summed over the points.
+    /// m², summed over the other points (not me), before the trimmed placement.
     pub residual: f64,
     /// The copy it settled on.
     pub copy: Placed,
