@@ -915,28 +915,57 @@ mod association {
             Vector2::new(8.0, 9.0),
             Vector2::new(-7.0, 5.0),
         ];
-        let mut after = before;
-        after.swap(1, 2);
         let yaw = [0.2, 0.0, 0.0, 3.0];
-        let params = AssociationParams::default();
-        let mut assoc = Associator::new(0, 4, params.clone());
+        swapped_names_are_corrected(
+            &before,
+            &yaw,
+            AssociationParams::default().max_coast_ticks + 2,
+        );
+    }
+
+    /// The same with eight names to check, twice `NAME_CHECKS_PER_TICK`: each name is
+    /// checked every other tick, and the swapped pair is still corrected within
+    /// `max_coast_ticks` + 2 check periods + 2 ticks.
+    #[test]
+    fn names_the_named_peer_contradicts_are_corrected_when_checks_are_spread() {
+        let before: Vec<Vector2<f64>> = std::iter::once(Vector2::zeros())
+            .chain((0..8).map(|j| {
+                let (r, a) = (7.0 + 1.7 * j as f64, 0.3 + 0.79 * j as f64);
+                Vector2::new(r * a.cos(), r * a.sin())
+            }))
+            .collect();
+        let yaw: Vec<f64> = (0..9).map(|j| 0.37 * j as f64).collect();
+        let checks = formation_core::association::NAME_CHECKS_PER_TICK as u32;
+        let period = 8_u32.div_ceil(checks);
+        let ticks = AssociationParams::default().max_coast_ticks + 2 * period + 2;
+        swapped_names_are_corrected(&before, &yaw, ticks);
+    }
+
+    /// Robot 0 names everyone at `before`; robots 1 and 2 then swap places, tracking
+    /// hands each the other's name, and within `ticks` every name is right again.
+    fn swapped_names_are_corrected(before: &[Vector2<f64>], yaw: &[f64], ticks: u32) {
+        let n = before.len();
+        let mut after = before.to_vec();
+        after.swap(1, 2);
+        let mut assoc = Associator::new(0, n, AssociationParams::default());
         let named = |p: &[Vector2<f64>],
                      ids: &[Option<usize>],
                      d: &[formation_core::perception::Detection]| {
             d.iter()
                 .zip(ids)
-                .map(|(d, id)| id.map(|id| id == truth(p, &yaw, 0, d.centre_in_body)))
+                .map(|(d, id)| id.map(|id| id == truth(p, yaw, 0, d.centre_in_body)))
                 .collect::<Vec<_>>()
         };
-        let d0 = detect(&scan_of(&before, &yaw, 0), &PerceptionParams::default());
-        let r0: Vec<_> = (1..4).map(|j| report(&before, &yaw, j)).collect();
+        let d0 = detect(&scan_of(before, yaw, 0), &PerceptionParams::default());
+        assert_eq!(d0.len(), n - 1, "every hull seen");
+        let r0: Vec<_> = (1..n).map(|j| report(before, yaw, j)).collect();
         let ids = assoc.update(&d0, EgoMotion::default(), &r0);
         assert!(
-            named(&before, &ids, &d0).iter().all(|x| *x == Some(true)),
+            named(before, &ids, &d0).iter().all(|x| *x == Some(true)),
             "{ids:?}"
         );
-        let d1 = detect(&scan_of(&after, &yaw, 0), &PerceptionParams::default());
-        let r1: Vec<_> = (1..4).map(|j| report(&after, &yaw, j)).collect();
+        let d1 = detect(&scan_of(&after, yaw, 0), &PerceptionParams::default());
+        let r1: Vec<_> = (1..n).map(|j| report(&after, yaw, j)).collect();
         let ids = assoc.update(&d1, EgoMotion::default(), &r1);
         let wrong = named(&after, &ids, &d1)
             .iter()
@@ -947,7 +976,7 @@ mod association {
             "tracking was expected to swap the two names: {ids:?}"
         );
         let mut ids = ids;
-        for _ in 0..params.max_coast_ticks + 2 {
+        for _ in 0..ticks {
             ids = assoc.update(&d1, EgoMotion::default(), &r1);
         }
         assert!(

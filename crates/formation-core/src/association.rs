@@ -174,9 +174,14 @@ pub struct Track {
     pub position_in_body: Vector2<f64>,
     /// Ticks since it was last detected.
     pub missed: u32,
-    /// Consecutive ticks the named peer's own report contradicted it (see
-    /// `Signature::contradicted_by`).
+    /// Ticks the named peer's own report has contradicted it without a check in
+    /// between that it passed (see `Signature::contradicted_by`); 0 when the last check
+    /// passed.
     pub conflicts: u32,
+    /// Ticks since its name was last checked against the named peer's report (at most
+    /// [`NAME_CHECKS_PER_TICK`] names are checked a tick, those checked longest ago
+    /// first).
+    pub unchecked: u32,
 }
 
 /// Per-robot association state.
@@ -237,6 +242,7 @@ impl Associator {
         };
         for t in &mut self.tracks {
             t.position_in_body = ego.apply(t.position_in_body);
+            t.unchecked = t.unchecked.saturating_add(1);
         }
         let mut identities = vec![None; detections.len()];
 
@@ -276,15 +282,31 @@ impl Associator {
         // seen across the grid, as robot 8, hidden behind two robots in its row, for the
         // whole run), so the names contradict it too: when the robots peer j names and I
         // name place j (see `PeerView::located_by_names`) beyond the gate from "j", where
-        // I could not see it (see `out_of_my_sight`).
+        // I could not see it (see `out_of_my_sight`). A check is a geometric match per
+        // name, the costliest part of a converged robot's tick when every name was
+        // checked every tick (a 64-grid run of 3000 ticks: 76 s, 45 s with the bound),
+        // so at most NAME_CHECKS_PER_TICK names are checked a tick, those checked
+        // longest ago first, and a contradiction counts the ticks since the previous
+        // check.
         let tolerance = self.params.range_tolerance;
         let tracked: Vec<(RobotId, Vector2<f64>)> = matched
             .iter()
             .zip(detections)
             .filter_map(|(m, d)| m.map(|t| (self.tracks[t].id, d.centre_in_body)))
             .collect();
-        for (k, m) in matched.iter().enumerate() {
-            let Some(t) = *m else { continue };
+        let mut due: Vec<(usize, usize)> = matched
+            .iter()
+            .enumerate()
+            .filter_map(|(k, m)| m.map(|t| (k, t)))
+            .filter(|&(_, t)| view_of(self.tracks[t].id).is_some())
+            .collect();
+        if due.len() > NAME_CHECKS_PER_TICK {
+            // Longest unchecked first; ties in detection order (a stable sort).
+            due.sort_by_key(|&(_, t)| std::cmp::Reverse(self.tracks[t].unchecked));
+            due.truncate(NAME_CHECKS_PER_TICK);
+            due.sort_unstable();
+        }
+        for (k, t) in due {
             let track = &mut self.tracks[t];
             let Some(view) = view_of(track.id) else {
                 continue;
@@ -298,7 +320,12 @@ impl Associator {
                         (at - p_k).norm() > self.params.gate
                             && out_of_my_sight(at, k, detections, range_max, &self.params)
                     });
-            track.conflicts = if contradicted { track.conflicts + 1 } else { 0 };
+            track.conflicts = match (contradicted, track.conflicts) {
+                (false, _) => 0,
+                (true, 0) => 1,
+                (true, ticks) => ticks.saturating_add(track.unchecked),
+            };
+            track.unchecked = 0;
             if track.conflicts > self.params.max_coast_ticks {
                 identities[k] = None;
                 track.missed = u32::MAX;
@@ -447,6 +474,7 @@ fn name(
         position_in_body: detections[k].centre_in_body,
         missed: 0,
         conflicts: 0,
+        unchecked: 0,
     });
 }
 
@@ -614,6 +642,13 @@ impl<'r> PeerView<'r> {
         disagree > agree
     }
 }
+
+/// Names checked against their peers' reports per tick (see the check in
+/// [`Associator::update_in_range`]): a robot of a team of four, which tracks at most
+/// three, checks every name every tick, as before the bound (so the 4-tank results are
+/// unchanged); one that tracks k > 4 checks each about every k / 4 ticks, and its work on
+/// names stays the same whatever k is.
+pub const NAME_CHECKS_PER_TICK: usize = 4;
 
 /// Shared names needed to place a peer by names alone (two points fix a rigid motion;
 /// a third checks it).
