@@ -294,23 +294,23 @@ impl Associator {
             .zip(detections)
             .filter_map(|(m, d)| m.map(|t| (self.tracks[t].id, d.centre_in_body)))
             .collect();
-        let mut due: Vec<(usize, usize)> = matched
+        // (detection, track, the named peer's view) for each name its peer has reported.
+        let mut due: Vec<(usize, usize, &PeerView)> = matched
             .iter()
             .enumerate()
-            .filter_map(|(k, m)| m.map(|t| (k, t)))
-            .filter(|&(_, t)| view_of(self.tracks[t].id).is_some())
+            .filter_map(|(k, m)| {
+                let t = (*m)?;
+                view_of(self.tracks[t].id).map(|view| (k, t, view))
+            })
             .collect();
         if due.len() > NAME_CHECKS_PER_TICK {
             // Longest unchecked first; ties in detection order (a stable sort).
-            due.sort_by_key(|&(_, t)| std::cmp::Reverse(self.tracks[t].unchecked));
+            due.sort_by_key(|&(_, t, _)| std::cmp::Reverse(self.tracks[t].unchecked));
             due.truncate(NAME_CHECKS_PER_TICK);
-            due.sort_unstable();
+            due.sort_by_key(|&(k, _, _)| k);
         }
-        for (k, t) in due {
+        for (k, t, view) in due {
             let track = &mut self.tracks[t];
-            let Some(view) = view_of(track.id) else {
-                continue;
-            };
             let signature = Signature::of(detections, k, self.params.occlusion_radius);
             let p_k = detections[k].centre_in_body;
             let contradicted = signature.contradicted_by(view, tolerance)

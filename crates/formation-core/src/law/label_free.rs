@@ -23,8 +23,8 @@
 //! exhaustive: n!/(n − m)! assignments for m points and n vertices (24 fits a tick). Larger
 //! teams and sparse graphs get a search instead ([`super::label_free_search`]), with the
 //! copy placed on the hulls seen rather than on me: it can miss the best copy, and a robot
-//! that sees part of the team fits the shape to that part. A role tied to a vertex (`offensive1`'s leader at
-//! vertex 0) goes to whoever the fit puts there.
+//! that sees part of the team fits the shape to that part. A role tied to a vertex
+//! (`offensive1`'s leader at vertex 0) goes to whoever the fit puts there.
 
 use nalgebra::Vector2;
 
